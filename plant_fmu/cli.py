@@ -1,0 +1,25 @@
+"""``v15 fmu build [--json] [--force]``: build ReisV15.fmu and print its path."""
+
+from __future__ import annotations
+
+import json
+
+from plant_fmu.build import build_fmu
+
+__all__ = ["register"]
+
+
+def _build(args) -> int:
+    path = build_fmu(force=args.force)
+    print(json.dumps({"fmu": str(path)}) if args.json else path)
+    return 0
+
+
+def register(sub) -> None:
+    fmu = sub.add_parser("fmu", help="the plant FMU")
+    fmu_sub = fmu.add_subparsers(dest="fmu_command", metavar="ACTION")
+    fmu_sub.required = True
+    b = fmu_sub.add_parser("build", help="build ReisV15.fmu from source (cached) and print its path")
+    b.add_argument("--json", action="store_true", help='print {"fmu": "<absolute path>"}')
+    b.add_argument("--force", action="store_true", help="rebuild even if the cache is current")
+    b.set_defaults(func=_build)

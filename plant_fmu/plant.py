@@ -1,0 +1,248 @@
+"""The plant FMU in Co-Simulation, through fmpy: a lean stepping interface for
+the hardware emulator, the planner and the tests.
+
+One FMU instance per :class:`Plant`; inputs and outputs are moved with one FMI
+call each, through preallocated buffers (the fmpy "efficient loop" pattern).
+
+>>> with Plant() as plant:                              # doctest: +SKIP
+...     plant.set_inputs(servo_voltage=(0, 0, 0), servo_enable=True)
+...     plant.step(0.010)
+...     round(plant.outputs().q[1], 4)
+-0.7853
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2False, fmi2True
+
+from plant_fmu.build import fmu_path
+from plant_fmu.parameters import Robot, load_robot
+from plant_fmu.variables import bool_variables, parameter_values, real_variables
+
+__all__ = ["Plant", "PlantError", "PlantOutputs"]
+
+_REAL_OUTPUTS = [v.name for v in real_variables() if v.causality == "output"]
+_BOOL_OUTPUTS = ["overcurrent", "brake_engaged"]
+
+
+class PlantError(RuntimeError):
+    """The FMU refused a call; the message names the call and the reason."""
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """One sample of the plant's outputs (arrays are per joint / per axis)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    motor_angle: np.ndarray
+    motor_speed: np.ndarray
+    current: np.ndarray
+    motor_torque: np.ndarray
+    energy: np.ndarray
+    tip_position: np.ndarray
+    energy_total: float
+    energy_dissipated: float
+    energy_net: float
+    energy_quiescent: float
+    kinetic_energy: float
+    potential_energy: float
+    overcurrent: bool
+    brake_engaged: bool
+
+
+_UNPACKED: dict[str, Path] = {}
+
+
+def _unpacked(fmu: Path) -> tuple[Path, object]:
+    key = str(fmu)
+    if key not in _UNPACKED:
+        tmp = Path(tempfile.mkdtemp(prefix="v15-fmu-"))
+        _UNPACKED[key] = Path(extract(str(fmu), unzipdir=str(tmp)))
+    d = _UNPACKED[key]
+    return d, read_model_description(str(d))
+
+
+class Plant:
+    """A Co-Simulation instance of ReisV15.fmu for one robot parameter set.
+
+    :param robot: a robot name of robots.toml or a :class:`Robot`.
+    :param q_start: initial joint angles (default: the pick-and-place start).
+    :param overrides: FMU parameter name -> value, applied after the robot's.
+    """
+
+    def __init__(
+        self,
+        robot: str | Robot = "v15",
+        q_start: Sequence[float] | None = None,
+        qd_start: Sequence[float] | None = None,
+        overrides: dict[str, float | bool] | None = None,
+        fmu: Path | None = None,
+        instance_name: str = "plant",
+    ) -> None:
+        self.robot = load_robot(robot) if isinstance(robot, str) else robot
+        self._fmu_file = Path(fmu) if fmu else fmu_path()
+        self._dir, self._md = _unpacked(self._fmu_file)
+        self._vr = {v.name: v.valueReference for v in self._md.modelVariables}
+        self._types = {v.name: v.type for v in self._md.modelVariables}
+        self._fmu = FMU2Slave(
+            guid=self._md.guid,
+            unzipDirectory=str(self._dir),
+            modelIdentifier=self._md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._fmu.instantiate()
+        self._in_vr = self._vr_array([f"servo_voltage[{k}]" for k in (1, 2, 3)]
+                                     + [f"force_ext[{k}]" for k in (1, 2, 3)])
+        self._in_buf = (ctypes.c_double * 6)()
+        self._enable_vr = self._vr_array(["servo_enable"])
+        self._enable_buf = (ctypes.c_int * 1)()
+        self._out_vr = self._vr_array(_REAL_OUTPUTS)
+        self._out_buf = (ctypes.c_double * len(_REAL_OUTPUTS))()
+        self._out_np = np.frombuffer(self._out_buf, dtype=np.float64)
+        self._bout_vr = self._vr_array(_BOOL_OUTPUTS)
+        self._bout_buf = (ctypes.c_int * 2)()
+        self._slices = {}
+        i = 0
+        for name in _REAL_OUTPUTS:
+            base = name.split("[")[0]
+            lo, _ = self._slices.get(base, (i, i))
+            self._slices[base] = (lo, i + 1)
+            i += 1
+        self._closed = False
+        self.reset(q_start=q_start, qd_start=qd_start, overrides=overrides)
+
+    def _vr_array(self, names: list[str]):
+        arr = (ctypes.c_uint * len(names))()
+        for i, n in enumerate(names):
+            arr[i] = self._vr[n]
+        return arr
+
+    def _check(self, fname: str, status: int) -> None:
+        if status > 1:
+            raise PlantError(f"{fname} refused (status {status})")
+
+    # ---- lifecycle ----
+
+    def reset(self, q_start=None, qd_start=None, overrides=None) -> None:
+        """Start again from rest (or the given state), time 0."""
+        values = parameter_values(self.robot, q_start, qd_start)
+        values.update(overrides or {})
+        self._fmu.reset()
+        self._fmu.setupExperiment(startTime=0.0)
+        self._set_start_values(values)
+        self._fmu.enterInitializationMode()
+        self._fmu.exitInitializationMode()
+        self._t = 0.0
+        self._servo_enable = False
+        self._in_buf[:] = [0.0] * 6
+
+    def _set_start_values(self, values: dict) -> None:
+        reals = [(self._vr[n], float(v)) for n, v in values.items() if self._types.get(n) == "Real"]
+        bools = [(self._vr[n], bool(v)) for n, v in values.items() if self._types.get(n) == "Boolean"]
+        unknown = [n for n in values if n not in self._types]
+        if unknown:
+            raise PlantError(f"not variables of the plant FMU: {', '.join(unknown)}")
+        if reals:
+            self._fmu.setReal([r for r, _ in reals], [v for _, v in reals])
+        if bools:
+            self._fmu.setBoolean([r for r, _ in bools], [v for _, v in bools])
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._fmu.terminate()
+            self._fmu.freeInstance()
+
+    def __enter__(self) -> "Plant":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- stepping ----
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    def set_inputs(
+        self,
+        servo_voltage: Sequence[float] | None = None,
+        servo_enable: bool | None = None,
+        force_ext: Sequence[float] | None = None,
+    ) -> None:
+        """Set the amplifier inputs (V), servo power and the tool-point force (N)."""
+        if servo_voltage is not None:
+            self._in_buf[0:3] = [float(x) for x in servo_voltage]
+        if force_ext is not None:
+            self._in_buf[3:6] = [float(x) for x in force_ext]
+        status = self._fmu.fmi2SetReal(self._fmu.component, self._in_vr, 6, self._in_buf)
+        self._check("fmi2SetReal", status)
+        if servo_enable is not None and bool(servo_enable) != self._servo_enable:
+            self._servo_enable = bool(servo_enable)
+            self._enable_buf[0] = fmi2True if servo_enable else fmi2False
+            self._check("fmi2SetBoolean", self._fmu.fmi2SetBoolean(
+                self._fmu.component, self._enable_vr, 1, self._enable_buf))
+
+    def step(self, dt: float) -> None:
+        """Advance by dt seconds (inputs held)."""
+        self._fmu.fmi2DoStep(self._fmu.component, self._t, dt, fmi2True)
+        self._t += dt
+
+    def outputs(self) -> PlantOutputs:
+        """The plant's outputs now (two FMI calls)."""
+        self._fmu.fmi2GetReal(self._fmu.component, self._out_vr, len(_REAL_OUTPUTS), self._out_buf)
+        self._fmu.fmi2GetBoolean(self._fmu.component, self._bout_vr, 2, self._bout_buf)
+        o = self._out_np.copy()
+        s = self._slices
+
+        def arr(name):
+            lo, hi = s[name]
+            return o[lo:hi]
+
+        def val(name):
+            return float(o[s[name][0]])
+
+        return PlantOutputs(
+            t=self._t, q=arr("q"), qd=arr("qd"), motor_angle=arr("motor_angle"),
+            motor_speed=arr("motor_speed"), current=arr("current"),
+            motor_torque=arr("motor_torque"), energy=arr("energy"),
+            tip_position=arr("tip_position"), energy_total=val("energy_total"),
+            energy_dissipated=val("energy_dissipated"), energy_net=val("energy_net"),
+            energy_quiescent=val("energy_quiescent"), kinetic_energy=val("kinetic_energy"),
+            potential_energy=val("potential_energy"),
+            overcurrent=bool(self._bout_buf[0]), brake_engaged=bool(self._bout_buf[1]),
+        )
+
+    # ---- FMU state ----
+
+    def get_state(self):
+        """An opaque snapshot (fmi2GetFMUstate) plus the wrapper's own state."""
+        return (self._fmu.getFMUstate(), self._t, self._servo_enable, list(self._in_buf))
+
+    def set_state(self, snapshot) -> None:
+        state, t, enable, inputs = snapshot
+        self._fmu.setFMUstate(state)
+        self._t, self._servo_enable = t, enable
+        self._in_buf[:] = inputs
+
+    def free_state(self, snapshot) -> None:
+        self._fmu.freeFMUstate(snapshot[0])
+
+
+def remove_unpacked() -> None:
+    """Delete the extracted FMU folders of this process."""
+    for d in _UNPACKED.values():
+        shutil.rmtree(d, ignore_errors=True)
+    _UNPACKED.clear()

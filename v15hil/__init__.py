@@ -1,0 +1,1 @@
+"""v15hil: hardware-in-the-loop emulator of the Reis V15 research controller."""
