@@ -29,12 +29,16 @@ __all__ = ["BuildError", "build_dir", "build_fmu", "fmu_path"]
 C_DIR = Path(__file__).with_name("c")
 C_SOURCES = ("fmi2_interface.c", "v15_model.c")
 HEADERS = ("v15_model.h",)
-_INPUTS = [C_DIR / f for f in C_SOURCES + HEADERS] + [
-    Path(generate.__file__),
-    Path(__file__).with_name("variables.py"),
-    ROBOTS_TOML,
-    Path(__file__),
-]
+
+
+def _inputs() -> list[Path]:
+    """Everything the FMU is made from (read at call time: C_DIR may be moved)."""
+    return [C_DIR / f for f in C_SOURCES + HEADERS + ("README.md",)] + [
+        Path(generate.__file__),
+        Path(__file__).with_name("variables.py"),
+        ROBOTS_TOML,
+        Path(__file__),
+    ]
 
 
 class BuildError(RuntimeError):
@@ -62,7 +66,7 @@ def _platform_folder() -> str:
 
 def _source_hash() -> str:
     h = hashlib.sha256()
-    for p in _INPUTS:
+    for p in _inputs():
         h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]

@@ -34,6 +34,7 @@ __all__ = [
     "SingleLinkArm",
     "load_robot",
     "robot_names",
+    "robot_section",
 ]
 
 ROBOTS_TOML = Path(__file__).with_name("robots.toml")
@@ -206,6 +207,15 @@ def _raw_tables() -> dict:
 
 def robot_names() -> list[str]:
     return list(_raw_tables())
+
+
+def robot_section(name: str, section: str) -> dict:
+    """A copy of the table [robots.NAME.SECTION] (after ``base`` merging), for a
+    component that parses its own section (the I/O emulator reads ``io``)."""
+    table = _merged(name)
+    if not isinstance(table.get(section), dict):
+        raise ParameterError(f"robots.{name}.{section}: missing")
+    return copy.deepcopy(table[section])
 
 
 def _merged(name: str, seen: tuple[str, ...] = ()) -> dict:

@@ -254,12 +254,15 @@ def _lookup(robot, path: str, q_start, qd_start):
         return float(qd_start[int(parts[1])])
     obj = robot
     for p in parts:
+        if obj is None:  # e.g. a robot without a servo amplifier card
+            return None
         obj = obj[int(p)] if p.isdigit() else getattr(obj, p)
     return obj.item() if hasattr(obj, "item") else obj
 
 
 def parameter_values(robot, q_start=None, qd_start=None) -> dict[str, float | bool]:
-    """FMU parameter name -> value for a robot (the FMU's own start values for v15)."""
+    """FMU parameter name -> value for a robot (the FMU's own start values for v15).
+    Parameters the robot does not have (no amplifier card) are left out."""
     if q_start is None:
         q_start = robot.postures.get("pick_place_start", (0.0, 0.0, 0.0))
     if qd_start is None:
@@ -269,6 +272,8 @@ def parameter_values(robot, q_start=None, qd_start=None) -> dict[str, float | bo
         if v.causality != "parameter" or v.source is None:
             continue
         value = _lookup(robot, v.source, q_start, qd_start)
+        if value is None:
+            continue  # the FMU keeps its own start value
         if v.type == "Real":
             value = float(value)
             if not math.isfinite(value):

@@ -30,6 +30,7 @@ typedef struct {
     char *name;
     fmi2CallbackFunctions cb;
     int logging;
+    int event_pending;
     double start_time, stop_time;
 } Instance;
 
@@ -41,7 +42,16 @@ static void log_msg(Instance *c, fmi2Status status, const char *category, const 
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", buf);
+    /* the message is passed as the format: escape '%' so any importer's logger
+     * (printf-style or not) shows the text as written */
+    char esc[1024];
+    size_t j = 0;
+    for (size_t i = 0; buf[i] && j + 2 < sizeof esc; i++) {
+        if (buf[i] == '%') esc[j++] = '%';
+        esc[j++] = buf[i];
+    }
+    esc[j] = 0;
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, esc);
 }
 
 /* allowed-state guard: refuse and log when the call is illegal now */
@@ -247,14 +257,19 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
                     BOOL_NAME[vr[i]]);
             return fmi2Error;
         }
-        if (c->type == fmi2ModelExchange && c->state == S_CONT) {
-            log_msg(c, fmi2Error, "logStatusError",
-                    "fmi2SetBoolean: discrete input %s may only change in event mode",
-                    BOOL_NAME[vr[i]]);
-            return fmi2Error;
-        }
     }
-    for (size_t i = 0; i < n; i++) c->m.b[vr[i]] = value[i] ? 1 : 0;
+    for (size_t i = 0; i < n; i++) {
+        int v = value[i] ? 1 : 0;
+        /* a discrete input changed outside event mode (some importers do this
+         * from their root-finding callback): take it, and ask for an event at
+         * the next completed integrator step so the brakes are decided there */
+        if (c->type == fmi2ModelExchange && c->state == S_CONT && c->m.b[vr[i]] != v) {
+            c->event_pending = 1;
+            log_msg(c, fmi2OK, "logEvents", "fmi2SetBoolean: %s changed in continuous-time mode",
+                    BOOL_NAME[vr[i]]);
+        }
+        c->m.b[vr[i]] = v;
+    }
     c->m.outputs_valid = 0;
     return fmi2OK;
 }
@@ -409,7 +424,8 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSet,
     double dx[N_STATES];
     model_derivatives(&c->m, dx);  /* refresh current commands */
     model_completed_step(&c->m);
-    *enterEvent = fmi2False;
+    *enterEvent = c->event_pending ? fmi2True : fmi2False;
+    c->event_pending = 0;
     *terminate = fmi2False;
     return fmi2OK;
 }
