@@ -89,8 +89,13 @@ static void kinematics(const ModelData *m, const double q[3], Kin *k) {
     double Rb[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, ob[3] = {0, 0, 0};
     for (int j = 0; j < NJ; j++) {
         double c = cos(q[j]), s = sin(q[j]);
-        double Rz[3][3] = {{c, -s, 0}, {s, c, 0}, {0, 0, 1}};
-        mat_mul(m->R0[j], Rz, k->Rp[j]);
+        /* Rp = R0 Rz(q): only the first two columns change */
+        const double (*A)[3] = m->R0[j];
+        for (int i = 0; i < 3; i++) {
+            k->Rp[j][i][0] = A[i][0] * c + A[i][1] * s;
+            k->Rp[j][i][1] = -A[i][0] * s + A[i][1] * c;
+            k->Rp[j][i][2] = A[i][2];
+        }
         memcpy(k->p[j], m->p0[j], sizeof k->p[j]);
         double d[3];
         mat_vec(Rb, m->p0[j], d);
@@ -176,6 +181,42 @@ static void gravity_vec(const ModelData *m, double g[3]) {
     g[0] = R(gravity_1); g[1] = R(gravity_2); g[2] = R(gravity_3);
 }
 
+/* joint-space mass matrix from the links' Jacobians in the base frame:
+ * M = sum_k m_k Jv_k^T Jv_k + Jw_k^T (R_k I_k R_k^T) Jw_k
+ * (cheaper than one RNEA per column; checked against pinocchio's CRBA) */
+static void mass_matrix(const ModelData *m, const Kin *k, double M[3][3]) {
+    double z[NJ][3];
+    for (int j = 0; j < NJ; j++)
+        for (int i = 0; i < 3; i++) z[j][i] = k->Rb[j][i][2];
+    memset(M, 0, 9 * sizeof(double));
+    for (int l = 0; l < NJ; l++) {
+        double pc[3], Jv[NJ][3], I[3][3], RI[3][3], Iw[3][3];
+        mat_vec(k->Rb[l], &m->r[VR_link_com_1_1 + 3 * l], pc);
+        for (int i = 0; i < 3; i++) pc[i] += k->ob[l][i];
+        for (int j = 0; j < NJ; j++) {
+            if (j > l) { Jv[j][0] = Jv[j][1] = Jv[j][2] = 0.0; continue; }
+            double r[3] = {pc[0] - k->ob[j][0], pc[1] - k->ob[j][1], pc[2] - k->ob[j][2]};
+            cross(z[j], r, Jv[j]);
+        }
+        link_inertia(m, l, I);
+        mat_mul(k->Rb[l], I, RI);
+        for (int a = 0; a < 3; a++)          /* Iw = R I R^T */
+            for (int b = 0; b < 3; b++)
+                Iw[a][b] = RI[a][0] * k->Rb[l][b][0] + RI[a][1] * k->Rb[l][b][1]
+                         + RI[a][2] * k->Rb[l][b][2];
+        double mass = m->r[VR_link_mass_1 + l];
+        for (int a = 0; a <= l; a++) {
+            double Iza[3];
+            mat_vec(Iw, z[a], Iza);
+            for (int b = a; b <= l; b++) {
+                double v = mass * dot(Jv[a], Jv[b]) + dot(z[b], Iza);
+                M[a][b] += v;
+                if (b != a) M[b][a] += v;
+            }
+        }
+    }
+}
+
 /* joint-space mass matrix M (3x3) and bias h = C(q,qd) qd + g(q) */
 static void joint_space(const ModelData *m, const Kin *k, const double qd[3],
                         double M[3][3], double h[3]) {
@@ -183,12 +224,7 @@ static void joint_space(const ModelData *m, const Kin *k, const double qd[3],
     double g[3];
     gravity_vec(m, g);
     rnea(m, k, qd, zero, g, h);
-    for (int c = 0; c < NJ; c++) {
-        double e[3] = {0, 0, 0}, col[3];
-        e[c] = 1.0;
-        rnea(m, k, zero, e, zero, col);
-        for (int r = 0; r < NJ; r++) M[r][c] = col[r];
-    }
+    mass_matrix(m, k, M);
 }
 
 static void tip_point(const ModelData *m, const Kin *k, double tip[3]) {

@@ -1,0 +1,101 @@
+"""Plant FMU speed: 20 s of simulated time under a 100 Hz zero-order-hold input.
+
+Paths measured (each several times, medians):
+- simulate_fmu: fmpy's simulate_fmu with an input signal (the path users take),
+  with the FMU extracted and its model description read once beforehand;
+- lean loop: one FMU instance, per 10 ms: set inputs, doStep, get outputs
+  (plant_fmu.plant.Plant, the emulator's and planner's path);
+- model only (baseline): one doStep over the whole 20 s with constant inputs:
+  the same 20 000 internal RK4 steps with no FMI calls in between.
+
+The difference lean loop - model only is the FMI call overhead of 2000 cycles.
+Target: <= 100 ms per 20 s run (>= 200x real time).
+
+    .venv/bin/python benchmarks/bench_plant.py [--runs 7] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description, simulate_fmu
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import median_time, report  # noqa: E402
+
+from plant_fmu.build import fmu_path  # noqa: E402
+from plant_fmu.plant import Plant  # noqa: E402
+from plant_fmu.signals import zero_order_hold  # noqa: E402
+
+SIM_S = 20.0
+PERIOD = 0.01
+
+
+def voltages(n: int) -> np.ndarray:
+    k = np.arange(n)
+    return np.stack([2.0 * np.sin(k / 50), 0.3 * np.sin(k / 37) + 0.05, -0.3 * np.sin(k / 29)], 1)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+
+    fmu = fmu_path()
+    n = int(round(SIM_S / PERIOD))
+    v = voltages(n)
+    t = np.arange(n) * PERIOD
+    signal = zero_order_hold(t, {"servo_voltage[1]": v[:, 0], "servo_voltage[2]": v[:, 1],
+                                 "servo_voltage[3]": v[:, 2], "force_ext[1]": 0 * t,
+                                 "force_ext[2]": 0 * t, "force_ext[3]": 0 * t,
+                                 "servo_enable": np.ones(n, bool)})
+    unzipdir = extract(str(fmu))
+    md = read_model_description(unzipdir)
+
+    def user_path():
+        r = simulate_fmu(unzipdir, model_description=md, fmi_type="CoSimulation", stop_time=SIM_S,
+                         output_interval=PERIOD, input=signal, output=["q[1]", "energy_total"])
+        assert len(r) >= n
+
+    plant = Plant()
+
+    def lean_loop():
+        plant.reset()
+        plant.set_inputs(servo_enable=True)
+        for k in range(n):
+            plant.set_inputs(servo_voltage=v[k])
+            plant.step(PERIOD)
+            plant.outputs()
+
+    def model_only():
+        plant.reset()
+        plant.set_inputs(servo_enable=True, servo_voltage=v[0])
+        plant.step(SIM_S)
+
+    res = {
+        "model only (baseline)": median_time(model_only, args.runs),
+        "lean loop": median_time(lean_loop, args.runs),
+        "simulate_fmu with input": median_time(user_path, args.runs),
+    }
+    base = res["model only (baseline)"]["median_s"]
+    lean = res["lean loop"]["median_s"]
+    user = res["simulate_fmu with input"]["median_s"]
+    res["lean loop / baseline"] = f"{lean / base:.2f}x"
+    res["simulate_fmu / baseline"] = f"{user / base:.2f}x"
+    res["FMI call overhead per 10 ms cycle"] = f"{(lean - base) / n * 1e6:.1f} us"
+    res["lean loop real-time factor"] = f"{SIM_S / lean:.0f}x"
+    res["simulate_fmu real-time factor"] = f"{SIM_S / user:.0f}x"
+    res["target <= 100 ms (lean, simulate_fmu)"] = (
+        f"{'met' if lean <= 0.1 else 'MISSED'}, {'met' if user <= 0.1 else 'MISSED'}")
+    plant.close()
+    report("plant FMU, 20 s simulated at 100 Hz ZOH input", res, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
