@@ -20,7 +20,7 @@ __all__ = [
 ]
 
 MODEL_IDENTIFIER = "ReisV15"
-N_EVENT_INDICATORS = 6  # 3 friction modes + 3 current-limit latches
+N_EVENT_INDICATORS = 8  # 3 friction modes, 3 current-limit latches, pad and surface contact
 
 
 def _defaults() -> dict[str, float | bool]:
@@ -29,7 +29,7 @@ def _defaults() -> dict[str, float | bool]:
 
 def _start(v: Variable, defaults: dict) -> float | bool | None:
     if v.causality == "parameter":
-        return defaults[v.name]
+        return defaults.get(v.name, v.start)  # the world (surface, pad, mass) is not a robot's
     return v.start
 
 
@@ -99,7 +99,7 @@ _UNITS = {
     "N.m.s2/rad2": dict(kg=1, m=2, rad=-2), "Ohm": dict(kg=1, m=2, s=-3, A=-2),
     "V": dict(kg=1, m=2, s=-3, A=-1), "V.s/rad": dict(kg=1, m=2, s=-2, A=-1, rad=-1),
     "A": dict(A=1), "A/V": dict(kg=-1, m=-2, s=3, A=2), "J": dict(kg=1, m=2, s=-2),
-    "W": dict(kg=1, m=2, s=-3),
+    "W": dict(kg=1, m=2, s=-3), "N/m": dict(kg=1, s=-2), "N.s/m": dict(kg=1, s=-1),
 }
 
 

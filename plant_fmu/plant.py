@@ -225,6 +225,14 @@ class Plant:
             overcurrent=bool(self._bout_buf[0]), brake_engaged=bool(self._bout_buf[1]),
         )
 
+    def read(self, names: Sequence[str]) -> list[float]:
+        """Any Real variables by name (slower than outputs(); for occasional reads)."""
+        try:
+            vrs = [self._vr[n] for n in names]
+        except KeyError as exc:
+            raise PlantError(f"no variable {exc.args[0]!r} in the plant FMU") from None
+        return self._fmu.getReal(vrs)
+
     # ---- FMU state ----
 
     def get_state(self):

@@ -51,7 +51,7 @@ STATES = (
     [f"motor_angle[{k}]" for k in (1, 2, 3)]
     + [f"motor_speed[{k}]" for k in (1, 2, 3)]
     + [f"energy[{k}]" for k in (1, 2, 3)]
-    + ["energy_dissipated", "energy_net", "energy_quiescent"]
+    + ["energy_dissipated", "energy_net", "energy_quiescent", "energy_external"]
 )
 
 
@@ -139,6 +139,20 @@ def _parameters() -> Iterator[Variable]:
     ):
         yield Variable(name, name, description=desc, unit=unit, minimum=lo, maximum=hi,
                        source=src, **P)
+    # the world the tool can meet (impedance experiments): defaults = nothing there
+    for name, desc, unit, lo, hi, start in (
+        ("surface_height", "height of the horizontal surface, base frame", "m", -10.0, 10.0, 0.0),
+        ("surface_stiffness", "surface contact stiffness", "N/m", 0.0, 1e8, 1.0e5),
+        ("surface_damping", "surface contact damping", "N.s/m", 0.0, 1e6, 500.0),
+        ("pad_thickness", "compliant pad on the tool (0: none)", "m", 0.0, 0.1, 0.0),
+        ("pad_stiffness", "pad stiffness", "N/m", 0.0, 1e8, 5.0e3),
+        ("pad_damping", "pad damping", "N.s/m", 0.0, 1e6, 200.0),
+        ("hanging_mass", "dead weight hanging from the tool until released", "kg", 0.0, 100.0,
+         0.0),
+        ("hanging_release_time", "time the hanging mass is released", "s", 0.0, 1e9, 0.0),
+    ):
+        yield Variable(name, name, description=desc, unit=unit, minimum=lo, maximum=hi,
+                       start=start, **P)
 
 
 def _inputs() -> Iterator[Variable]:
@@ -164,19 +178,24 @@ def _outputs() -> Iterator[Variable]:
         ("motor_torque", "motor torque K_m * current", "N.m"),
         ("energy", "drive energy consumed: integral of the positive part of supply power", "J"),
         ("tip_position", "tool point, base frame", "m"),
+        ("contact_force", "force of the surface (and pad) on the tool, base frame", "N"),
+        ("tool_force", "total force on the tool point (force_ext + contact + hanging mass)",
+         "N"),
     ):
         for k in (1, 2, 3):
             n, c = _idx(base, k)
             deriv = None
             if base == "motor_speed":
                 deriv = f"motor_angle[{k}]"
-            yield Variable(n, c, description=f"{desc} {k}" if base != "tip_position"
-                           else f"{desc}, axis {k}", unit=unit, derivative_of=deriv, **O)
+            per_axis = base in ("tip_position", "contact_force", "tool_force")
+            yield Variable(n, c, description=f"{desc}, axis {k}" if per_axis else f"{desc} {k}",
+                           unit=unit, derivative_of=deriv, **O)
     for name, desc, unit in (
         ("energy_total", "sum of energy[1..3]", "J"),
         ("energy_dissipated", "resistive (i^2 (R_a + R_Tr)) + friction losses", "J"),
         ("energy_net", "integral of supply power, signed (for balance checks)", "J"),
         ("energy_quiescent", "bridge no-load loss V_cc * I_quiescent while powered", "J"),
+        ("energy_external", "work done on the arm by the forces at the tool point", "J"),
         ("kinetic_energy", "kinetic energy of links and rotors", "J"),
         ("potential_energy", "gravitational potential energy of the links", "J"),
     ):
@@ -197,6 +216,7 @@ def _locals() -> Iterator[Variable]:
         ("energy_dissipated", "dissipated power"),
         ("energy_net", "signed supply power"),
         ("energy_quiescent", "quiescent power"),
+        ("energy_external", "power of the forces at the tool point"),
     ):
         yield Variable(f"der({name})", f"der_{name}", description=desc, unit="W",
                        derivative_of=name, **L)
@@ -215,6 +235,9 @@ def bool_variables() -> tuple[Variable, ...]:
         Variable("servo_enable", "servo_enable", "Boolean", "input", "discrete",
                  "servo power relays closed (amplifiers powered, brakes released)",
                  start=False),
+        Variable("surface_enabled", "surface_enabled", "Boolean", "parameter", "fixed",
+                 "a horizontal surface at surface_height is there", start=False,
+                 initial="exact"),
         Variable("improved_friction", "improved_friction", "Boolean", "parameter", "fixed",
                  "use the improved friction model (adds the square term)", start=False,
                  initial="exact", source="friction.use_improved"),

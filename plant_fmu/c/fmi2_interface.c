@@ -403,8 +403,9 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
+    double t_next = 0.0;
+    info->nextEventTimeDefined = model_next_event_time(&c->m, &t_next) ? fmi2True : fmi2False;
+    info->nextEventTime = t_next;
     return fmi2OK;
 }
 

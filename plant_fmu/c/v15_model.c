@@ -233,17 +233,43 @@ static void tip_point(const ModelData *m, const Kin *k, double tip[3]) {
     for (int i = 0; i < 3; i++) tip[i] = k->ob[NJ - 1][i] + d[i];
 }
 
-/* tau_ext = J_tip^T F (base-frame force at the tool point) */
-static void external_torques(const ModelData *m, const Kin *k, double tau[3]) {
-    double tip[3], F[3] = {R(force_ext_1), R(force_ext_2), R(force_ext_3)};
+/* contact of the tool (through its optional pad) with the horizontal
+ * surface: spring-dampers that push, never pull */
+static void contact_force(const ModelData *m, const double tip[3], const double v[3],
+                          double F[3]) {
+    F[0] = F[1] = F[2] = 0.0;
+    if (!m->b[VRB_surface_enabled]) return;
+    double above = tip[2] - R(surface_height);   /* tool point above the surface */
+    double fz = 0.0;
+    double pad = R(pad_thickness);
+    if (pad > 0.0 && above < pad) {
+        double c = pad - (above > 0.0 ? above : 0.0);  /* pad compression, at most pad */
+        fz += R(pad_stiffness) * c - R(pad_damping) * v[2];
+    }
+    if (above < 0.0) fz += -R(surface_stiffness) * above - R(surface_damping) * v[2];
+    F[2] = fz > 0.0 ? fz : 0.0;
+}
+
+/* total force on the tool point (base frame) and tau_ext = J_tip^T F */
+static void tool_forces(const ModelData *m, const Kin *k, const double qd[3], double tau[3],
+                        double F[3], double Fc[3], double *power) {
+    double tip[3], Jc[NJ][3], v[3] = {0, 0, 0};
     tip_point(m, k, tip);
     for (int j = 0; j < NJ; j++) {
         double z[3] = {k->Rb[j][0][2], k->Rb[j][1][2], k->Rb[j][2][2]};
         double r[3] = {tip[0] - k->ob[j][0], tip[1] - k->ob[j][1], tip[2] - k->ob[j][2]};
-        double col[3];
-        cross(z, r, col);
-        tau[j] = dot(col, F);
+        cross(z, r, Jc[j]);
+        for (int i = 0; i < 3; i++) v[i] += Jc[j][i] * qd[j];
     }
+    contact_force(m, tip, v, Fc);
+    double g[3];
+    gravity_vec(m, g);
+    double mh = m->hanging_attached ? R(hanging_mass) : 0.0;
+    F[0] = R(force_ext_1) + Fc[0] + mh * g[0];
+    F[1] = R(force_ext_2) + Fc[1] + mh * g[1];
+    F[2] = R(force_ext_3) + Fc[2] + mh * g[2];
+    for (int j = 0; j < NJ; j++) tau[j] = dot(Jc[j], F);
+    *power = dot(F, v);
 }
 
 static double potential_energy(const ModelData *m, const Kin *k) {
@@ -297,6 +323,9 @@ static double sliding_friction(const ModelData *m, int j, double omega, int s) {
 /* ---------- constrained motor-side dynamics ---------- */
 
 typedef struct {
+    double F[3];         /* total force on the tool point */
+    double Fc[3];        /* contact part of it */
+    double p_ext;        /* power of F */
     double Mm[3][3];     /* J_a + T^T M T */
     double tau[3];       /* K_m i - friction(sliding) - T^T (h - tau_ext) */
     double i[3];
@@ -312,7 +341,7 @@ static void motor_side(ModelData *m, const double *theta, const double *omega, D
     mat_vec(m->T, omega, d->qd);
     kinematics(m, q, &d->kin);
     joint_space(m, &d->kin, d->qd, d->M, hq);
-    external_torques(m, &d->kin, te);
+    tool_forces(m, &d->kin, d->qd, te, d->F, d->Fc, &d->p_ext);
     for (int i = 0; i < 3; i++) hq[i] -= te[i];
     mat_t_vec(m->T, hq, load);
     double MT[3][3];
@@ -408,6 +437,7 @@ static void derivatives_at(ModelData *m, const double *x, double *dx) {
     dx[9] = diss;
     dx[10] = net;
     dx[11] = powered(m) ? 3.0 * R(V_cc) * R(I_quiescent) : 0.0;
+    dx[12] = d.p_ext;
 }
 
 void model_get_states(const ModelData *m, double *x) {
@@ -498,6 +528,7 @@ static void refresh_brake(ModelData *m) {
 int model_update_discrete(ModelData *m) {
     double before[N_STATES], after[N_STATES];
     model_get_states(m, before);
+    if (m->hanging_attached && m->time >= R(hanging_release_time)) m->hanging_attached = 0;
     refresh_brake(m);
     double *omega = &m->r[VR_motor_speed_1];
     int cand[NJ];
@@ -555,6 +586,18 @@ void model_event_indicators(ModelData *m, double *z) {
         else z[j] = omega[j] * m->slide_dir[j] + 1e-10;
         z[3 + j] = R(i_max) - fabs(m->i_cmd[j]);
     }
+    /* contact onsets: the pad's face and the tool point meet the surface */
+    z[6] = z[7] = 1.0;
+    if (m->b[VRB_surface_enabled]) {
+        double q[3], tip[3];
+        Kin k;
+        mat_vec(m->T, &m->r[VR_motor_angle_1], q);
+        kinematics(m, q, &k);
+        tip_point(m, &k, tip);
+        double above = tip[2] - R(surface_height);
+        if (R(pad_thickness) > 0.0) z[6] = above - R(pad_thickness);
+        z[7] = above;
+    }
 }
 
 /* ---------- co-simulation: fixed-step RK4 with mode handling ---------- */
@@ -602,12 +645,30 @@ void model_do_step(ModelData *m, double H) {
         for (int j = 0; j < NJ; j++) cand[j] = m->mode[j] == MODE_STUCK;
         decide_stiction(m, cand);
     }
+    double t0 = m->time;
+    double t_rel = R(hanging_release_time);
     long n = (long)floor(H / h + 1e-9);
-    for (long s = 0; s < n; s++) rk4_step(m, h);
-    double rest = H - n * h;
-    if (rest > 1e-12 * h) rk4_step(m, rest);
+    for (long s = 0; s <= n; s++) {
+        double ts = t0 + s * h;                  /* start of this internal step */
+        double dt = s < n ? h : H - n * h;
+        if (dt <= 1e-12 * h) break;
+        /* the hanging mass lets go exactly at its release time */
+        if (m->hanging_attached && t_rel < ts + dt - 1e-12) {
+            double part = t_rel - ts;
+            if (part > 1e-12) { m->time = ts; rk4_step(m, part); }
+            m->hanging_attached = 0;
+            if (dt - part > 1e-12) rk4_step(m, dt - (part > 1e-12 ? part : 0.0));
+            continue;
+        }
+        rk4_step(m, dt);
+    }
     m->time = t_end;
     m->outputs_valid = 0;
+}
+
+int model_next_event_time(const ModelData *m, double *t) {
+    if (m->hanging_attached) { *t = R(hanging_release_time); return 1; }
+    return 0;
 }
 
 /* ---------- setup, initial state, outputs ---------- */
@@ -676,7 +737,8 @@ void model_initialize(ModelData *m) {
         m->slide_dir[j] = w[j] < 0 ? -1 : 1;
         m->mode[j] = MODE_SLIDING;
     }
-    R(energy_dissipated) = R(energy_net) = R(energy_quiescent) = 0.0;
+    R(energy_dissipated) = R(energy_net) = R(energy_quiescent) = R(energy_external) = 0.0;
+    m->hanging_attached = R(hanging_mass) > 0.0 && R(hanging_release_time) > m->time;
     m->overcurrent = 0;
     m->brake = 0;
     int cand[NJ];
@@ -714,6 +776,15 @@ void model_update_outputs(ModelData *m) {
         m->r[VR_der_energy_1 + j] = dx[6 + j];
     }
     tip_point(m, &k, &m->r[VR_tip_position_1]);
+    {
+        double te[3], F[3], Fc[3], p;
+        tool_forces(m, &k, qd, te, F, Fc, &p);
+        for (int i = 0; i < 3; i++) {
+            m->r[VR_tool_force_1 + i] = F[i];
+            m->r[VR_contact_force_1 + i] = Fc[i];
+        }
+        R(der_energy_external) = p;
+    }
     R(energy_total) = R(energy_1) + R(energy_2) + R(energy_3);
     R(kinetic_energy) = ke;
     R(potential_energy) = potential_energy(m, &k);

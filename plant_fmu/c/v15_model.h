@@ -18,6 +18,7 @@ typedef struct {
     int slide_dir[NJ];         /* +1 / -1: direction of motion while sliding */
     int brake;                 /* brakes holding */
     int overcurrent;           /* latched */
+    int hanging_attached;      /* the dead weight still hangs from the tool */
     /* derived, refreshed by model_setup() */
     double R0[NJ][3][3];       /* joint placement rotations, parent -> joint frame */
     double p0[NJ][3];          /* joint placement translations */
@@ -42,6 +43,8 @@ void model_event_indicators(ModelData *m, double *z);
 /* event iteration: re-decide brakes and friction modes; returns 1 if states changed */
 int model_update_discrete(ModelData *m);
 void model_completed_step(ModelData *m);
+/* the next time event (hanging mass release); returns 0 if none */
+int model_next_event_time(const ModelData *m, double *t);
 /* co-simulation: advance by h with the internal fixed step */
 void model_do_step(ModelData *m, double h);
 void model_update_outputs(ModelData *m);

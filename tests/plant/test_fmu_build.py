@@ -34,8 +34,8 @@ def test_fmu_holds_binary_sources_and_both_interfaces(fmu_file):
     assert {"sources/v15_model.c", "sources/fmi2_interface.c"} <= names
     md = read_model_description(str(fmu_file))
     assert md.coSimulation is not None and md.modelExchange is not None
-    assert md.numberOfEventIndicators == 6
-    assert len(md.derivatives) == 12
+    assert md.numberOfEventIndicators == 8
+    assert len(md.derivatives) == 13
 
 
 def test_issue_variable_names_exist(fmu_file):

@@ -193,3 +193,27 @@ def test_singular_transmission_refused_at_initialisation(raw_fmu):
     with pytest.raises(FMICallException):
         f.exitInitializationMode()
     assert "motor_to_joint is singular" in raw.last_error()
+
+
+def test_contact_and_release_events_in_model_exchange_agree_with_co_simulation(fmu_file):
+    """Lowering the tool onto a padded surface (state events) with a hanging
+    mass released at 0.5 s (a time event): ME and CS tell the same story."""
+    t = np.arange(0.0, 1.5, 0.01)
+    sig = zero_order_hold(t, {
+        "servo_voltage[1]": 0.0 * t, "servo_voltage[2]": np.where(t < 1.0, -0.8, 0.8),
+        "servo_voltage[3]": 0.0 * t, "force_ext[1]": 0.0 * t, "force_ext[2]": 0.0 * t,
+        "force_ext[3]": 0.0 * t, "servo_enable": np.ones(len(t), bool)})
+    start = {"surface_enabled": True, "surface_height": 0.93, "pad_thickness": 0.01,
+             "hanging_mass": 2.0, "hanging_release_time": 0.5}
+    out = ["tip_position[3]", "contact_force[3]", "tool_force[3]", "q[2]"]
+    kw = dict(stop_time=1.5, output_interval=0.01, input=sig, output=out, start_values=start)
+    cs = simulate_fmu(str(fmu_file), fmi_type="CoSimulation", **kw)
+    me = simulate_fmu(str(fmu_file), fmi_type="ModelExchange", relative_tolerance=1e-7,
+                      record_events=False, **kw)
+    assert cs["contact_force[3]"].max() > 10.0  # it did touch
+    assert np.all(cs["contact_force[3]"] >= 0.0) and np.all(me["contact_force[3]"] >= 0.0)
+    n = min(len(cs), len(me))
+    assert np.max(np.abs(cs["tip_position[3]"][:n] - me["tip_position[3]"][:n])) < 1e-3
+    before, after = me["time"] < 0.49, me["time"] > 0.51
+    assert np.allclose(me["tool_force[3]"][before & (me["contact_force[3]"] == 0)], -2.0 * 9.81)
+    assert np.all(me["tool_force[3]"][after] == me["contact_force[3]"][after])

@@ -78,8 +78,8 @@ def test_motor_side_acceleration_matches_pinocchio(raw_fmu):
     start |= {f"K_f[{k}]": 0.0 for k in (1, 2, 3)}
     start |= {f"braked_joint[{k}]": False for k in (1, 2, 3)}
     raw.init(**start)
-    buf = (ctypes.c_double * 12)()
-    raw.fmu.getDerivatives(buf, 12)
+    buf = (ctypes.c_double * 13)()
+    raw.fmu.getDerivatives(buf, 13)
     dx = np.array(buf)
     robot = load_robot("v15")
     arm = PinocchioArm(robot)
@@ -266,3 +266,59 @@ def test_external_force_acts_through_the_jacobian_transpose():
     tau = arm.tip_jacobian(START).T @ np.array([0.0, 0.0, -100.0])
     expected = -(robot.drives.motor_to_joint.T @ tau) / robot.drives.K_m
     np.testing.assert_allclose(currents[1] - currents[0], expected, rtol=5e-3, atol=5e-3)
+
+
+def test_surface_pushes_only_while_penetrated_and_never_pulls():
+    robot = load_robot("v15")
+    arm = PinocchioArm(robot)
+    z_tip = arm.tip_position(START)[2]
+    k = 1.0e5
+    # the surface 2 mm above the tool point: pushed up by k * 2 mm at the start
+    overrides = {"surface_enabled": True, "surface_height": z_tip + 0.002,
+                 "surface_stiffness": k, "surface_damping": 0.0}
+    with Plant(q_start=START, overrides=overrides) as plant:
+        o = plant.outputs()
+        assert o.tip_position[2] == pytest.approx(z_tip, abs=1e-12)
+        np.testing.assert_allclose(plant_force(plant), [0.0, 0.0, k * 0.002], atol=1e-6)
+        # raise the shoulder (motor 2 positive turns joint 2 negative: up): no force
+        plant.set_inputs(servo_enable=True, servo_voltage=(0.0, 3.0, 0.0))
+        plant.step(0.3)
+        o2 = plant.outputs()
+        assert o2.tip_position[2] > z_tip + 0.002
+        assert plant_force(plant)[2] == 0.0
+
+
+def plant_force(plant):
+    """contact_force read through the FMU (an output beyond PlantOutputs)."""
+    return np.array(plant.read(["contact_force[1]", "contact_force[2]", "contact_force[3]"]))
+
+
+def test_hanging_mass_weighs_until_released_exactly_at_its_time():
+    overrides = {"hanging_mass": 2.55, "hanging_release_time": 0.0505}
+    with Plant(q_start=START, overrides=overrides) as plant:
+        read = lambda: np.array(plant.read(["tool_force[1]", "tool_force[2]", "tool_force[3]"]))
+        np.testing.assert_allclose(read(), [0.0, 0.0, -2.55 * 9.81], atol=1e-12)
+        plant.step(0.050)
+        np.testing.assert_allclose(read(), [0.0, 0.0, -2.55 * 9.81], atol=1e-12)
+        plant.step(0.001)
+        np.testing.assert_allclose(read(), [0.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_energy_balance_with_contact_and_external_force():
+    """net supply + work of tool forces = dissipated + change of mechanical energy."""
+    arm = PinocchioArm("v15")
+    z_tip = arm.tip_position(START)[2]
+    overrides = {"surface_enabled": True, "surface_height": z_tip - 0.05,
+                 "pad_thickness": 0.01, "surface_damping": 800.0}
+    with Plant(q_start=START, overrides=overrides) as plant:
+        o0 = plant.outputs()
+        plant.set_inputs(servo_enable=True, force_ext=(5.0, -3.0, 0.0))
+        for k in range(150):  # lower the tool onto the padded surface, then lift
+            plant.set_inputs(servo_voltage=(0.2 * math.sin(k / 10), 0.6 if k < 100 else -0.6, 0.0))
+            plant.step(0.01)
+        o = plant.outputs()
+        ext = plant.read(["energy_external"])[0]
+        assert abs(ext) > 0.1
+        d_mech = (o.kinetic_energy - o0.kinetic_energy) + (o.potential_energy - o0.potential_energy)
+        residual = o.energy_net + ext - (o.energy_dissipated + d_mech)
+        assert abs(residual) < 2e-3 * o.energy_net, residual
