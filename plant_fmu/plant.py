@@ -51,10 +51,13 @@ class PlantOutputs:
     motor_torque: np.ndarray
     energy: np.ndarray
     tip_position: np.ndarray
+    contact_force: np.ndarray
+    tool_force: np.ndarray
     energy_total: float
     energy_dissipated: float
     energy_net: float
     energy_quiescent: float
+    energy_external: float
     kinetic_energy: float
     potential_energy: float
     overcurrent: bool
@@ -218,9 +221,11 @@ class Plant:
             t=self._t, q=arr("q"), qd=arr("qd"), motor_angle=arr("motor_angle"),
             motor_speed=arr("motor_speed"), current=arr("current"),
             motor_torque=arr("motor_torque"), energy=arr("energy"),
-            tip_position=arr("tip_position"), energy_total=val("energy_total"),
+            tip_position=arr("tip_position"), contact_force=arr("contact_force"),
+            tool_force=arr("tool_force"), energy_total=val("energy_total"),
             energy_dissipated=val("energy_dissipated"), energy_net=val("energy_net"),
-            energy_quiescent=val("energy_quiescent"), kinetic_energy=val("kinetic_energy"),
+            energy_quiescent=val("energy_quiescent"), energy_external=val("energy_external"),
+            kinetic_energy=val("kinetic_energy"),
             potential_energy=val("potential_energy"),
             overcurrent=bool(self._bout_buf[0]), brake_engaged=bool(self._bout_buf[1]),
         )
