@@ -1,0 +1,154 @@
+"""Benchmark: one controller cycle's I/O over the Zenoh CAN transport between
+two processes.
+
+One cycle = read three encoders and the status register, write three servo
+drivers and the watchdog reset: eight transactions, pipelined in one
+``RegisterClient.transact``. The emulator runs in a spawned server process
+(its CanRegisterServer in thread mode behind a ZenohCanBus listening on a free
+loopback port); the client process connects to it.
+
+Reported per run and as the median over runs: median and p99 latency of the
+cycle, and of a baseline measured in the same run on the same link - a single
+transaction (one status read) round trip - with the ratios cycle / baseline.
+Target: cycle p99 <= 1 ms.
+
+    .venv/bin/python benchmarks/bench_io_zenoh.py [--cycles 10000] [--runs 3] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+TARGET_P99_MS = 1.0
+
+
+def _server(channel: str, endpoint: str, ready, stop) -> None:
+    from io_emulator.server import serve
+
+    serve(channel, listen=[endpoint], stop=stop, ready=ready)
+
+
+def _percentile(sorted_values: list[float], p: float) -> float:
+    k = min(len(sorted_values) - 1, max(0, round(p / 100.0 * (len(sorted_values) - 1))))
+    return sorted_values[k]
+
+
+def _measure(client, ops, n: int) -> dict:
+    lat = []
+    transact = client.transact
+    for _ in range(n):
+        t0 = time.perf_counter()
+        results = transact(ops)
+        lat.append(time.perf_counter() - t0)
+        if any(isinstance(r, Exception) for r in results):
+            raise RuntimeError(f"a transaction failed: {results}")
+    lat.sort()
+    return {"median_ms": 1e3 * statistics.median(lat), "p99_ms": 1e3 * _percentile(lat, 99),
+            "max_ms": 1e3 * lat[-1]}
+
+
+def cycle_ops():
+    from io_emulator import addresses as A
+
+    return ([("r", A.ENCODER[i], 16) for i in range(3)] + [("r", A.STATUS_CARD0, 8)]
+            + [("w", A.SERVO_DRIVER[i], 16, 0) for i in range(3)]
+            + [("w", A.WATCHDOG_CARD0, 8, 0xFF)])
+
+
+def one_run(cycles: int, warmup: int) -> dict:
+    from io_emulator import addresses as A
+    from io_emulator.client import RegisterClient
+    from io_emulator.transports.can_bus import CanTransport
+    from io_emulator.transports.zenoh_can import ZenohCanBus
+    from io_emulator.zenoh_config import free_port, loopback_endpoint
+
+    ctx = mp.get_context("spawn")
+    endpoint = loopback_endpoint(free_port())
+    channel = f"bench/can{endpoint.rsplit(':', 1)[1]}"
+    ready, stop = ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_server, args=(channel, endpoint, ready, stop), daemon=True)
+    proc.start()
+    try:
+        if not ready.wait(60):
+            raise RuntimeError("server process did not start")
+        with ZenohCanBus(channel=channel, connect=[endpoint], wait_for_peer_s=10) as bus:
+            client = RegisterClient(CanTransport(bus, timeout_s=0.1))
+            client.wait_ready(10)
+            ops = cycle_ops()
+            _measure(client, ops, warmup)
+            cycle = _measure(client, ops, cycles)
+            base = _measure(client, [("r", A.STATUS_CARD0, 8)], cycles)
+            stats = client.stats.as_dict()
+    finally:
+        stop.set()
+        proc.join(10)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(5)
+    return {"cycle": cycle, "baseline_single": base,
+            "ratio_median": cycle["median_ms"] / base["median_ms"],
+            "ratio_p99": cycle["p99_ms"] / base["p99_ms"], "client": stats}
+
+
+def inprocess_cycle(cycles: int) -> dict:
+    from io_emulator.client import RegisterClient
+    from io_emulator.hardware import HardwareEmulator
+    from io_emulator.transports.inprocess import InProcessTransport
+
+    with HardwareEmulator() as hw:
+        return _measure(RegisterClient(InProcessTransport(hw)), cycle_ops(), cycles)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=10_000)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    runs = [one_run(args.cycles, args.warmup) for _ in range(args.runs)]
+    med = lambda f: statistics.median(f(r) for r in runs)  # noqa: E731
+    summary = {
+        "benchmark": "io_zenoh_cycle",
+        "cycles_per_run": args.cycles,
+        "runs": args.runs,
+        "cycle_median_ms": med(lambda r: r["cycle"]["median_ms"]),
+        "cycle_p99_ms": med(lambda r: r["cycle"]["p99_ms"]),
+        "baseline_single_median_ms": med(lambda r: r["baseline_single"]["median_ms"]),
+        "baseline_single_p99_ms": med(lambda r: r["baseline_single"]["p99_ms"]),
+        "ratio_median": med(lambda r: r["ratio_median"]),
+        "ratio_p99": med(lambda r: r["ratio_p99"]),
+        "inprocess_cycle_median_ms": inprocess_cycle(args.cycles)["median_ms"],
+        "target_p99_ms": TARGET_P99_MS,
+        "per_run": runs,
+    }
+    summary["meets_target"] = summary["cycle_p99_ms"] <= TARGET_P99_MS
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"Zenoh CAN, 8 transactions per cycle, {args.cycles} cycles x {args.runs} runs")
+        for i, r in enumerate(runs):
+            print(f"  run {i + 1}: cycle median {r['cycle']['median_ms']:.3f} ms, "
+                  f"p99 {r['cycle']['p99_ms']:.3f} ms; single transaction median "
+                  f"{r['baseline_single']['median_ms']:.3f} ms, p99 "
+                  f"{r['baseline_single']['p99_ms']:.3f} ms")
+        print(f"  median of runs: cycle median {summary['cycle_median_ms']:.3f} ms, "
+              f"p99 {summary['cycle_p99_ms']:.3f} ms (target <= {TARGET_P99_MS} ms: "
+              f"{'met' if summary['meets_target'] else 'NOT met'})")
+        print(f"  ratio cycle / single transaction: median {summary['ratio_median']:.2f}, "
+              f"p99 {summary['ratio_p99']:.2f}")
+        print(f"  in-process transport, same cycle: median "
+              f"{summary['inprocess_cycle_median_ms'] * 1e3:.1f} us")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

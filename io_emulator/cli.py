@@ -1,0 +1,124 @@
+"""``v15 io``: the emulated I/O hardware from the command line.
+
+- ``v15 io run SCRIPT [--json]``: run a register script (docs/io_script.md)
+  against a fresh emulator in virtual time;
+- ``v15 io map [--json]``: list every register (address, width, direction);
+- ``v15 io serve --listen tcp/127.0.0.1:PORT``: serve an emulator over the
+  Zenoh CAN bus to other processes.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from v15hil.errors import UserError
+
+__all__ = ["register"]
+
+
+def _read_script(path: str) -> tuple[str, str]:
+    if path == "-":
+        return sys.stdin.read(), "<stdin>"
+    p = Path(path)
+    try:
+        return p.read_text(), str(p)
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
+
+
+def _format(record: dict) -> str:
+    if "summary" in record:
+        s = record["summary"]
+        q = ", ".join(f"{x:.4f}" for x in s["q"])
+        return (f"t={s['t_ms']} ms: {s['reads']} reads ({s['read_errors']} refused), "
+                f"{s['writes']} writes ({s['refused_writes']} refused); servo power "
+                f"{'on' if s['servo_powered'] else 'off'}; q = [{q}] rad")
+    if "error" in record:
+        return f"0x{record['addr']:08x}: bus error: {record['error']}"
+    digits = 2 if record["width"] == 8 else 4
+    return (f"t={record['t_ms']} ms  read 0x{record['addr']:08x}/{record['width']} = "
+            f"0x{record['value']:0{digits}x} ({record['value']})")
+
+
+def _run(args) -> int:
+    from io_emulator.faults import load_faults
+    from io_emulator.hardware import HardwareEmulator
+    from io_emulator.script import parse_script, run_script
+
+    text, source = _read_script(args.script)
+    commands = parse_script(text, source)
+    faults = load_faults(args.faults) if args.faults else None
+    with HardwareEmulator(args.robot, seed=args.seed, faults=faults) as hw:
+        for record in run_script(commands, hw):
+            print(json.dumps(record) if args.json else _format(record), flush=False)
+    sys.stdout.flush()
+    return 0
+
+
+def _map(args) -> int:
+    from io_emulator.hardware import HardwareEmulator
+
+    with HardwareEmulator(args.robot) as hw:
+        rows = hw.describe()
+    rows.sort(key=lambda r: (r["addr"], r["width"], r["direction"]))
+    for r in rows:
+        if args.json:
+            print(json.dumps(r))
+        else:
+            print(f"0x{r['addr']:08x} {r['width']:>2} {r['direction']}  {r['name']:<26} "
+                  f"{r['description']}")
+    return 0
+
+
+def _serve(args) -> int:
+    from io_emulator.server import serve
+    from io_emulator.zenoh_config import check_endpoint
+
+    for e in args.listen + args.connect:
+        check_endpoint(e)
+    if not args.listen and not args.connect:
+        raise UserError("serve: give --listen tcp/127.0.0.1:PORT (or --connect)")
+    print(json.dumps({"serving": args.channel, "listen": args.listen, "connect": args.connect}),
+          flush=True)
+    try:
+        stats = serve(args.channel, args.listen, args.connect, args.robot, args.seed,
+                      args.realtime, args.node)
+    except KeyboardInterrupt:
+        return 0
+    print(json.dumps({"stats": stats.as_dict()}))
+    return 0
+
+
+def register(sub) -> None:
+    io = sub.add_parser("io", help="the emulated I/O hardware (Reis cards, RTI-600, force board)")
+    io_sub = io.add_subparsers(dest="io_command", metavar="ACTION")
+    io_sub.required = True
+
+    r = io_sub.add_parser("run", help="run a register script against a fresh emulator",
+                          description="Run a register script (write/read/advance/set-input/"
+                                      "set-force/fault lines; docs/io_script.md) in virtual time.")
+    r.add_argument("script", help="script file ('-' for standard input)")
+    r.add_argument("--json", action="store_true",
+                   help="one JSON object per read and refused write, then a summary object")
+    r.add_argument("--robot", default="v15", help="robot of robots.toml (default v15)")
+    r.add_argument("--seed", type=int, default=0, help="seed of power-up counts and noise")
+    r.add_argument("--faults", metavar="FILE", help="faults to apply (TOML or JSON, docs/faults.md)")
+    r.set_defaults(func=_run)
+
+    m = io_sub.add_parser("map", help="list every register of the bus")
+    m.add_argument("--json", action="store_true", help="one JSON object per register")
+    m.add_argument("--robot", default="v15")
+    m.set_defaults(func=_map)
+
+    s = io_sub.add_parser("serve", help="serve an emulator over the Zenoh CAN bus")
+    s.add_argument("--channel", default="v15/can0", help="Zenoh key prefix of the bus")
+    s.add_argument("--listen", action="append", default=[], metavar="tcp/127.0.0.1:PORT")
+    s.add_argument("--connect", action="append", default=[], metavar="tcp/127.0.0.1:PORT")
+    s.add_argument("--robot", default="v15")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--node", type=int, default=1, help="node number of the emulator (0-127)")
+    s.add_argument("--realtime", action="store_true",
+                   help="advance virtual time with the wall clock")
+    s.set_defaults(func=_serve)

@@ -1,0 +1,184 @@
+"""Register scripts: explore the emulated hardware line by line in virtual
+time (docs/io_script.md).
+
+::
+
+    # comment
+    write ADDR WIDTH VALUE      bus write (WIDTH 8 or 16; ADDR, VALUE hex 0x... or decimal)
+    read ADDR WIDTH             bus read
+    advance MS                  run the plant and the cards MS milliseconds
+    set-input NAME 0|1          a binary input's live level
+    set-force FX FY FZ          external force on the tool point (N, base frame)
+    fault KIND key=value ...    apply a fault now (see docs/faults.md)
+
+The whole script is checked before anything runs; an error names the line.
+
+>>> cmds = parse_script("write 0x00fc0301 8 0xff\\nadvance 10\\nread 0x00fc0301 8")
+>>> [c.op for c in cmds]
+['write', 'advance', 'read']
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterator
+
+from io_emulator.binary_io import INPUT_BITS
+from io_emulator.faults import FaultSpec
+from io_emulator.registers import ADDRESS_MAX, BusError
+from v15hil.errors import UserError
+
+__all__ = ["Command", "parse_script", "run_script"]
+
+ARITY = {"write": 3, "read": 2, "advance": 1, "set-input": 2, "set-force": 3}
+
+
+@dataclass(frozen=True)
+class Command:
+    line: int
+    op: str
+    args: tuple
+
+
+def _int(text: str, what: str) -> int:
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise ValueError(f"{what} {text!r} is not a number (hex 0x... or decimal)") from None
+
+
+def _fault_value(text: str):
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return int(text, 0)
+    except ValueError:
+        pass
+    try:
+        v = float(text)
+        if math.isfinite(v):
+            return v
+    except ValueError:
+        pass
+    return text
+
+
+def _parse_line(words: list[str]) -> tuple:
+    op = words[0]
+    if op == "fault":
+        if len(words) < 2:
+            raise ValueError("fault: expected 'fault KIND key=value ...'")
+        snippet = {"kind": words[1]}
+        for w in words[2:]:
+            key, eq, val = w.partition("=")
+            if not eq or not key:
+                raise ValueError(f"fault: {w!r} is not key=value")
+            if key in snippet:
+                raise ValueError(f"fault: {key} given twice")
+            snippet[key] = _fault_value(val)
+        try:
+            return (FaultSpec.parse(snippet),)
+        except UserError as exc:
+            raise ValueError(str(exc)) from None
+    if op not in ARITY:
+        raise ValueError(f"unknown command {op!r}; known: {', '.join(list(ARITY) + ['fault'])}")
+    if len(words) - 1 != ARITY[op]:
+        raise ValueError(f"{op}: expected {ARITY[op]} argument(s), got {len(words) - 1}")
+    a = words[1:]
+    if op in ("write", "read"):
+        addr = _int(a[0], "address")
+        if not 0 <= addr <= ADDRESS_MAX:
+            raise ValueError(f"address {a[0]} outside 0..0xFFFFFFFF")
+        width = _int(a[1], "width")
+        if width not in (8, 16):
+            raise ValueError(f"width {a[1]} is not 8 or 16")
+        if op == "read":
+            return (addr, width)
+        return (addr, width, _int(a[2], "value"))
+    if op == "advance":
+        ms = _int(a[0], "milliseconds")
+        if ms < 0:
+            raise ValueError(f"advance {ms}: cannot go back in time")
+        return (ms,)
+    if op == "set-input":
+        if a[0] not in INPUT_BITS:
+            raise ValueError(f"unknown input {a[0]!r}; known: {', '.join(INPUT_BITS)}")
+        if a[1] not in ("0", "1"):
+            raise ValueError(f"set-input level {a[1]!r} is not 0 or 1")
+        return (a[0], a[1] == "1")
+    # set-force
+    try:
+        f = tuple(float(x) for x in a)
+    except ValueError:
+        raise ValueError(f"set-force: {' '.join(a)} are not three numbers (N)") from None
+    if not all(math.isfinite(x) for x in f):
+        raise ValueError("set-force: forces must be finite")
+    return f
+
+
+def parse_script(text: str, source: str = "<script>") -> list[Command]:
+    """Commands of a script; the first bad line is a UserError naming it."""
+    commands = []
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        words = line.split()
+        try:
+            args = _parse_line(words)
+        except ValueError as exc:
+            raise UserError(f"{source}:{n}: {exc}") from None
+        commands.append(Command(n, words[0], args))
+    return commands
+
+
+def run_script(commands: list[Command], emulator) -> Iterator[dict]:
+    """Run the commands on the emulator; yield one record per read and per
+    refused write, then a summary record ``{"summary": {...}}``."""
+    reads = writes = refused = read_errors = 0
+    for c in commands:
+        if c.op == "read":
+            addr, width = c.args
+            reads += 1
+            try:
+                value = emulator.read(addr, width)
+            except BusError as exc:
+                read_errors += 1
+                yield {"addr": addr, "error": exc.reason}
+            else:
+                yield {"addr": addr, "width": width, "value": value, "t_ms": emulator.time_ms}
+        elif c.op == "write":
+            addr, width, value = c.args
+            writes += 1
+            try:
+                emulator.write(addr, width, value)
+            except BusError as exc:
+                refused += 1
+                yield {"addr": addr, "error": exc.reason}
+        elif c.op == "advance":
+            try:
+                emulator.advance(c.args[0])
+            except UserError as exc:
+                raise UserError(f"line {c.line}: {exc}") from None
+        elif c.op == "set-input":
+            emulator.set_input(*c.args)
+        elif c.op == "set-force":
+            emulator.set_tool_force(c.args)
+        elif c.op == "fault":
+            try:
+                emulator.apply_faults([c.args[0]])
+            except UserError as exc:
+                raise UserError(f"line {c.line}: {exc}") from None
+    o = emulator.plant.outputs()
+    yield {"summary": {
+        "t_ms": emulator.time_ms,
+        "reads": reads,
+        "read_errors": read_errors,
+        "writes": writes,
+        "refused_writes": refused,
+        "servo_powered": emulator.servo_powered,
+        "q": [round(float(x), 9) for x in o.q],
+        "outputs": emulator.outputs(),
+    }}

@@ -1,0 +1,276 @@
+"""Serves a :class:`~io_emulator.hardware.HardwareEmulator` on a python-can bus
+with the register protocol of :mod:`io_emulator.protocol`.
+
+Two ways to run it:
+
+- lockstep (no threads, deterministic): the loop that owns the emulator calls
+  :meth:`CanRegisterServer.serve_pending` (all queued request frames, then the
+  delayed responses now due) - e.g. as the ``pump`` of a
+  :class:`~io_emulator.transports.can_bus.CanTransport`;
+- thread mode (a real-time process): :meth:`CanRegisterServer.start` serves
+  frames in a background thread, each transaction under the emulator's lock.
+
+CAN faults act here: ``can_drop`` loses request frames (they are neither
+executed nor answered), ``can_delay`` holds responses back for ``delay_ms`` of
+the emulator's virtual time.
+
+Run a server process: ``python -m io_emulator.server --listen tcp/127.0.0.1:7447``
+(see :func:`main`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import threading
+from dataclasses import dataclass, field
+
+import can
+
+from io_emulator import protocol as P
+from io_emulator.registers import BusError, BusErrorCode
+
+__all__ = ["CanRegisterServer", "ServerStats", "main", "serve"]
+
+
+@dataclass
+class ServerStats:
+    requests: int = 0      # request frames for this node
+    responses: int = 0     # response frames sent
+    bus_errors: int = 0    # refused accesses
+    malformed: int = 0     # malformed request frames (answered with an error)
+    dropped: int = 0       # requests lost to a can_drop fault
+    delayed: int = 0       # responses held by a can_delay fault
+    ignored: int = 0       # frames not for us (other protocol, node, or a response)
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(order=True)
+class _Held:
+    due_ms: int
+    seq: int
+    msg: can.Message = field(compare=False)
+
+
+class CanRegisterServer:
+    """The emulator's side of the register protocol on one bus.
+
+    :param emulator: the HardwareEmulator served.
+    :param bus: any python-can bus (virtual, zenoh, ...); the caller owns it.
+    :param node: this emulator's node number (0-127).
+    """
+
+    def __init__(self, emulator, bus: can.BusABC, node: int = 1) -> None:
+        if not 0 <= node <= P.NODE_MAX:
+            raise ValueError(f"node {node} outside 0..{P.NODE_MAX}")
+        self.emulator = emulator
+        self.bus = bus
+        self.node = node
+        self._request_hi = P.request_id(node, 0) >> 16
+        self._response_base = P.response_id(node, 0)
+        self.stats = ServerStats()
+        self._held: list[_Held] = []
+        self._seq = 0
+        self._drop_counts: dict[int, int] = {}
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    # ---- one frame ----
+
+    def handle(self, msg: can.Message) -> bool:
+        """Serve one received frame; True if it was a request for this node."""
+        out: list[can.Message] = []
+        served = self._serve(msg, out)
+        self._send_all(out)
+        return served
+
+    def _serve(self, msg: can.Message, out: list) -> bool:
+        """Execute one frame; its response (unless dropped or held) goes to ``out``."""
+        arb = msg.arbitration_id
+        # one compare: our protocol, a request (bit 23 clear), this node
+        if arb >> 16 != self._request_hi or not msg.is_extended_id or msg.is_error_frame:
+            self.stats.ignored += 1
+            return False
+        tag = arb & P.TAG_MAX
+        stats = self.stats
+        stats.requests += 1
+        emu = self.emulator
+        faulty = bool(emu.faults.active)
+        with emu.lock:
+            if faulty and self._dropped():
+                stats.dropped += 1
+                return True
+            try:
+                if msg.is_remote_frame:
+                    raise P.MalformedFrame("remote frame")
+                op, addr, width, value = P.parse_request(msg.data)
+            except P.MalformedFrame as exc:
+                stats.malformed += 1
+                head, addr, value, error = ((P.STATUS_ERROR << 4) | (exc.width_code & 0x0F),
+                                            exc.addr, 0, int(BusErrorCode.MALFORMED))
+            else:
+                try:
+                    if op == P.OP_READ:
+                        value = emu.map.read(addr, width)
+                        head = 0x10 | (width >> 3)      # STATUS_READ_OK, width code
+                    else:
+                        emu.map.write(addr, width, value)
+                        head = 0x20 | (width >> 3)      # STATUS_WRITE_OK, width code
+                    error = 0
+                except BusError as exc:
+                    stats.bus_errors += 1
+                    head, value, error = 0xF0 | (width >> 3), 0, int(exc.code)
+            delay = (max((s.params["delay_ms"] for s in emu.faults.of("can_delay")), default=0)
+                     if faulty else 0)
+            now = emu.time_ms
+        reply = can.Message(arbitration_id=self._response_base | tag, is_extended_id=True,
+                            data=P.pack_frame(head, addr, value, error), check=False)
+        if delay > 0:
+            stats.delayed += 1
+            self._seq += 1
+            heapq.heappush(self._held, _Held(now + delay, self._seq, reply))
+        else:
+            out.append(reply)
+        return True
+
+    def _dropped(self) -> bool:
+        drop = False
+        for spec in self.emulator.faults.of("can_drop"):
+            every, p = spec.params["every"], spec.params["probability"]
+            if every is not None:
+                n = self._drop_counts.get(id(spec), 0) + 1
+                self._drop_counts[id(spec)] = n
+                drop |= n % every == 0
+            elif self.emulator.can_rng.random() < p:
+                drop = True
+        return drop
+
+    def _send_all(self, msgs: list) -> None:
+        if not msgs:
+            return
+        send_many = getattr(self.bus, "send_many", None)
+        if send_many is not None and len(msgs) > 1:
+            send_many(msgs)
+        else:
+            for m in msgs:
+                self.bus.send(m)
+        self.stats.responses += len(msgs)
+
+    def release_due(self) -> int:
+        """Send the held (delayed) responses whose time has come."""
+        out = []
+        now = self.emulator.time_ms
+        while self._held and self._held[0].due_ms <= now:
+            out.append(heapq.heappop(self._held).msg)
+        self._send_all(out)
+        return len(out)
+
+    # ---- lockstep ----
+
+    def poll(self, timeout: float | None = 0.0) -> int:
+        """Wait up to ``timeout`` s for a frame, then serve it and every frame
+        already queued behind it (their responses sent together), then release
+        due responses; returns the number of requests served."""
+        msg = self.bus.recv(timeout)
+        if msg is None:
+            self.release_due()
+            return 0
+        out: list[can.Message] = []
+        n = self._serve(msg, out)
+        recv = self.bus.recv
+        while True:
+            msg = recv(0.0)
+            if msg is None:
+                break
+            n += self._serve(msg, out)
+        self._send_all(out)
+        self.release_due()
+        return n
+
+    def serve_pending(self) -> int:
+        """Serve every frame already received, then release due responses;
+        returns the number of requests served."""
+        return self.poll(0.0)
+
+    # ---- thread mode ----
+
+    def start(self) -> "CanRegisterServer":
+        """Serve in a background thread until :meth:`stop`."""
+        if self._thread is not None:
+            raise RuntimeError("server already started")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"can-register-server-{self.node}",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.poll(0.002)
+
+    def stop(self) -> None:
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    close = stop
+
+    def __enter__(self) -> "CanRegisterServer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def serve(channel: str, listen=(), connect=(), robot: str = "v15", seed: int = 0,
+          realtime: bool = False, node: int = 1, stop=None, ready=None) -> ServerStats:
+    """Run an emulator behind a Zenoh CAN bus until ``stop`` (an Event) is set.
+    With ``realtime`` the emulator's virtual time follows the wall clock (1 ms
+    steps), as the real-time process of a soft-real-time run does."""
+    import time
+
+    from io_emulator.hardware import HardwareEmulator
+    from io_emulator.transports.zenoh_can import ZenohCanBus
+
+    stop = stop or threading.Event()
+    with HardwareEmulator(robot, seed=seed) as emu, \
+            ZenohCanBus(channel=channel, listen=list(listen), connect=list(connect)) as bus:
+        server = CanRegisterServer(emu, bus, node=node).start()
+        try:
+            if ready is not None:
+                ready.set()
+            t0 = time.monotonic()
+            while not stop.wait(0.001 if realtime else 0.05):
+                if realtime:
+                    due = int((time.monotonic() - t0) * 1000) - emu.time_ms
+                    if due > 0:
+                        emu.advance(due - due % emu.step_ms)
+        finally:
+            server.stop()
+        return server.stats
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m io_emulator.server``: serve an emulator over the Zenoh CAN bus."""
+    ap = argparse.ArgumentParser(prog="python -m io_emulator.server", description=main.__doc__)
+    ap.add_argument("--channel", default="v15/can0", help="Zenoh key prefix of the bus")
+    ap.add_argument("--listen", action="append", default=[], help="tcp/127.0.0.1:PORT")
+    ap.add_argument("--connect", action="append", default=[], help="tcp/127.0.0.1:PORT")
+    ap.add_argument("--robot", default="v15")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--node", type=int, default=1)
+    ap.add_argument("--realtime", action="store_true", help="advance virtual time with the wall clock")
+    args = ap.parse_args(argv)
+    try:
+        serve(args.channel, args.listen, args.connect, args.robot, args.seed, args.realtime,
+              args.node)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,151 @@
+"""The client side of the register protocol over any python-can bus.
+
+All frames of an exchange are sent first (in one network message where the
+bus offers ``send_many``, as the Zenoh bus does), then the responses are collected and
+matched by tag (and address) until all have come or the timeout passes; a
+transaction without a response gets a TransactionTimeout result, and a late
+response is discarded and counted (``stale``).
+
+Lockstep use (one thread, deterministic): give a ``pump`` - typically the
+server's ``serve_pending`` - that the transport calls after sending; the
+responses that the pump produced are collected, and a transaction still
+unanswered after a pump that produced nothing has timed out (in lockstep no
+response can come later within the same cycle of virtual time).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import can
+
+from io_emulator import protocol as P
+from io_emulator.client import TransactionTimeout
+from io_emulator.registers import BusError, BusErrorCode
+
+__all__ = ["CanTransport", "CanTransportStats"]
+
+
+@dataclass
+class CanTransportStats:
+    frames_sent: int = 0
+    responses: int = 0
+    timeouts: int = 0
+    stale: int = 0       # responses to no pending transaction (late, or duplicated)
+    malformed: int = 0   # responses this transport could not decode
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class CanTransport:
+    """Register transactions as CAN frames on ``bus`` to emulator ``node``.
+
+    :param bus: a python-can bus (the caller owns it unless ``own_bus``).
+    :param timeout_s: how long an exchange waits for its responses.
+    :param pump: called to let a lockstep server answer (see module doc).
+    """
+
+    def __init__(self, bus: can.BusABC, node: int = 1, timeout_s: float = 0.05,
+                 pump: Callable[[], object] | None = None, own_bus: bool = False) -> None:
+        self.bus = bus
+        self.node = node
+        self.timeout_s = float(timeout_s)
+        self.pump = pump
+        self.own_bus = own_bus
+        self.stats = CanTransportStats()
+        self._tag = 0
+        self._response_hi = P.response_id(node, 0) >> 16
+
+    def exchange(self, ops: Sequence[tuple]) -> list:
+        results: list = [None] * len(ops)
+        pending: dict[int, tuple[int, int, str]] = {}
+        frames = []
+        for i, op in enumerate(ops):
+            tag = self._tag
+            self._tag = (tag + 1) & P.TAG_MAX
+            kind, addr, width = op[0], op[1], op[2]
+            if kind == "r":
+                arb, data = P.encode_request(self.node, tag, P.OP_READ, addr, width)
+            else:
+                arb, data = P.encode_request(self.node, tag, P.OP_WRITE, addr, width,
+                                             op[3] & ((1 << width) - 1))
+            pending[tag] = (i, addr, kind)
+            frames.append(can.Message(arbitration_id=arb, is_extended_id=True, data=data,
+                                      check=False))
+        self._send_all(frames)
+        self.stats.frames_sent += len(ops)
+        self._collect(pending, results)
+        for i, addr, _ in pending.values():
+            results[i] = TransactionTimeout(addr)
+            self.stats.timeouts += 1
+        return results
+
+    def _send_all(self, frames: list) -> None:
+        send_many = getattr(self.bus, "send_many", None)
+        if send_many is not None and len(frames) > 1:
+            send_many(frames)
+        else:
+            for f in frames:
+                self.bus.send(f)
+
+    def _collect(self, pending: dict, results: list) -> None:
+        recv = self.bus.recv
+        if self.pump is not None:
+            while pending:
+                self.pump()
+                got = False
+                while True:
+                    msg = recv(0.0)
+                    if msg is None:
+                        break
+                    got |= self._accept(msg, pending, results)
+                if not got:
+                    return
+            return
+        deadline = time.monotonic() + self.timeout_s
+        while pending:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return
+            msg = recv(remaining)
+            if msg is None:
+                return
+            self._accept(msg, pending, results)
+
+    def _accept(self, msg: can.Message, pending: dict, results: list) -> bool:
+        arb = msg.arbitration_id
+        if arb >> 16 != self._response_hi or not msg.is_extended_id or msg.is_error_frame:
+            return False  # not a response from our node
+        tag = arb & P.TAG_MAX
+        entry = pending.get(tag)
+        if entry is None:
+            self.stats.stale += 1
+            return False
+        i, addr, kind = entry
+        try:
+            head, r_addr, value, error = P.unpack_frame(msg.data)
+            status = head >> 4
+            if status not in (P.STATUS_READ_OK, P.STATUS_WRITE_OK, P.STATUS_ERROR):
+                raise P.MalformedFrame(f"unknown response status {status:#x}")
+        except P.MalformedFrame as exc:
+            self.stats.malformed += 1
+            del pending[tag]
+            results[i] = BusError(addr, f"malformed response ({exc})", BusErrorCode.MALFORMED)
+            return True
+        if r_addr != addr:
+            self.stats.stale += 1  # an old transaction's response reusing this tag
+            return False
+        del pending[tag]
+        self.stats.responses += 1
+        if status == P.STATUS_READ_OK:
+            results[i] = value
+        elif status == P.STATUS_ERROR:
+            results[i] = BusError.from_code(addr, error)
+        return True
+
+    def close(self) -> None:
+        if self.own_bus:
+            self.bus.shutdown()

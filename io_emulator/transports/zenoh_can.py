@@ -1,0 +1,206 @@
+"""A python-can interface carried over Eclipse Zenoh, registered through the
+``can.interface`` entry point, so that::
+
+    bus = can.Bus(interface="zenoh", channel="v15/can0",
+                  listen=["tcp/127.0.0.1:7447"])          # one process
+    bus = can.Bus(interface="zenoh", channel="v15/can0",
+                  connect=["tcp/127.0.0.1:7447"])         # another process
+
+joins two processes on one CAN bus. Every bus opens its own Zenoh session in
+peer mode on loopback endpoints only, multicast and gossip scouting off
+(:mod:`io_emulator.zenoh_config`). A frame is published on ``<channel>/frames``
+and received by every other bus on the channel, not by its sender (unless
+``receive_own_messages``), like python-can's virtual bus. Frames are sent
+express (unbatched), reliable, with blocking congestion control and real-time
+priority. :meth:`ZenohCanBus.send_many` (an extension of python-can's API)
+carries several frames in one sample: the register transport sends a whole
+pipelined exchange that way. The payload layout is in docs/can_protocol.md.
+
+Zenoh does not survive fork(): open the bus in the process that uses it
+(start children with the multiprocessing "spawn" method).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import queue
+import struct
+import threading
+import time
+from typing import Any, Optional
+
+import can
+from can.bus import BusABC, CanProtocol
+
+from io_emulator.zenoh_config import loopback_config
+
+__all__ = ["ZenohCanBus", "decode_frame", "encode_frame"]
+
+# sender id (8 bytes), timestamp (float64), arbitration id, flags, dlc, data length
+_HEAD = struct.Struct(">8sdIBBB")
+MAGIC_VERSION = 1
+F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS, F_ESI = 1, 2, 4, 8, 16, 32
+
+
+def _record(sender: bytes, msg: can.Message) -> bytes:
+    flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
+             | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
+             | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0))
+    data = bytes(msg.data or b"")
+    return _HEAD.pack(sender, msg.timestamp or time.time(), msg.arbitration_id, flags, msg.dlc,
+                      len(data)) + data
+
+
+def encode_frame(sender: bytes, *msgs: can.Message) -> bytes:
+    """One Zenoh payload carrying one or more frames, in order."""
+    return bytes([MAGIC_VERSION]) + b"".join(_record(sender, m) for m in msgs)
+
+
+def decode_frame(payload: bytes, channel: str) -> tuple[bytes, list[can.Message]] | None:
+    """(sender, messages) of a payload, or None if it is not ours or is truncated."""
+    if len(payload) < 1 + _HEAD.size or payload[0] != MAGIC_VERSION:
+        return None
+    msgs = []
+    pos, end, sender = 1, len(payload), None
+    while pos < end:
+        if end - pos < _HEAD.size:
+            return None
+        sender, ts, arb, flags, dlc, n = _HEAD.unpack_from(payload, pos)
+        pos += _HEAD.size
+        data = payload[pos:pos + n]
+        if len(data) != n:
+            return None
+        pos += n
+        if flags == F_EXTENDED:  # the common case: fewer keyword arguments
+            msgs.append(can.Message(timestamp=ts, arbitration_id=arb, dlc=dlc, data=data,
+                                    channel=channel, check=False))
+            continue
+        msgs.append(can.Message(
+            timestamp=ts, arbitration_id=arb, is_extended_id=bool(flags & F_EXTENDED),
+            is_remote_frame=bool(flags & F_REMOTE), is_error_frame=bool(flags & F_ERROR),
+            is_fd=bool(flags & F_FD), bitrate_switch=bool(flags & F_BRS),
+            error_state_indicator=bool(flags & F_ESI), dlc=dlc, data=data, channel=channel,
+            is_rx=True, check=False))
+    return sender, msgs
+
+
+class ZenohCanBus(BusABC):
+    """A CAN bus whose frames travel as Zenoh samples.
+
+    ``ZenohCanBus.live()`` counts the buses of this process not yet shut down
+    (tests use it to find leaked sessions).
+
+    :param channel: the Zenoh key prefix naming the bus (no wildcards).
+    :param listen: loopback endpoints this bus listens on (tcp/127.0.0.1:PORT).
+    :param connect: loopback endpoints of other buses to connect to.
+    :param receive_own_messages: also receive the frames this bus sends.
+    :param wait_for_peer_s: block up to this long until a peer is connected.
+    """
+
+    def __init__(self, channel: Any = "v15/can0", can_filters=None, listen=(), connect=(),
+                 receive_own_messages: bool = False, wait_for_peer_s: float = 0.0,
+                 **kwargs: object) -> None:
+        import zenoh
+
+        channel = str(channel)
+        if not channel or any(c in channel for c in "*$?#") or channel.startswith("/") \
+                or channel.endswith("/"):
+            raise ValueError(f"zenoh CAN channel {channel!r}: must be a plain key expression "
+                             "like 'v15/can0'")
+        if isinstance(listen, str):
+            listen = [listen]
+        if isinstance(connect, str):
+            connect = [connect]
+        self.channel = channel
+        self.channel_info = f"zenoh CAN bus {channel}"
+        self.receive_own_messages = bool(receive_own_messages)
+        self._sender = os.urandom(8)
+        # one queue item per sample (a list of frames), so that a reader that
+        # drains the bus sees a whole batch at once
+        self._rx: queue.SimpleQueue[list[can.Message]] = queue.SimpleQueue()
+        self._batch: collections.deque[can.Message] = collections.deque()
+        self._can_protocol = CanProtocol.CAN_20
+        self._session = zenoh.open(loopback_config(listen, connect))
+        key = f"{channel}/frames"
+        try:
+            self._pub = self._session.declare_publisher(
+                key, express=True, congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.REAL_TIME, reliability=zenoh.Reliability.RELIABLE)
+            self._sub = self._session.declare_subscriber(key, self._on_sample)
+        except Exception:
+            self._session.close()
+            raise
+        super().__init__(channel=channel, can_filters=can_filters, **kwargs)
+        with ZenohCanBus._live_lock:
+            ZenohCanBus._live += 1
+        if wait_for_peer_s > 0:
+            self.wait_for_peers(1, wait_for_peer_s)
+
+    _live = 0
+    _live_lock = threading.Lock()
+
+    @classmethod
+    def live(cls) -> int:
+        return cls._live
+
+    def _on_sample(self, sample) -> None:
+        decoded = decode_frame(sample.payload.to_bytes(), self.channel)
+        if decoded is None:
+            return
+        sender, msgs = decoded
+        if sender == self._sender and not self.receive_own_messages:
+            return
+        self._rx.put(msgs)
+
+    def peers(self) -> int:
+        """The number of Zenoh peers this bus's session is connected to."""
+        return len(list(self._session.info.peers_zid()))
+
+    def wait_for_peers(self, count: int = 1, timeout_s: float = 5.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while self.peers() < count:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.001)
+        return True
+
+    def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
+        if self._is_shutdown:
+            raise can.CanOperationError("zenoh CAN bus is shut down")
+        self._pub.put(encode_frame(self._sender, msg))
+
+    def send_many(self, msgs) -> None:
+        """Send several frames in one Zenoh sample (one network message); they
+        arrive in order, as if sent one by one."""
+        if self._is_shutdown:
+            raise can.CanOperationError("zenoh CAN bus is shut down")
+        msgs = list(msgs)
+        if msgs:
+            self._pub.put(encode_frame(self._sender, *msgs))
+
+    def _recv_internal(self, timeout: Optional[float]) -> tuple[Optional[can.Message], bool]:
+        if not self._batch:
+            try:
+                if timeout is None:
+                    self._batch.extend(self._rx.get())
+                elif timeout <= 0:
+                    self._batch.extend(self._rx.get_nowait())
+                else:
+                    self._batch.extend(self._rx.get(timeout=timeout))
+            except queue.Empty:
+                return None, False
+        return self._batch.popleft(), False
+
+    def shutdown(self) -> None:
+        if self._is_shutdown:
+            return
+        super().shutdown()
+        with ZenohCanBus._live_lock:
+            ZenohCanBus._live -= 1
+        for entity in (self._sub, self._pub):
+            try:
+                entity.undeclare()
+            except Exception:  # noqa: BLE001 - the session is going away anyway
+                pass
+        self._session.close()

@@ -1,0 +1,199 @@
+"""The register protocol on every transport. One contract class runs on the
+python-can virtual bus (lockstep and threaded) and on the Zenoh CAN bus; the
+results must equal direct calls on a twin emulator (same seed)."""
+
+from __future__ import annotations
+
+import time
+
+import can
+import pytest
+
+from io_emulator import addresses as A
+from io_emulator import protocol as P
+from io_emulator.client import RegisterClient, TransactionTimeout
+from io_emulator.hardware import HardwareEmulator
+from io_emulator.registers import BusError, BusErrorCode
+from io_emulator.server import CanRegisterServer
+from io_emulator.transports.can_bus import CanTransport
+from io_emulator.transports.inprocess import InProcessTransport
+from io_emulator.transports.virtual_can import VirtualCanLink
+from io_emulator.transports.zenoh_can import ZenohCanBus
+from v15hil.errors import UserError
+
+CYCLE = ([("r", A.ENCODER[i], 16) for i in range(3)] + [("r", A.STATUS_CARD0, 8)]
+         + [("w", A.SERVO_DRIVER[i], 16, v) for i, v in enumerate((120, -80, 40))]
+         + [("w", A.WATCHDOG_CARD0, 8, 0xFF)])
+MIXED = [("r", A.STATUS_CARD0, 8), ("w", A.SERVO_ENABLE_CARD0, 8, 1), ("r", A.HOME_LATCH_CARD0, 8),
+         ("r", A.ENCODER[0] + 1, 16), ("w", A.HOME_LATCH_CARD0, 8, 0x0F), ("r", 0x1000, 16),
+         ("w", A.RTI600_BASE, 16, 8), ("r", A.RTI600_BASE, 16), ("r", A.RTI600_BASE, 16),
+         ("r", A.HOME_STATUS_CARD0, 8), ("w", A.SERVO_DRIVER[0], 16, -1)]
+
+
+def comparable(results):
+    """Bus errors compared by address and code: the reason's words stay on the
+    emulator's side; the protocol carries the code."""
+    return [("error", r.addr, r.code) if isinstance(r, BusError) else r for r in results]
+
+
+class Link:
+    """What a contract test needs: an emulator, a client, the raw client bus."""
+
+    def __init__(self, emulator, client, bus, server, pump=None, close=()):
+        self.emulator, self.client, self.bus, self.pump = emulator, client, bus, pump
+        self.server = server
+        self._close = close
+
+    def responses(self, n=1, timeout=2.0):
+        """Raw frames received on the client bus."""
+        out, deadline = [], time.monotonic() + timeout
+        while len(out) < n and time.monotonic() < deadline:
+            if self.pump:
+                self.pump()
+            msg = self.bus.recv(0.0 if self.pump else 0.05)
+            if msg is not None:
+                out.append(msg)
+        return out
+
+    def close(self):
+        for f in self._close:
+            f()
+
+
+class RegisterBusContract:
+    """Subclasses provide ``make_link(emulator)``."""
+
+    @pytest.fixture
+    def link(self, endpoint):
+        self.endpoint = endpoint
+        emu = HardwareEmulator(seed=11)
+        link = self.make_link(emu)
+        try:
+            yield link
+        finally:
+            link.close()
+            emu.close()
+
+    @pytest.fixture
+    def twin(self):
+        with HardwareEmulator(seed=11) as emu:
+            yield RegisterClient(InProcessTransport(emu))
+
+    def test_results_equal_direct_calls(self, link, twin):
+        for ops in (CYCLE, MIXED, CYCLE):
+            got = link.client.transact(ops)
+            assert comparable(got) == comparable(twin.transact(ops))
+            link.emulator.advance(10)
+            twin.transport.emulator.advance(10)
+        assert isinstance(got[0], int)
+
+    def test_bus_errors_carry_their_code(self, link):
+        results = link.client.transact(MIXED)
+        assert results[2].code == BusErrorCode.DIRECTION
+        assert results[3].code == BusErrorCode.MISALIGNED
+        assert results[4].code == BusErrorCode.VALUE
+        assert results[5].code == BusErrorCode.UNMAPPED
+        assert results[2].addr == A.HOME_LATCH_CARD0
+        with pytest.raises(BusError):
+            link.client.read(A.HOME_LATCH_CARD0, 8)
+
+    def test_many_pipelined_transactions_in_order(self, link):
+        link.client.write(A.ENCODER[0], 16, 1000)
+        ops = [("r", A.ENCODER[0], 16), ("w", A.ENCODER[0], 16, 2000)] * 40
+        results = link.client.transact(ops)
+        assert results == [1000, None] + [2000, None] * 39
+        assert link.client.stats.timeouts == 0
+
+    def test_tags_wrap_around(self, link):
+        link.client.transport._tag = P.TAG_MAX - 2
+        assert link.client.transact([("r", A.STATUS_CARD0, 8)] * 6) == [A.STATUS_WATCHDOG] * 6
+
+    def test_malformed_frames_get_an_error_response_and_change_nothing(self, link):
+        before = link.client.transact(CYCLE[:4])
+        bad = [bytes(6), bytes([0x32, 0, 0xFC, 0, 0x80, 0, 5, 0]),
+               bytes([0x22, 0, 0xFC, 0, 0x80, 0, 5, 9])]
+        for i, data in enumerate(bad):
+            link.bus.send(can.Message(arbitration_id=P.request_id(1, 500 + i), data=data,
+                                      is_extended_id=True, check=False))
+        got = link.responses(len(bad))
+        assert sorted(m.arbitration_id & 0xFFFF for m in got) == [500, 501, 502]
+        for m in got:
+            r = P.decode_response(m.arbitration_id, m.data)
+            assert r.status == P.STATUS_ERROR and r.error == BusErrorCode.MALFORMED
+        assert link.client.transact(CYCLE[:4]) == before
+        assert link.client.read(A.SERVO_DRIVER[0], 16) == 0
+
+    def test_other_traffic_is_ignored(self, link):
+        for arb, ext in ((0x123, False), (0x0B010000, True), (P.request_id(9, 1), True),
+                         (P.response_id(1, 1), True)):
+            link.bus.send(can.Message(arbitration_id=arb, is_extended_id=ext, data=bytes(8)))
+        assert link.responses(1, timeout=0.2) == []
+        assert link.client.read(A.STATUS_CARD0, 8) == A.STATUS_WATCHDOG
+
+    def test_a_lost_frame_is_a_counted_timeout_not_a_hang(self, link):
+        link.emulator.apply_faults([{"kind": "can_drop", "every": 3}])
+        ops = [("w", A.SERVO_DRIVER[0], 16, k) for k in range(1, 7)]
+        t0 = time.monotonic()
+        results = link.client.transact(ops)
+        assert time.monotonic() - t0 < 2.0
+        lost = [i for i, r in enumerate(results) if isinstance(r, TransactionTimeout)]
+        assert lost == [2, 5]
+        assert all(r is None for i, r in enumerate(results) if i not in lost)
+        assert link.client.stats.timeouts == 2
+        assert link.emulator.read(A.SERVO_DRIVER[0], 16) == 5  # write 6 was lost, 3 as well
+
+    def test_delayed_responses_time_out_and_arrive_stale(self, link):
+        link.emulator.apply_faults([{"kind": "can_delay", "delay_ms": 5, "duration_ms": 5}])
+        r = link.client.transact([("r", A.STATUS_CARD0, 8)])
+        assert isinstance(r[0], TransactionTimeout)
+        link.emulator.advance(5)
+        self.release(link)
+        assert link.client.read(A.STATUS_CARD0, 8) == A.STATUS_WATCHDOG  # late reply discarded
+        assert link.client.transport.stats.stale == 1
+
+    def release(self, link):
+        """Let the server send the responses that became due, and let them arrive."""
+        if link.pump is None:
+            deadline = time.monotonic() + 5
+            while link.server._held and time.monotonic() < deadline:
+                time.sleep(0.005)
+            time.sleep(0.1)  # in flight on the bus
+
+
+class TestVirtualLockstep(RegisterBusContract):
+    def make_link(self, emu):
+        v = VirtualCanLink(emu, lockstep=True)
+        return Link(emu, v.client, v.client_bus, v.server, pump=v.server.serve_pending,
+                    close=[v.close])
+
+
+class TestVirtualThreaded(RegisterBusContract):
+    def make_link(self, emu):
+        v = VirtualCanLink(emu, lockstep=False, timeout_s=0.2)
+        return Link(emu, v.client, v.client_bus, v.server, close=[v.close])
+
+
+class TestZenoh(RegisterBusContract):
+    def make_link(self, emu):
+        server_bus = can.Bus(interface="zenoh", channel="test/can", listen=[self.endpoint])
+        client_bus = ZenohCanBus(channel="test/can", connect=[self.endpoint], wait_for_peer_s=5)
+        server = CanRegisterServer(emu, server_bus).start()
+        client = RegisterClient(CanTransport(client_bus, timeout_s=0.3))
+        client.wait_ready(5)
+        return Link(emu, client, client_bus, server,
+                    close=[server.stop, client_bus.shutdown, server_bus.shutdown])
+
+
+def test_inprocess_transport_runs_ops_directly(hw):
+    client = RegisterClient(InProcessTransport(hw))
+    assert client.transact([("w", A.WATCHDOG_CARD0, 8, 0xFF), ("r", A.STATUS_CARD0, 8)]) == [None, 0]
+
+
+@pytest.mark.parametrize("op,why", [(("x", 1, 8), "expected"), (("r", 1), "3 elements"),
+                                    (("r", -1, 8), "address"), (("r", 0, 32), "width"),
+                                    (("w", 0, 8, 300), "value"), (("w", 0, 8, 1.0), "value")])
+def test_malformed_ops_are_refused_before_anything_is_sent(hw, op, why):
+    client = RegisterClient(InProcessTransport(hw))
+    with pytest.raises(UserError, match=why):
+        client.transact([("w", A.SERVO_DRIVER[0], 16, 5), op])
+    assert hw.read(A.SERVO_DRIVER[0], 16) == 0

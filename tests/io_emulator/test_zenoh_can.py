@@ -1,0 +1,171 @@
+"""Our python-can interface over Zenoh: registered as ``interface="zenoh"``,
+loopback only, virtual-bus semantics, and across processes."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+
+import can
+import pytest
+
+from io_emulator import addresses as A
+from io_emulator.client import RegisterClient
+from io_emulator.transports.can_bus import CanTransport
+from io_emulator.transports.zenoh_can import ZenohCanBus, decode_frame, encode_frame
+from io_emulator.zenoh_config import check_endpoint
+from v15hil.errors import UserError
+
+
+@pytest.fixture
+def pair(endpoint):
+    a = can.Bus(interface="zenoh", channel="test/pair", listen=[endpoint])
+    b = can.Bus(interface="zenoh", channel="test/pair", connect=[endpoint], wait_for_peer_s=5)
+    try:
+        yield a, b
+    finally:
+        b.shutdown()
+        a.shutdown()
+
+
+def recv_all(bus, n, timeout=2.0):
+    out, deadline = [], time.monotonic() + timeout
+    while len(out) < n and time.monotonic() < deadline:
+        m = bus.recv(0.05)
+        if m is not None:
+            out.append(m)
+    return out
+
+
+def wait_link(a, b):
+    """Until a frame from b reaches a (declarations have propagated)."""
+    for _ in range(200):
+        b.send(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"p"))
+        if a.recv(0.02) is not None:
+            while a.recv(0.02) is not None:
+                pass
+            return
+    raise AssertionError("zenoh link never came up")
+
+
+def test_entry_point_gives_our_bus(pair):
+    a, b = pair
+    assert isinstance(a, ZenohCanBus) and isinstance(b, ZenohCanBus)
+    assert a.peers() == 1 and b.peers() == 1
+
+
+def test_frames_reach_the_other_bus_not_the_sender(pair):
+    a, b = pair
+    wait_link(a, b)
+    sent = [can.Message(arbitration_id=0x0A010000 + i, data=bytes([i] * 8)) for i in range(5)]
+    sent.append(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"\x01\x02"))
+    sent.append(can.Message(arbitration_id=0x321, is_extended_id=False, is_remote_frame=True, dlc=4))
+    for m in sent[:3]:
+        b.send(m)
+    b.send_many(sent[3:])
+    got = recv_all(a, len(sent))
+    assert [m.arbitration_id for m in got] == [m.arbitration_id for m in sent]
+    assert [bytes(m.data) for m in got] == [bytes(m.data) for m in sent]
+    assert [m.is_extended_id for m in got] == [m.is_extended_id for m in sent]
+    assert got[-1].is_remote_frame and got[-1].dlc == 4
+    assert b.recv(0.1) is None  # not echoed to the sender
+
+
+def test_receive_own_messages(endpoint):
+    with ZenohCanBus(channel="test/own", listen=[endpoint], receive_own_messages=True) as bus:
+        bus.send(can.Message(arbitration_id=5, data=b"x"))
+        m = bus.recv(1.0)
+        assert m is not None and m.arbitration_id == 5
+
+
+@pytest.mark.parametrize("bad", ["tcp/0.0.0.0:7447", "tcp/192.168.1.2:7447", "udp/127.0.0.1:7447",
+                                 "tcp/localhost:7447", "tcp/127.0.0.1:0", "tcp/127.0.0.1:99999"])
+def test_only_loopback_endpoints(bad):
+    with pytest.raises(UserError, match="loopback"):
+        check_endpoint(bad)
+    with pytest.raises(UserError):
+        ZenohCanBus(channel="test/x", listen=[bad])
+    assert ZenohCanBus.live() == 0
+
+
+@pytest.mark.parametrize("channel", ["", "a/*", "/a", "a/", "a/**/b"])
+def test_channel_must_be_a_plain_key(channel):
+    with pytest.raises(ValueError):
+        ZenohCanBus(channel=channel)
+
+
+def test_shutdown_is_idempotent_and_send_after_fails(endpoint):
+    bus = ZenohCanBus(channel="test/s", listen=[endpoint])
+    bus.shutdown()
+    bus.shutdown()
+    with pytest.raises(can.CanOperationError):
+        bus.send(can.Message(arbitration_id=1))
+
+
+def test_payload_decoding_rejects_foreign_and_truncated_data():
+    m = can.Message(arbitration_id=0x0A010203, data=bytes(8))
+    payload = encode_frame(b"12345678", m, m)
+    sender, msgs = decode_frame(payload, "c")
+    assert sender == b"12345678" and len(msgs) == 2
+    assert decode_frame(payload[:-1], "c") is None
+    assert decode_frame(b"\x02" + payload[1:], "c") is None
+    assert decode_frame(b"", "c") is None
+
+
+def test_register_protocol_across_processes(endpoint):
+    from io_emulator.hardware import HardwareEmulator
+    from io_emulator.server import serve
+
+    ctx = mp.get_context("spawn")  # zenoh does not survive fork()
+    ready, stop = ctx.Event(), ctx.Event()
+    child = ctx.Process(target=serve, args=("test/xproc",),
+                        kwargs=dict(listen=[endpoint], seed=3, stop=stop, ready=ready))
+    child.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not ready.wait(0.1):
+            assert child.is_alive() and time.monotonic() < deadline, "server process did not start"
+        with ZenohCanBus(channel="test/xproc", connect=[endpoint], wait_for_peer_s=10) as bus:
+            client = RegisterClient(CanTransport(bus, timeout_s=0.5))
+            client.wait_ready(10)
+            results = client.transact([("r", a, 16) for a in A.ENCODER]
+                                      + [("w", A.WATCHDOG_CARD0, 8, 0xFF), ("r", A.STATUS_CARD0, 8),
+                                         ("r", A.HOME_LATCH_CARD0, 8)])
+        with HardwareEmulator(seed=3) as twin:  # same seed: same power-up counts
+            assert results[:6] == [twin.read(a, 16) for a in A.ENCODER]
+        assert results[6:8] == [None, 0]
+        assert results[8].addr == A.HOME_LATCH_CARD0
+    finally:
+        stop.set()
+        child.join(20)
+        if child.is_alive():
+            child.terminate()
+            child.join(5)
+    assert child.exitcode == 0
+
+
+def test_v15_io_serve_answers_and_stops_on_interrupt(endpoint):
+    import json
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("v15")
+    proc = subprocess.Popen([str(exe), "io", "serve", "--channel", "test/serve", "--listen", endpoint],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = json.loads(proc.stdout.readline())
+        assert first == {"serving": "test/serve", "listen": [endpoint], "connect": []}
+        with ZenohCanBus(channel="test/serve", connect=[endpoint], wait_for_peer_s=10) as bus:
+            client = RegisterClient(CanTransport(bus, timeout_s=0.5))
+            client.wait_ready(10)
+            assert client.read(A.STATUS_CARD0, 8) == A.STATUS_WATCHDOG
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+    assert proc.returncode == 0, err
