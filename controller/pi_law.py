@@ -11,12 +11,16 @@ with K_I = 100): ``integral="sum"`` (default) accumulates e once per cycle, as a
 fixed-point controller of the period does, so K_I is per cycle;
 ``integral="time"`` accumulates e * period (K_I per second).
 
-Anti-windup: conditional integration. The integral of a joint is not advanced
-in a cycle where its servo driver output is clipped and the error would drive
-it further into the clip; it resumes as soon as the output leaves the limit or
-the error changes sign. The integral therefore never grows while the drive is
-saturated, and a setpoint step larger than the clip range does not overshoot
-by an accumulated integral.
+Anti-windup: conditional integration. The integral of joint j is not advanced
+in a cycle where a servo driver output that joint j feeds is clipped and the
+error of joint j pushes that output further into the clip; it resumes as soon
+as the output leaves the limit or the error changes sign. The integral
+therefore never grows while the drive is saturated, and a setpoint step larger
+than the clip range does not overshoot by an accumulated integral.
+
+Bumpless start: :meth:`PiLaw.reset` with a :class:`~controller.law.HoldState`
+presets the integral so that the first output at zero error equals the servo
+counts being output (a controller switch or a re-enable does not jump).
 
 >>> law = PiLaw.for_robot("v15")
 >>> law.update([0.01, 0.0, 0.0], [0.0, 0.0, 0.0]).tolist()
@@ -25,6 +29,7 @@ by an accumulated integral.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -69,33 +74,53 @@ class PiGains:
     LIMIT_RANGE = (0, 2047)
 
     def validated(self) -> "PiGains":
+        """A checked copy (K_P, K_I as float arrays of 3); raises UserError."""
         kp = np.asarray(self.K_P, dtype=float).reshape(-1)
         ki = np.asarray(self.K_I, dtype=float).reshape(-1)
+        if kp.size == 1:
+            kp = np.full(3, float(kp[0]))
+        if ki.size == 1:
+            ki = np.full(3, float(ki[0]))
         for name, v, (lo, hi) in (("K_P", kp, self.K_P_RANGE), ("K_I", ki, self.K_I_RANGE)):
             if v.shape != (3,):
                 raise UserError(f"{name}: expected 3 values, got {v.size}")
             if not np.all(np.isfinite(v)) or np.any(v < lo) or np.any(v > hi):
                 raise UserError(f"{name} = {v.tolist()} is outside [{lo}, {hi}]")
         lo, hi = self.PERIOD_RANGE
-        if not (lo <= float(self.period) <= hi):
+        try:
+            period = float(self.period)
+        except (TypeError, ValueError):
+            raise UserError(f"period = {self.period!r} is not a number") from None
+        if not (lo <= period <= hi):
             raise UserError(f"period = {self.period} s is outside [{lo}, {hi}]")
         lo, hi = self.LIMIT_RANGE
-        if not (lo <= int(self.limit) <= hi) or int(self.limit) != self.limit:
+        if isinstance(self.limit, bool) or not (lo <= self.limit <= hi) or int(self.limit) != self.limit:
             raise UserError(f"limit = {self.limit} is not an integer in [{lo}, {hi}]")
         if self.integral not in ("sum", "time"):
             raise UserError(f"integral = {self.integral!r} is not 'sum' or 'time'")
-        return PiGains(kp, ki, float(self.period), int(self.limit), self.integral)
+        return PiGains(kp, ki, period, int(self.limit), self.integral)
 
 
 class PiLaw:
-    """The PI law with its integral state (one instance per controller)."""
+    """The PI law with its integral state (one instance per controller).
+
+    Implements :class:`controller.law.ControllerLaw`. The arithmetic runs on
+    plain floats (three joints): a numpy call per element costs more than the
+    element's arithmetic, and the 100 Hz process and the planner's many
+    closed-loop runs both sit in this loop.
+    """
 
     name = "pi"
 
     def __init__(self, direction: np.ndarray, gains: PiGains | None = None) -> None:
-        self.direction = np.asarray(direction, dtype=float)
-        self.gains = (gains or PiGains()).validated()
-        self.integral = np.zeros(3)
+        d = np.asarray(direction, dtype=float)
+        if d.shape != (3, 3):
+            raise UserError(f"direction matrix: expected shape (3, 3), got {d.shape}")
+        self.direction = d
+        self._d = [[float(x) for x in row] for row in d]
+        self._dinv = [[float(x) for x in row] for row in np.linalg.inv(d)]
+        self._set(gains or PiGains())
+        self._integral = [0.0, 0.0, 0.0]
         self.last_output = np.zeros(3, dtype=np.int64)
 
     @classmethod
@@ -105,32 +130,86 @@ class PiLaw:
         r = load_robot(robot) if isinstance(robot, str) else robot
         return cls(servo_direction_matrix(r.drives.motor_to_joint), gains)
 
-    def set_gains(self, gains: PiGains) -> None:
-        """New gains and period; validated first, effective at the next update."""
-        self.gains = gains.validated()
+    def _set(self, gains: PiGains) -> None:
+        g = gains.validated()
+        self.gains = g
+        self._kp = [float(x) for x in g.K_P]
+        self._ki = [float(x) for x in g.K_I]
+        self._dt = 1.0 if g.integral == "sum" else g.period
+        self._limit = g.limit
 
-    def reset(self) -> None:
-        self.integral[:] = 0.0
-        self.last_output[:] = 0
+    # ---- ControllerLaw ----
+
+    @property
+    def parameters(self) -> PiGains:
+        return self.gains
+
+    @property
+    def period(self) -> float:
+        return self.gains.period
+
+    def validate(self, gains: PiGains) -> PiGains:
+        """Check new gains without applying them (raises UserError)."""
+        if not isinstance(gains, PiGains):
+            raise UserError(f"PI law parameters must be PiGains, got {type(gains).__name__}")
+        return gains.validated()
+
+    def set_parameters(self, gains: PiGains) -> None:
+        """New gains and period; validated first, effective at the next update."""
+        self._set(self.validate(gains))
+
+    set_gains = set_parameters
+
+    @property
+    def integral(self) -> np.ndarray:
+        return np.array(self._integral)
+
+    def reset(self, state=None) -> None:
+        """Clear the integral; with a HoldState, preset it for a bumpless start
+        (output at zero error = ``state.servo_counts``)."""
+        self._integral = [0.0, 0.0, 0.0]
+        self.last_output = np.zeros(3, dtype=np.int64)
+        if state is None or state.servo_counts is None:
+            return
+        u_out = [float(x) for x in state.servo_counts]
+        # joint commands that give those servo counts: u = D^-1 counts
+        u = [sum(self._dinv[j][i] * u_out[i] for i in range(3)) for j in range(3)]
+        self._integral = [u[j] / self._ki[j] if self._ki[j] > 0 else 0.0 for j in range(3)]
+        self.last_output = np.asarray(state.servo_counts, dtype=np.int64).copy()
 
     def update(self, setpoint: Sequence[float], measured: Sequence[float]) -> np.ndarray:
-        """One control cycle: servo driver counts (int64, clipped)."""
-        g = self.gains
-        e = np.asarray(setpoint, dtype=float) - np.asarray(measured, dtype=float)
-        step = e if g.integral == "sum" else e * g.period
-        trial = self.integral + step
-        u = g.K_P * e + g.K_I * trial
-        raw = self.direction @ u
-        counts = np.rint(raw)
-        clipped = np.clip(counts, -g.limit, g.limit)
-        # conditional integration: hold the integral of joints whose drive is
-        # clipped in the direction the error pushes
-        pushing = np.abs(self.direction.T) @ (np.abs(counts) > g.limit)
-        grows = np.sign(self.direction.T @ np.sign(counts)) == np.sign(e)
-        hold = (pushing > 0) & grows & (e != 0)
-        self.integral = np.where(hold, self.integral, trial)
-        if np.any(hold):
-            u = g.K_P * e + g.K_I * self.integral
-            clipped = np.clip(np.rint(self.direction @ u), -g.limit, g.limit)
-        self.last_output = clipped.astype(np.int64)
-        return self.last_output.copy()
+        """One control cycle: servo driver counts (int64, clipped; a new array
+        each call)."""
+        kp, ki, d, lim, dt = self._kp, self._ki, self._d, self._limit, self._dt
+        sp = setpoint.tolist() if isinstance(setpoint, np.ndarray) else setpoint
+        qm = measured.tolist() if isinstance(measured, np.ndarray) else measured
+        e0, e1, e2 = (float(sp[0]) - float(qm[0]), float(sp[1]) - float(qm[1]),
+                      float(sp[2]) - float(qm[2]))
+        i0, i1, i2 = self._integral
+        t0, t1, t2 = i0 + e0 * dt, i1 + e1 * dt, i2 + e2 * dt
+        u0, u1, u2 = kp[0] * e0 + ki[0] * t0, kp[1] * e1 + ki[1] * t1, kp[2] * e2 + ki[2] * t2
+        d0, d1, d2 = d
+        counts = [float(round(d0[0] * u0 + d0[1] * u1 + d0[2] * u2)),
+                  float(round(d1[0] * u0 + d1[1] * u1 + d1[2] * u2)),
+                  float(round(d2[0] * u0 + d2[1] * u1 + d2[2] * u2))]
+        integral = [t0, t1, t2]
+        if abs(counts[0]) > lim or abs(counts[1]) > lim or abs(counts[2]) > lim:
+            # hold the integral of a joint whose error pushes a clipped output
+            # further into its clip (through that output's direction entry)
+            e = (e0, e1, e2)
+            clipped = [abs(c) > lim for c in counts]
+            hold = [
+                e[j] != 0.0 and any(
+                    clipped[i] and d[i][j] * math.copysign(1.0, counts[i]) * e[j] > 0.0
+                    for i in range(3))
+                for j in range(3)
+            ]
+            if any(hold):
+                integral = [self._integral[j] if hold[j] else integral[j] for j in range(3)]
+                u = [kp[j] * e[j] + ki[j] * integral[j] for j in range(3)]
+                raw = [d[i][0] * u[0] + d[i][1] * u[1] + d[i][2] * u[2] for i in range(3)]
+                counts = [float(round(r)) for r in raw]
+        self._integral = integral
+        out = np.array([min(max(c, -lim), lim) for c in counts], dtype=np.int64)
+        self.last_output = out
+        return out

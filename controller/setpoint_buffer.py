@@ -1,0 +1,128 @@
+"""The buffer task of CPU_2: setpoints from the path planner (CPU_1) to the
+controller, state back, and the controller never waits.
+
+The planner side :meth:`SetpointBuffer.put` replaces the pending setpoint
+(latest wins; a setpoint overwritten before the controller took it is counted
+as ``overwritten``). The controller side :meth:`SetpointBuffer.take` returns
+the pending setpoint if there is one, else the last one again and counts the
+cycle as stale. Neither side blocks: the lock is tried, not waited for; a
+controller that finds it busy treats the cycle as one without a new setpoint.
+
+>>> buf = SetpointBuffer(hold=[0.0, 0.0, 0.0])
+>>> buf.put([0.1, 0.0, 0.0])
+>>> buf.take()
+(array([0.1, 0. , 0. ]), True)
+>>> buf.take()
+(array([0.1, 0. , 0. ]), False)
+>>> buf.stale_count
+1
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Sequence
+
+import numpy as np
+
+from v15hil.errors import UserError
+
+__all__ = ["SetpointBuffer", "check_setpoint"]
+
+
+def check_setpoint(setpoint: Sequence[float], joint_min=None, joint_max=None) -> np.ndarray:
+    """A setpoint as a float array of 3, or UserError naming what is wrong."""
+    if (isinstance(setpoint, np.ndarray) and setpoint.shape == (3,)
+            and setpoint.dtype == np.float64):
+        # the common case, checked with plain floats (called every cycle)
+        a, b, c = setpoint.tolist()
+        lo = (-math.inf,) * 3 if joint_min is None else joint_min
+        hi = (math.inf,) * 3 if joint_max is None else joint_max
+        if lo[0] <= a <= hi[0] and lo[1] <= b <= hi[1] and lo[2] <= c <= hi[2]:
+            return setpoint.copy()
+    try:
+        s = np.array(setpoint, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise UserError(f"setpoint {setpoint!r} is not numeric") from None
+    if s.shape != (3,):
+        raise UserError(f"setpoint: expected 3 joint angles, got {s.size}")
+    if not np.all(np.isfinite(s)):
+        raise UserError(f"setpoint {s.tolist()} is not finite")
+    for j in range(3):
+        if joint_min is not None and s[j] < joint_min[j]:
+            raise UserError(f"setpoint joint {j + 1} = {s[j]} rad is below its limit {joint_min[j]}")
+        if joint_max is not None and s[j] > joint_max[j]:
+            raise UserError(f"setpoint joint {j + 1} = {s[j]} rad is above its limit {joint_max[j]}")
+    return s
+
+
+class SetpointBuffer:
+    """One-slot, non-blocking setpoint exchange with stale counting.
+
+    :param hold: the setpoint used until the first one arrives.
+    :param joint_min, joint_max: optional limits a setpoint must respect.
+    """
+
+    def __init__(self, hold: Sequence[float], joint_min=None, joint_max=None) -> None:
+        self._lock = threading.Lock()
+        self._last = check_setpoint(hold)
+        self._pending: np.ndarray | None = None
+        self.joint_min = None if joint_min is None else tuple(float(x) for x in joint_min)
+        self.joint_max = None if joint_max is None else tuple(float(x) for x in joint_max)
+        self.stale_count = 0
+        self.fresh_count = 0
+        self.overwritten = 0
+        self._state = None
+
+    # ---- planner side ----
+
+    def put(self, setpoint: Sequence[float]) -> None:
+        """Hand a new setpoint to the controller (validated; a bad one changes nothing)."""
+        s = check_setpoint(setpoint, self.joint_min, self.joint_max)
+        with self._lock:
+            if self._pending is not None:
+                self.overwritten += 1
+            self._pending = s
+
+    def state(self):
+        """The last state the controller passed back (or None)."""
+        return self._state
+
+    # ---- controller side ----
+
+    def take(self) -> tuple[np.ndarray, bool]:
+        """(setpoint, fresh): never waits; a cycle without a new one is stale."""
+        if self._lock.acquire(blocking=False):
+            try:
+                s, self._pending = self._pending, None
+            finally:
+                self._lock.release()
+        else:
+            s = None
+        if s is None:
+            self.stale_count += 1
+            return self._last.copy(), False
+        self.fresh_count += 1
+        self._last = s
+        return s.copy(), True
+
+    def hold(self, setpoint: Sequence[float], drop_pending: bool = True) -> None:
+        """Controller side: the setpoint reused when none is new becomes
+        ``setpoint`` (a switch, a re-enable hold the current posture); with
+        ``drop_pending`` a setpoint not yet taken is discarded too."""
+        s = check_setpoint(setpoint)
+        self._last = s
+        if drop_pending and self._lock.acquire(blocking=False):
+            try:
+                self._pending = None
+            finally:
+                self._lock.release()
+
+    @property
+    def last(self) -> np.ndarray:
+        return self._last.copy()
+
+    def publish_state(self, state) -> None:
+        """Controller side: the state to pass back to the planner."""
+        self._state = state
