@@ -56,6 +56,8 @@ def normalize_op(op, index: int = 0) -> tuple:
     if type(op) is tuple and len(op) >= 3 and type(op[1]) is int and 0 <= op[1] <= ADDRESS_MAX:
         # the common well-formed cases, checked in one go
         width = op[2]
+        if type(width) is not int:
+            width = None  # 8.0 or True are not widths: the checks below name it
         if len(op) == 3 and op[0] == "r" and (width == 8 or width == 16):
             return op
         if len(op) == 4 and op[0] == "w" and type(op[3]) is int and (
@@ -71,7 +73,7 @@ def normalize_op(op, index: int = 0) -> tuple:
     addr, width = op[1], op[2]
     if isinstance(addr, bool) or not isinstance(addr, int) or not 0 <= addr <= ADDRESS_MAX:
         raise UserError(f"{where}: address must be an integer in 0..0xFFFFFFFF")
-    if width not in (8, 16) or isinstance(width, bool):
+    if type(width) is not int or width not in (8, 16):
         raise UserError(f"{where}: width must be 8 or 16")
     if n == 3:
         return ("r", addr, width)
