@@ -1,0 +1,127 @@
+"""Energy by closed-loop simulation: the trajectory becomes the 100 Hz
+setpoint stream of the PI controller (controller/pi_law.py, the code the
+controller process runs), which drives the plant FMU (plant_fmu/plant.py, the
+same FMU the emulator runs); the energy is the FMU's ``energy_total`` (the
+integral of the positive part of each drive's supply power). The register
+layer (I/O cards, CAN) is bypassed.
+
+Timing convention: :mod:`controller.timing` (the one place it is written,
+shared with the lockstep runner). Cycle k at t_k = k * period reads the
+encoders (plant state at t_k, quantised by the counters: floor of motor angle
+times counts per radian, through the controller's joint-angle conversion,
+homed at the start posture), applies setpoint row k (the trajectory at t_k),
+writes the D/A at t_k with no computation delay, and holds it while the plant
+integrates [t_k, t_k+1). The servos are on from t_0; the PI integral starts
+at zero. The run covers [0, T] (setpoint rows t_0 .. t_N-1, N = T / period),
+plus ``settle_s`` holding the final setpoint.
+
+>>> model = ClosedLoopModel("v15")                      # doctest: +SKIP
+>>> model.evaluate(trajectory).energy_J                 # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.pi_law import PiGains, PiLaw
+from controller.timing import direct_closed_loop
+from plant_fmu.parameters import ParameterError, Robot, load_robot
+from planner.energy import EnergyResult
+
+__all__ = ["ClosedLoopModel"]
+
+
+class ClosedLoopModel:
+    """PI controller + plant FMU, stepped together at the controller period.
+
+    :param robot: robot name or Robot (needs ``io`` and ``amplifier`` tables).
+    :param gains: PI gains and period (default PiGains(): 10 ms).
+    :param settle_s: extra time holding the final setpoint, counted.
+    :param plant_overrides: FMU parameter overrides (e.g. {"step_size": 2e-3}).
+    :param quantise: measure through the encoder model (default True).
+    """
+
+    name = "closed-loop"
+    quantity = "current"
+
+    def __init__(self, robot: str | Robot = "v15", gains: PiGains | None = None,
+                 settle_s: float = 0.0, plant_overrides: dict | None = None,
+                 quantise: bool = True) -> None:
+        self.robot = load_robot(robot) if isinstance(robot, str) else robot
+        if not isinstance(self.robot, Robot) or self.robot.amplifier is None:
+            raise ParameterError(
+                f"robot {self.robot.name!r} has no servo amplifier: no closed-loop model")
+        try:
+            from controller.hardware_parameters import hardware_parameters
+
+            hardware_parameters(self.robot)
+        except ParameterError as exc:
+            raise ParameterError(f"the closed-loop model needs the I/O figures of robot "
+                                 f"{self.robot.name!r}: {exc}") from None
+        self.gains = (gains or PiGains()).validated()
+        self.period = self.gains.period
+        self.period_ms = int(round(self.period * 1000))
+        if abs(self.period_ms - self.period * 1000) > 1e-9:
+            raise ParameterError(f"controller period {self.period} s is not whole milliseconds")
+        self.law = PiLaw.for_robot(self.robot, self.gains)
+        self.settle_s = float(settle_s)
+        self.plant_overrides = dict(plant_overrides or {})
+        self.quantise = quantise
+        self.limit = float(self.robot.drives.i_max)
+        self._plant = None
+
+    @property
+    def plant(self):
+        """The one Plant instance, reset (not reloaded) for every run."""
+        if self._plant is None:
+            from plant_fmu.plant import Plant
+
+            self._plant = Plant(self.robot, overrides=self.plant_overrides)
+        return self._plant
+
+    def close(self) -> None:
+        if self._plant is not None:
+            self._plant.close()
+            self._plant = None
+
+    def cycle_setpoints(self, trajectory) -> np.ndarray:
+        """Setpoint rows, one per cycle: the trajectory at t_0 .. t_N-1, then
+        the final setpoint for ``settle_s``."""
+        sp = trajectory.setpoints(self.period).q
+        n_settle = int(round(self.settle_s / self.period))
+        return np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
+
+    def run_setpoints(self, rows: np.ndarray):
+        """The loop over setpoint rows from rest at rows[0]:
+        controller.timing.DirectResult."""
+        rows = np.asarray(rows, float)
+        plant = self.plant
+        plant.reset(q_start=rows[0], overrides=self.plant_overrides)
+        self.law.reset()
+        return direct_closed_loop(rows, plant, self.law, self.period_ms, self.quantise)
+
+    def evaluate(self, trajectory) -> EnergyResult:
+        rows = self.cycle_setpoints(trajectory)
+        run = self.run_setpoints(rows)
+        o = self.plant.outputs()
+        current = np.vstack([run.current, o.current])
+        q = np.vstack([run.q_true, o.q])
+        setpoint = np.vstack([rows, trajectory.setpoints(self.period).q[-1:]])
+        peak = float(np.abs(current).max())
+        over = bool(run.overcurrent or o.overcurrent)
+        admissible = not over and peak < self.limit
+        figures = {
+            "energy_dissipated_J": o.energy_dissipated,
+            "energy_net_J": o.energy_net,
+            "quiescent_J": o.energy_quiescent,
+            "energy_per_joint_J": o.energy.tolist(),
+            "max_tracking_error_rad": float(np.abs(setpoint - q).max()),
+            "final_error_rad": float(np.abs(setpoint[-1] - q[-1]).max()),
+            "clipped_cycles": int(np.count_nonzero(
+                np.any(np.abs(run.servo_counts) >= self.gains.limit, axis=1))),
+            "peak_current_A": peak,
+        }
+        reason = None if admissible else f"armature current reached the {self.limit:g} A limit"
+        energy = float(run.energy_total[-1] - run.energy_total[0])
+        return EnergyResult(energy, admissible, float(trajectory.duration), "current", peak,
+                            self.limit, figures, reason)

@@ -1,0 +1,510 @@
+"""Planning problems: TOML files (docs/problem_files.md), validated field by
+field, and the built-in problems of planner.md in planner/problems/.
+
+A :class:`Problem` knows its robot, end states, motion time, energy model,
+limits, penalties, tolerances and initial trajectories (time-domain knots
+and phase-space control vertices), and turns a trajectory into a cost
+(:meth:`Problem.evaluate`).
+
+>>> p = load_problem("three-link")
+>>> p.robot.name, p.free_time, p.initial_time_domain().duration
+('three-link', True, 10.0)
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from plant_fmu.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
+from planner.bspline import PhaseCurve, PhaseTrajectory
+from planner.energy import LIMITED_QUANTITIES, EnergyResult
+from planner.penalties import Penalties
+from planner.splines import KINDS, build_spline
+from planner.trajectory import TimeDomainTrajectory
+from v15hil.errors import UserError
+
+__all__ = [
+    "BUILTIN_DIR",
+    "Evaluation",
+    "Problem",
+    "ProblemError",
+    "builtin_problems",
+    "load_problem",
+    "parse_problem",
+]
+
+BUILTIN_DIR = Path(__file__).with_name("problems")
+OBJECTIVES = ("energy", "time")
+ENERGY_MODELS = ("inverse", "closed-loop", "single-link")
+TIME_MODES = ("fixed", "free")
+
+
+class ProblemError(UserError, ValueError):
+    """A problem file is malformed; the message names the file and the field."""
+
+
+# ---------------------------------------------------------------- validation
+
+
+class _Fields:
+    """Typed access to one TOML table, errors naming ``source: [table].key``."""
+
+    def __init__(self, source: str, table: dict, where: str) -> None:
+        self.source, self.t, self.where = source, table, where
+        self.used: set[str] = set()
+
+    def fail(self, key: str, msg: str):
+        if not self.where:
+            name = f"[{key}]"
+        else:
+            name = f"[{self.where}].{key}" if key else f"[{self.where}]"
+        raise ProblemError(f"{self.source}: {name}: {msg}")
+
+    def has(self, key: str) -> bool:
+        return key in self.t
+
+    def raw(self, key: str, default=...):
+        self.used.add(key)
+        if key not in self.t:
+            if default is ...:
+                self.fail(key, "missing")
+            return default
+        return self.t[key]
+
+    def number(self, key: str, default=..., *, positive=False, minimum=None) -> float | None:
+        v = self.raw(key, default)
+        if v is None or (v is default and default is not ...):
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            self.fail(key, f"expected a finite number, got {v!r}")
+        if positive and v <= 0:
+            self.fail(key, f"must be positive, got {v}")
+        if minimum is not None and v < minimum:
+            self.fail(key, f"must be at least {minimum}, got {v}")
+        return float(v)
+
+    def integer(self, key: str, default=..., *, minimum=None) -> int:
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(key, f"expected an integer, got {v!r}")
+        if minimum is not None and v < minimum:
+            self.fail(key, f"must be at least {minimum}, got {v}")
+        return int(v)
+
+    def boolean(self, key: str, default=...) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            self.fail(key, f"expected true or false, got {v!r}")
+        return v
+
+    def string(self, key: str, default=..., choices=None) -> str:
+        v = self.raw(key, default)
+        if not isinstance(v, str):
+            self.fail(key, f"expected a string, got {v!r}")
+        if choices is not None and v not in choices:
+            self.fail(key, f"{v!r} is not one of {', '.join(map(repr, choices))}")
+        return v
+
+    def array(self, key: str, shape: tuple, default=...) -> np.ndarray | None:
+        v = self.raw(key, default)
+        if v is None or (default is not ... and v is default):
+            return v
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            self.fail(key, f"expected numbers, got {v!r}")
+        if a.ndim != len(shape) or any(s is not None and a.shape[i] != s
+                                       for i, s in enumerate(shape)):
+            self.fail(key, f"expected shape {_shape_text(shape)}, got {list(a.shape)}")
+        if not np.all(np.isfinite(a)):
+            self.fail(key, "values must be finite")
+        return a
+
+    def table(self, key: str, required: bool = False) -> "_Fields":
+        v = self.raw(key, None if not required else ...)
+        if v is None:
+            v = {}
+        if not isinstance(v, dict):
+            self.fail(key, "expected a table")
+        return _Fields(self.source, v, f"{self.where}.{key}" if self.where else key)
+
+    def done(self) -> None:
+        extra = sorted(set(self.t) - self.used)
+        if extra:
+            self.fail(extra[0], "unknown field" + (f" (also: {', '.join(extra[1:])})"
+                                                   if len(extra) > 1 else ""))
+
+
+def _shape_text(shape) -> str:
+    return "[" + ", ".join("n" if s is None else str(s) for s in shape) + "]"
+
+
+# ---------------------------------------------------------------- the problem
+
+
+@dataclass(frozen=True)
+class EnergySpec:
+    model: str
+    samples: int = 401
+    measure: str = "supply"
+    include_quiescent: bool = False
+    actuator: str = "B2"
+    period: float = 0.01
+    settle_s: float = 0.0
+    plant_step: float | None = None
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    epsilon: float = 0.01
+    delta: float = 0.01
+    xtol: float = 1.0e-4
+    max_interior: int = 7
+    max_evaluations: int = 20000
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The cost of one trajectory and what it is made of."""
+
+    cost: float
+    objective: float | None
+    result: EnergyResult
+    terms: dict
+    admissible: bool
+    reason: str | None = None
+
+    def summary(self) -> dict:
+        r = self.result
+        return {"energy_J": r.energy_J, "cost": self.cost, "admissible": self.admissible,
+                "duration_s": r.duration_s, r.peak_key: r.peak}
+
+
+@dataclass(frozen=True)
+class Problem:
+    name: str
+    description: str
+    source: str
+    text: str
+    robot_name: str
+    objective: str
+    q_start: np.ndarray
+    qd_start: np.ndarray
+    q_end: np.ndarray
+    qd_end: np.ndarray
+    time_mode: str
+    time_initial: float
+    energy: EnergySpec
+    quantity: str
+    limit: float
+    penalties: Penalties
+    tolerances: Tolerances
+    representation: str
+    knots: np.ndarray
+    knot_values: np.ndarray
+    knot_slopes: np.ndarray | None
+    phase_vertices: tuple[np.ndarray, ...] | None
+    axis_fraction: float = 0.5
+    points_per_segment: int = 64
+    joint_range: tuple[np.ndarray, np.ndarray] | None = None
+    _models: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def robot(self):
+        return load_robot(self.robot_name)
+
+    @property
+    def n_joints(self) -> int:
+        return self.q_start.size
+
+    @property
+    def free_time(self) -> bool:
+        return self.time_mode == "free"
+
+    # ---- initial trajectories ----
+
+    def initial_time_domain(self, kind: str | None = None) -> TimeDomainTrajectory:
+        """The initial knot spline of the given kind (default: the problem's);
+        missing knot slopes come from the C2 cubic through the knots, so every
+        kind starts from the same curve when the file gives only values."""
+        kind = kind or self.representation
+        w = self.time_initial
+        slopes = self.knot_slopes
+        if slopes is None:
+            from planner.splines import c2_slopes
+
+            slopes = c2_slopes(self.knots, self.knot_values, w * self.qd_start, w * self.qd_end)
+        else:
+            slopes = slopes.copy()
+            slopes[0], slopes[-1] = w * self.qd_start, w * self.qd_end
+        return TimeDomainTrajectory(build_spline(kind, self.knots, self.knot_values, slopes), w)
+
+    def initial_phase(self) -> PhaseTrajectory:
+        if self.phase_vertices is None:
+            raise ProblemError(f"{self.source}: [phase]: the problem has no phase-space vertices")
+        curves = tuple(PhaseCurve.from_vertices(v, self.axis_fraction, self.points_per_segment)
+                       for v in self.phase_vertices)
+        return PhaseTrajectory(curves, None if self.free_time else self.time_initial)
+
+    # ---- cost ----
+
+    def energy_model(self):
+        """The problem's energy model (built once, reused)."""
+        if "model" not in self._models:
+            self._models["model"] = _make_model(self)
+        return self._models["model"]
+
+    def close(self) -> None:
+        model = self._models.pop("model", None)
+        if model is not None and hasattr(model, "close"):
+            model.close()
+
+    def evaluate(self, trajectory) -> Evaluation:
+        """Cost of a trajectory: the objective (energy, or motion time) plus
+        the active barrier and penalty terms; inadmissible trajectories get
+        the penalties' inadmissible cost."""
+        omega = float(trajectory.duration)
+        problems = trajectory.problems() if hasattr(trajectory, "problems") else []
+        if not problems and self.joint_range is not None and omega > 0:
+            problems = self._range_problems(trajectory)
+        if omega <= 0 or not math.isfinite(omega) or problems:
+            reason = problems[0] if problems else f"motion time {omega} s is not positive"
+            result = EnergyResult(None, False, omega, self.quantity, float("inf"), self.limit,
+                                  {}, reason)
+            cost, terms = self.penalties.cost(None, 0.0, self.limit, omega, self.free_time, False)
+            return Evaluation(cost, None, result, terms, False, reason)
+        result = self.energy_model().evaluate(trajectory)
+        objective = omega if self.objective == "time" else result.energy_J
+        cost, terms = self.penalties.cost(objective, result.peak, self.limit, omega,
+                                          self.free_time, result.admissible)
+        admissible = result.admissible and cost < self.penalties.inadmissible_cost
+        reason = result.reason
+        if reason is None and not admissible:
+            reason = f"outside a barrier ({', '.join(k for k, v in terms.items() if v == float('inf'))})"
+        return Evaluation(cost, objective, result, terms, admissible, reason)
+
+    def _range_problems(self, trajectory, samples: int = 201) -> list[str]:
+        lo, hi = self.joint_range
+        q = trajectory.sample(np.linspace(0.0, trajectory.duration, samples)).q
+        out = []
+        for j in range(q.shape[1]):
+            if q[:, j].min() < lo[j] or q[:, j].max() > hi[j]:
+                out.append(f"joint {j + 1} leaves its range [{lo[j]:g}, {hi[j]:g}] rad "
+                           f"(reaches {q[:, j].min():.4g} .. {q[:, j].max():.4g})")
+        return out
+
+    def header(self) -> dict:
+        """What a setpoint file records about the problem."""
+        return {"name": self.name, "source": self.source, "robot": self.robot_name,
+                "objective": self.objective, "energy_model": self.energy.model,
+                "time_mode": self.time_mode, "time_initial_s": self.time_initial}
+
+
+def _make_model(p: Problem):
+    e = p.energy
+    if e.model == "inverse":
+        from planner.energy_inverse import InverseDynamicsModel
+
+        return InverseDynamicsModel(p.robot, e.samples, e.measure, e.include_quiescent,
+                                    p.quantity, p.limit)
+    if e.model == "single-link":
+        from planner.single_link import SingleLinkModel
+
+        return SingleLinkModel(p.robot, e.actuator, e.samples, p.limit)
+    from controller.pi_law import PiGains
+    from planner.energy_closed_loop import ClosedLoopModel
+
+    overrides = {} if e.plant_step is None else {"step_size": e.plant_step}
+    return ClosedLoopModel(p.robot, PiGains(period=e.period), e.settle_s, overrides)
+
+
+# ---------------------------------------------------------------- loading
+
+
+def builtin_problems() -> list[str]:
+    return sorted(f.stem for f in BUILTIN_DIR.glob("*.toml"))
+
+
+def load_problem(name_or_path: str | Path) -> Problem:
+    """A built-in problem by name, or a problem file by path."""
+    path = Path(name_or_path)
+    if not path.suffix and not path.exists():
+        builtin = BUILTIN_DIR / f"{name_or_path}.toml"
+        if not builtin.exists():
+            raise ProblemError(f"no problem {str(name_or_path)!r}: not a file, and the "
+                               f"built-in problems are {', '.join(builtin_problems())}")
+        path = builtin
+    if not path.is_file():
+        raise ProblemError(f"problem file {str(path)!r} does not exist")
+    return parse_problem(path.read_text(encoding="utf-8"), str(path))
+
+
+def parse_problem(text: str, source: str = "<problem>") -> Problem:
+    """Parse and validate a problem file's text; ProblemError names the field."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"{source}: not valid TOML ({exc})") from None
+    top = _Fields(source, doc, "")
+
+    pt = top.table("problem", required=True)
+    name = pt.string("name")
+    description = pt.string("description", "")
+    robot_name = pt.string("robot", choices=robot_names())
+    try:
+        robot = load_robot(robot_name)
+    except ParameterError as exc:
+        pt.fail("robot", str(exc))
+    objective = pt.string("objective", "energy", choices=OBJECTIVES)
+    pt.done()
+    J = robot.n_joints
+
+    def state(key):
+        t = top.table(key, required=True)
+        q = t.array("q", (J,))
+        qd = t.array("qd", (J,), None)
+        t.done()
+        return q, (np.zeros(J) if qd is None else qd)
+
+    q_start, qd_start = state("start")
+    q_end, qd_end = state("end")
+
+    tt = top.table("time", required=True)
+    time_mode = tt.string("mode", choices=TIME_MODES)
+    time_initial = tt.number("initial", positive=True)
+    tt.done()
+
+    et = top.table("energy", required=True)
+    model = et.string("model", choices=ENERGY_MODELS)
+    from planner.drive_model import MEASURES
+    from planner.single_link import ACTUATORS
+
+    energy = EnergySpec(
+        model=model,
+        samples=et.integer("samples", 401, minimum=3),
+        measure=et.string("measure", "supply", choices=MEASURES),
+        include_quiescent=et.boolean("include_quiescent", False),
+        actuator=et.string("actuator", "B2", choices=ACTUATORS),
+        period=et.number("period", 0.01, positive=True),
+        settle_s=et.number("settle_s", 0.0, minimum=0.0),
+        plant_step=et.number("plant_step", None, positive=True),
+    )
+    et.done()
+    single = isinstance(robot, SingleLinkArm)
+    if single != (model == "single-link"):
+        et.fail("model", f"{model!r} does not fit robot {robot_name!r}"
+                + (" (use 'single-link')" if single else ""))
+    if model == "closed-loop" and getattr(robot, "amplifier", None) is None:
+        et.fail("model", f"robot {robot_name!r} has no servo amplifier to close the loop with")
+    if objective == "time" and model == "single-link" and energy.actuator != "A1":
+        pass  # minimum time with any actuator is allowed; A1 is the reference case
+
+    lt = top.table("limits")
+    if single:
+        default_q, default_limit = "torque", robot.tau_max
+    else:
+        from planner.energy_inverse import default_quantity
+
+        default_q = "current" if model == "closed-loop" else default_quantity(robot)
+        default_limit = None
+    quantity = lt.string("quantity", default_q, choices=LIMITED_QUANTITIES)
+    if single and quantity != "torque":
+        lt.fail("quantity", "the single-link arm limits torque only")
+    if default_limit is None:
+        d = robot.drives
+        default_limit = float(np.min(d.tau_max)) if quantity == "torque" else float(d.i_max)
+    if model == "closed-loop" and quantity != "current":
+        lt.fail("quantity", "the closed-loop model limits the armature current")
+    limit = lt.number("value", float(default_limit), positive=True)
+    joint_range = None
+    postures = {} if single else robot.postures
+    if lt.boolean("joint_range", "joint_min" in postures and "joint_max" in postures):
+        if "joint_min" not in postures or "joint_max" not in postures:
+            lt.fail("joint_range", f"robot {robot_name!r} has no joint_min/joint_max")
+        joint_range = (np.asarray(postures["joint_min"], float),
+                       np.asarray(postures["joint_max"], float))
+    lt.done()
+
+    pe = top.table("penalties")
+    penalties = Penalties(
+        barrier=pe.boolean("E1", True), C1=pe.number("C1", 1.0e6, positive=True),
+        positive_time=pe.boolean("E2", time_mode == "free"),
+        C2=pe.number("C2", 1.0e10, positive=True),
+        late_arrival=pe.boolean("E3", False), t_p=pe.number("t_p", None, positive=True),
+        K3=pe.number("K3", 0.0, minimum=0.0),
+        inadmissible_cost=pe.number("inadmissible_cost", 1.0e9, positive=True),
+    )
+    if penalties.late_arrival and penalties.t_p is None:
+        pe.fail("t_p", "missing (E3 = true needs the penalty time)")
+    pe.done()
+
+    tol = top.table("tolerances")
+    tolerances = Tolerances(
+        epsilon=tol.number("epsilon", 0.01, positive=True),
+        delta=tol.number("delta", 0.01, positive=True),
+        xtol=tol.number("xtol", 1.0e-4, positive=True),
+        max_interior=tol.integer("max_interior", 7, minimum=1),
+        max_evaluations=tol.integer("max_evaluations", 20000, minimum=1),
+    )
+    tol.done()
+
+    td = top.table("time_domain", required=True)
+    representation = td.string("representation", "c2", choices=KINDS)
+    knots = td.array("knots", (None,))
+    if knots.size < 2:
+        td.fail("knots", "need at least the two end knots")
+    if knots[0] != 0.0 or knots[-1] != 1.0 or np.any(np.diff(knots) <= 0):
+        td.fail("knots", "scaled times must increase strictly from 0.0 to 1.0")
+    values = td.array("values", (knots.size, J))
+    if not np.allclose(values[0], q_start, atol=1e-9):
+        td.fail("values", f"first row {values[0].tolist()} differs from [start].q")
+    if not np.allclose(values[-1], q_end, atol=1e-9):
+        td.fail("values", f"last row {values[-1].tolist()} differs from [end].q")
+    slopes = td.array("slopes", (knots.size, J), None)
+    td.done()
+
+    ph = top.table("phase")
+    axis_fraction = ph.number("axis_fraction", 0.5, positive=True)
+    pps = ph.integer("points_per_segment", 64, minimum=4)
+    joints = ph.raw("joint", None)
+    phase = None
+    if joints is not None:
+        if not isinstance(joints, list) or len(joints) != J:
+            ph.fail("joint", f"expected {J} [[phase.joint]] tables, one per joint")
+        phase = []
+        for j, jt in enumerate(joints):
+            f = _Fields(source, jt if isinstance(jt, dict) else {}, f"phase.joint[{j + 1}]")
+            v = f.array("vertices", (None, 2))
+            f.done()
+            if v.shape[0] < 2:
+                f.fail("vertices", "need at least a start and an end vertex")
+            if not np.allclose(v[0], [q_start[j], qd_start[j]], atol=1e-9):
+                f.fail("vertices", f"first vertex {v[0].tolist()} is not the start state")
+            if not np.allclose(v[-1], [q_end[j], qd_end[j]], atol=1e-9):
+                f.fail("vertices", f"last vertex {v[-1].tolist()} is not the end state")
+            try:
+                curve = PhaseCurve.from_vertices(v, axis_fraction, pps)
+            except ValueError as exc:
+                f.fail("vertices", str(exc))
+            bad = curve.problems()
+            if bad:
+                f.fail("vertices", f"not a valid motion: {bad[0]}")
+            phase.append(v)
+        phase = tuple(phase)
+    ph.done()
+    top.done()
+
+    return Problem(
+        name=name, description=description, source=source, text=text,
+        robot_name=robot_name, objective=objective, q_start=q_start, qd_start=qd_start,
+        q_end=q_end, qd_end=qd_end, time_mode=time_mode, time_initial=time_initial,
+        energy=energy, quantity=quantity, limit=limit, penalties=penalties,
+        tolerances=tolerances, representation=representation, knots=knots,
+        knot_values=values, knot_slopes=slopes, phase_vertices=phase,
+        axis_fraction=axis_fraction, points_per_segment=pps, joint_range=joint_range,
+    )
