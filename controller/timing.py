@@ -100,18 +100,21 @@ def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: boo
     o = plant.outputs()
     q0 = o.q if q_known is None else np.asarray(q_known, dtype=float)
     enc = EncoderModel(plant.robot, q0, o.motor_angle) if quantize else None
+    # one FMI call per cycle for what the loop needs (overcurrent is latched:
+    # read once at the end)
+    probe = plant.probe([f"q[{j}]" for j in (1, 2, 3)] + [f"motor_angle[{j}]" for j in (1, 2, 3)]
+                        + [f"current[{j}]" for j in (1, 2, 3)] + ["energy_total"])
     n = len(sp)
     qm = np.empty((n, 3)); qt = np.empty((n, 3)); cur = np.empty((n, 3))
     counts = np.empty((n, 3), dtype=np.int64); energy = np.empty(n + 1)
-    over = False
+    v = probe.read()
     for k in range(n):
-        qt[k] = o.q
-        cur[k] = o.current
-        energy[k] = o.energy_total
-        over |= o.overcurrent
-        qm[k] = enc.measured(o.motor_angle) if enc is not None else o.q
+        qt[k] = v[0:3]
+        cur[k] = v[6:9]
+        energy[k] = v[9]
+        qm[k] = enc.measured(v[3:6]) if enc is not None else v[0:3]
         counts[k] = closed_loop_cycle(law, plant, sp[k], qm[k], period_ms, K_DAC)
-        o = plant.outputs()
-    energy[n] = o.energy_total
+        v = probe.read()
+    energy[n] = v[9]
     t = np.arange(n) * period_ms / 1000.0
-    return DirectResult(t, qm, qt, counts, cur, energy, bool(over | o.overcurrent))
+    return DirectResult(t, qm, qt, counts, cur, energy, bool(plant.outputs().overcurrent))

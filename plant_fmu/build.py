@@ -106,7 +106,7 @@ def build_fmu(force: bool = False) -> Path:
         bin_dir.mkdir(parents=True)
         ext = {"linux64": ".so", "linux32": ".so", "darwin64": ".dylib"}.get(plat, ".dll")
         lib = bin_dir / f"{generate.MODEL_IDENTIFIER}{ext}"
-        cmd = [cc, "-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
+        cmd = [cc, "-shared", "-fPIC", "-O3", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
                "-fvisibility=default", "-I", str(src), "-o", str(lib)]
         cmd += [str(src / f) for f in C_SOURCES] + ["-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)

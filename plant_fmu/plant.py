@@ -28,7 +28,7 @@ from plant_fmu.build import fmu_path
 from plant_fmu.parameters import Robot, load_robot
 from plant_fmu.variables import bool_variables, parameter_values, real_variables
 
-__all__ = ["Plant", "PlantError", "PlantOutputs"]
+__all__ = ["Plant", "PlantError", "PlantOutputs", "Probe"]
 
 _REAL_OUTPUTS = [v.name for v in real_variables() if v.causality == "output"]
 _BOOL_OUTPUTS = ["overcurrent", "brake_engaged"]
@@ -230,6 +230,15 @@ class Plant:
             overcurrent=bool(self._bout_buf[0]), brake_engaged=bool(self._bout_buf[1]),
         )
 
+    def probe(self, names: Sequence[str]) -> "Probe":
+        """A preallocated reader of the named Real variables: ``probe.read()``
+        returns them in one FMI call as a numpy array (reused by the next read)."""
+        try:
+            vrs = [self._vr[n] for n in names]
+        except KeyError as exc:
+            raise PlantError(f"no variable {exc.args[0]!r} in the plant FMU") from None
+        return Probe(self._fmu, vrs)
+
     def read(self, names: Sequence[str]) -> list[float]:
         """Any Real variables by name (slower than outputs(); for occasional reads)."""
         try:
@@ -252,6 +261,21 @@ class Plant:
 
     def free_state(self, snapshot) -> None:
         self._fmu.freeFMUstate(snapshot[0])
+
+
+class Probe:
+    """Reads a fixed set of Real variables with one FMI call into one buffer."""
+
+    def __init__(self, fmu: FMU2Slave, vrs: list[int]) -> None:
+        self._fmu = fmu
+        self._n = len(vrs)
+        self._vr = (ctypes.c_uint * self._n)(*vrs)
+        self._buf = (ctypes.c_double * self._n)()
+        self.values = np.frombuffer(self._buf, dtype=np.float64)
+
+    def read(self) -> np.ndarray:
+        self._fmu.fmi2GetReal(self._fmu.component, self._vr, self._n, self._buf)
+        return self.values
 
 
 def remove_unpacked() -> None:

@@ -418,11 +418,9 @@ static void constrained_accel(ModelData *m, const Dyn *d, double acc[3]) {
 }
 
 /* state layout: theta[3], omega[3], energy[3], dissipated, net, quiescent */
-static void derivatives_at(ModelData *m, const double *x, double *dx) {
-    Dyn d;
-    motor_side(m, x, x + 3, &d);
-    double acc[3];
-    constrained_accel(m, &d, acc);
+static void derivatives_from(ModelData *m, const double *x, const Dyn *dp, const double *acc,
+                             double *dx) {
+    const Dyn d = *dp;
     double diss = 0.0, net = 0.0;
     for (int j = 0; j < NJ; j++) {
         double w = x[3 + j], i = d.i[j];
@@ -440,6 +438,14 @@ static void derivatives_at(ModelData *m, const double *x, double *dx) {
     dx[12] = d.p_ext;
 }
 
+static void derivatives_at(ModelData *m, const double *x, double *dx) {
+    Dyn d;
+    motor_side(m, x, x + 3, &d);
+    double acc[3];
+    constrained_accel(m, &d, acc);
+    derivatives_from(m, x, &d, acc, dx);
+}
+
 void model_get_states(const ModelData *m, double *x) {
     for (int s = 0; s < N_STATES; s++) x[s] = m->r[STATE_VR[s]];
 }
@@ -447,6 +453,7 @@ void model_get_states(const ModelData *m, double *x) {
 void model_set_states(ModelData *m, const double *x) {
     for (int s = 0; s < N_STATES; s++) m->r[STATE_VR[s]] = x[s];
     m->outputs_valid = 0;
+    m->k1_valid = 0;
 }
 
 void model_derivatives(ModelData *m, double *dx) {
@@ -510,7 +517,16 @@ static void decide_stiction(ModelData *m, const int candidate[NJ]) {
             double e = fabs(m->lambda[j]) - mu;
             if (e > excess) { excess = e; worst = j; }
         }
-        if (worst < 0) return;
+        if (worst < 0) {
+            /* these are the derivatives at this state with these modes: keep
+             * them as the next RK4 step's first stage */
+            double x[N_STATES];
+            model_get_states(m, x);
+            derivatives_from(m, x, &d, acc, m->k1);
+            memcpy(m->k1_icmd, m->i_cmd, sizeof m->k1_icmd);
+            m->k1_valid = 1;
+            return;
+        }
         m->mode[worst] = MODE_SLIDING;
         m->slide_dir[worst] = m->lambda[worst] > 0.0 ? 1 : -1;
     }
@@ -606,7 +622,13 @@ static void rk4_step(ModelData *m, double h) {
     double x[N_STATES], k1[N_STATES], k2[N_STATES], k3[N_STATES], k4[N_STATES], y[N_STATES];
     double imax_seen[NJ] = {0, 0, 0};
     model_get_states(m, x);
-    derivatives_at(m, x, k1);
+    if (m->k1_valid) {
+        memcpy(k1, m->k1, sizeof k1);
+        memcpy(m->i_cmd, m->k1_icmd, sizeof m->k1_icmd);
+    } else {
+        derivatives_at(m, x, k1);
+    }
+    m->k1_valid = 0;
     for (int j = 0; j < NJ; j++) if (fabs(m->i_cmd[j]) > imax_seen[j]) imax_seen[j] = fabs(m->i_cmd[j]);
     for (int s = 0; s < N_STATES; s++) y[s] = x[s] + 0.5 * h * k1[s];
     derivatives_at(m, y, k2);
@@ -629,9 +651,12 @@ static void rk4_step(ModelData *m, double h) {
         any |= cand[j];
     }
     if (any) decide_stiction(m, cand);
-    /* motors that left stiction but did not move: keep their direction */
+    /* sliding motors keep the direction they move in */
     for (int j = 0; j < NJ; j++)
-        if (m->mode[j] == MODE_SLIDING && omega[j] != 0.0) m->slide_dir[j] = omega[j] > 0 ? 1 : -1;
+        if (m->mode[j] == MODE_SLIDING && omega[j] != 0.0) {
+            int dir = omega[j] > 0 ? 1 : -1;
+            if (dir != m->slide_dir[j]) { m->slide_dir[j] = dir; m->k1_valid = 0; }
+        }
     m->b[VRB_overcurrent] = m->overcurrent;
 }
 
@@ -639,6 +664,7 @@ void model_do_step(ModelData *m, double H) {
     double h = R(step_size);
     double t_end = m->time + H;
     int was = m->brake;
+    m->k1_valid = 0;                /* inputs may have changed since the last step */
     refresh_brake(m);
     if (was != m->brake) {          /* brakes let go or caught: re-decide stiction now */
         int cand[NJ];
@@ -657,6 +683,7 @@ void model_do_step(ModelData *m, double H) {
             double part = t_rel - ts;
             if (part > 1e-12) { m->time = ts; rk4_step(m, part); }
             m->hanging_attached = 0;
+            m->k1_valid = 0;
             if (dt - part > 1e-12) rk4_step(m, dt - (part > 1e-12 ? part : 0.0));
             continue;
         }

@@ -28,6 +28,11 @@ typedef struct {
     double lambda[NJ];         /* stiction torque of stuck motors */
     double i_cmd[NJ];          /* unsaturated current commands */
     int outputs_valid;
+    /* the first RK4 stage of the next step, when the stiction decision has
+     * already computed it at this state (cleared by any change) */
+    double k1[N_STATES];
+    double k1_icmd[NJ];
+    int k1_valid;
 } ModelData;
 
 /* fixed-size state of the FMU, for get/set/serialize FMUstate */
