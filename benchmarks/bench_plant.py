@@ -3,8 +3,9 @@
 Paths measured (each several times, medians):
 - simulate_fmu: fmpy's simulate_fmu with an input signal (the path users take),
   with the FMU extracted and its model description read once beforehand;
-- lean loop: one FMU instance, per 10 ms: set inputs, doStep, get outputs
-  (plant_fmu.plant.Plant, the emulator's and planner's path);
+- lean loop: one FMU instance, per 10 ms: set inputs, doStep, read joint
+  angles, currents and energy (plant_fmu.plant.Plant with a Probe, the
+  planner's path);
 - model only (baseline): one doStep over the whole 20 s with constant inputs:
   the same 20 000 internal RK4 steps with no FMI calls in between.
 
@@ -62,7 +63,14 @@ def main(argv=None) -> int:
                          output_interval=PERIOD, input=signal, output=["q[1]", "energy_total"])
         assert len(r) >= n
 
+    def user_path_no_input():
+        simulate_fmu(unzipdir, model_description=md, fmi_type="CoSimulation", stop_time=SIM_S,
+                     output_interval=PERIOD, start_values={"servo_enable": True},
+                     output=["q[1]", "energy_total"])
+
     plant = Plant()
+    probe = plant.probe(["q[1]", "q[2]", "q[3]", "current[1]", "current[2]", "current[3]",
+                         "energy_total"])
 
     def lean_loop():
         plant.reset()
@@ -70,7 +78,7 @@ def main(argv=None) -> int:
         for k in range(n):
             plant.set_inputs(servo_voltage=v[k])
             plant.step(PERIOD)
-            plant.outputs()
+            probe.read()
 
     def model_only():
         plant.reset()
@@ -81,6 +89,7 @@ def main(argv=None) -> int:
         "model only (baseline)": median_time(model_only, args.runs),
         "lean loop": median_time(lean_loop, args.runs),
         "simulate_fmu with input": median_time(user_path, args.runs),
+        "simulate_fmu, no input signal": median_time(user_path_no_input, args.runs),
     }
     base = res["model only (baseline)"]["median_s"]
     lean = res["lean loop"]["median_s"]
@@ -88,6 +97,9 @@ def main(argv=None) -> int:
     res["lean loop / baseline"] = f"{lean / base:.2f}x"
     res["simulate_fmu / baseline"] = f"{user / base:.2f}x"
     res["FMI call overhead per 10 ms cycle"] = f"{(lean - base) / n * 1e6:.1f} us"
+    no_in = res["simulate_fmu, no input signal"]["median_s"]
+    res["fmpy input handling per 10 ms step"] = f"{(user - no_in) / n * 1e6:.0f} us"
+    res["fmpy stepping + recording per 10 ms step"] = f"{(no_in - base) / n * 1e6:.0f} us"
     res["lean loop real-time factor"] = f"{SIM_S / lean:.0f}x"
     res["simulate_fmu real-time factor"] = f"{SIM_S / user:.0f}x"
     res["target <= 100 ms (lean, simulate_fmu)"] = (
