@@ -30,7 +30,6 @@ from common import median_time, report  # noqa: E402
 
 from plant_fmu.build import fmu_path  # noqa: E402
 from plant_fmu.plant import Plant  # noqa: E402
-from plant_fmu.signals import zero_order_hold  # noqa: E402
 
 SIM_S = 20.0
 PERIOD = 0.01
@@ -51,10 +50,18 @@ def main(argv=None) -> int:
     n = int(round(SIM_S / PERIOD))
     v = voltages(n)
     t = np.arange(n) * PERIOD
-    signal = zero_order_hold(t, {"servo_voltage[1]": v[:, 0], "servo_voltage[2]": v[:, 1],
-                                 "servo_voltage[3]": v[:, 2], "force_ext[1]": 0 * t,
-                                 "force_ext[2]": 0 * t, "force_ext[3]": 0 * t,
-                                 "servo_enable": np.ones(n, bool)})
+    # In Co-Simulation fmpy sets inputs at the communication points; with the
+    # samples on those points a plain table is already a zero-order hold (the
+    # repeated-time form of plant_fmu.signals is what Model Exchange needs, and
+    # fmpy scans its event list linearly at every step)
+    signal = np.zeros(n, dtype=[("time", float), ("servo_voltage[1]", float),
+                                ("servo_voltage[2]", float), ("servo_voltage[3]", float),
+                                ("force_ext[1]", float), ("force_ext[2]", float),
+                                ("force_ext[3]", float), ("servo_enable", bool)])
+    signal["time"] = t
+    for j in range(3):
+        signal[f"servo_voltage[{j + 1}]"] = v[:, j]
+    signal["servo_enable"] = True
     unzipdir = extract(str(fmu))
     md = read_model_description(unzipdir)
 
