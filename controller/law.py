@@ -90,4 +90,11 @@ def _pi_factory(robot, parameters=None) -> ControllerLaw:
     return PiLaw.for_robot(robot, parameters)
 
 
+def _impedance_factory(robot, parameters=None) -> ControllerLaw:
+    from controller.impedance.law import ImpedanceLaw
+
+    return ImpedanceLaw(robot, parameters)
+
+
 register_law("pi", _pi_factory)
+register_law("impedance", _impedance_factory)

@@ -1,0 +1,72 @@
+"""The impedance scenarios on the command line, as options of ``v15 run``::
+
+    v15 run --controller impedance --scenario step-force --json
+    v15 run --controller impedance --scenario table-contact --param b=1000
+    v15 run --controller impedance --scenario adaptive-contact --param world_model=true
+
+``--param NAME=VALUE`` (repeatable) sets a scenario parameter (duration_s,
+t_event, step_N, gap_m, noise_N, ...) or one of the impedance law's (m, b, k,
+b_z, adaptation, threshold_N, b_raise, b_hold, decay_s, world_model, ...);
+docs/impedance.md lists them. A scenario always runs in lockstep, in one
+process (the emulated hardware, CPU_0's force chain and CPU_2's controller);
+``--duration`` and ``--seed`` of ``v15 run`` apply to it.
+"""
+
+from __future__ import annotations
+
+import json
+
+from v15hil.errors import UserError
+
+__all__ = ["SCENARIO_HELP", "add_scenario_options", "parse_params", "scenario_command"]
+
+# (not imported from scenarios.py: building the parser should stay light)
+SCENARIO_HELP = "step-force, step-position, table-contact, padded-contact, adaptive-contact"
+
+
+def add_scenario_options(p) -> None:
+    """--scenario and --param on a ``v15 run`` parser."""
+    p.add_argument("--scenario", metavar="NAME",
+                   help="with --controller impedance: run an impedance experiment in lockstep "
+                        f"and print its metrics ({SCENARIO_HELP})")
+    p.add_argument("--param", dest="impedance_params", action="append", default=[],
+                   metavar="NAME=VALUE", help="a scenario or impedance law parameter, e.g. "
+                                              "--param b=130 (docs/impedance.md)")
+
+
+def parse_params(items) -> dict:
+    """NAME=VALUE strings -> {NAME: value} (numbers and true/false as JSON)."""
+    out = {}
+    for text in items:
+        if "=" not in text:
+            raise UserError(f"--param {text!r}: expected NAME=VALUE, e.g. b=130")
+        name, value = (s.strip() for s in text.split("=", 1))
+        if not name:
+            raise UserError(f"--param {text!r}: no name before '='")
+        try:
+            out[name] = json.loads(value)
+        except ValueError:
+            out[name] = value
+    return out
+
+
+def scenario_command(args) -> int:
+    """Run the scenario of ``args.scenario``; print its metrics."""
+    from controller.impedance.scenarios import run_scenario
+
+    if getattr(args, "scenario", None) is None:
+        raise UserError("--param needs --scenario NAME (with --controller impedance)")
+    if getattr(args, "controller", "impedance") != "impedance":
+        raise UserError(f"--scenario needs --controller impedance (got {args.controller!r})")
+    params = parse_params(getattr(args, "impedance_params", []))
+    if getattr(args, "duration", None) is not None:
+        params.setdefault("duration_s", args.duration)
+    if getattr(args, "seed", None):
+        params.setdefault("seed", args.seed)
+    metrics = run_scenario(args.scenario, params, lockstep=True)
+    if getattr(args, "json", False):
+        print(json.dumps(metrics))
+    else:
+        print(f"scenario {args.scenario}: "
+              + ", ".join(f"{k} {'-' if v is None else v}" for k, v in metrics.items()))
+    return 0
