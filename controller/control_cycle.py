@@ -41,6 +41,7 @@ from controller.software_encoder import SoftwareEncoder, max_counts_per_cycle
 from controller.status_bits import INPUT_BYTES, IoBits, encode_outputs
 from controller.switch import ControllerSwitch
 from io_emulator import addresses as A
+from io_emulator.client import TransactionTimeout
 from io_emulator.registers import BusError
 from v15hil.errors import UserError
 
@@ -86,13 +87,18 @@ class ControlCycle:
     :param wait_for_start: wait for the program start input before servo power.
     :param enable_settle_cycles: periods to hold after closing the relays.
     :param jump_margin: encoder jump threshold over the physical limit.
+    :param can_retries: a register access lost on the bus (over CAN: a
+        transaction timeout) is sent again up to this many times within the
+        cycle (counted in ``lost_transactions``); still lost, it is a fatal
+        error like a refused access.
     """
 
     def __init__(self, client, robot="v15", law: ControllerLaw | None = None, period_ms: int = 10,
                  *, known_posture=None, homing_speeds: HomingSpeeds | None = None,
                  homing_order=(0, 1, 2), wait_for_start: bool = False,
                  enable_settle_cycles: int = 2, jump_margin: float = 1.5,
-                 switch_hold_cycles: int = 2, messages: OperatorMessages | None = None) -> None:
+                 switch_hold_cycles: int = 2, messages: OperatorMessages | None = None,
+                 can_retries: int = 5) -> None:
         from plant_fmu.parameters import load_robot
 
         self.client = client
@@ -112,7 +118,7 @@ class ControlCycle:
             raise UserError(f"jump_margin = {jump_margin!r}: must be a number in [1, 10]")
         self.jump_margin = float(jump_margin)
         for name, v in (("enable_settle_cycles", enable_settle_cycles),
-                        ("switch_hold_cycles", switch_hold_cycles)):
+                        ("switch_hold_cycles", switch_hold_cycles), ("can_retries", can_retries)):
             if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 1000:
                 raise UserError(f"{name} = {v!r}: must be an integer in [0, 1000]")
         if sorted(homing_order) != [0, 1, 2]:
@@ -139,6 +145,8 @@ class ControlCycle:
         self._want_home_status = False
         self._initialised = False
         self.cycles = 0
+        self.can_retries = int(can_retries)
+        self.lost_transactions = 0     # register accesses lost on the bus (each attempt)
         self._build_ops()
 
     # ---- configuration ----
@@ -215,7 +223,7 @@ class ControlCycle:
         ops += [("w", A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
         for a, v in encode_outputs(self._output_levels(servo_on=False)).items():
             ops.append(("w", a, 8, v))
-        results = self.client.transact(ops)
+        results = self._transact(ops)
         bad = [r for r in results if isinstance(r, BusError)]
         if bad:
             self.faults.trip(Fault.BUS_ERROR, f"hardware init: {bad[0]}", t_ms)
@@ -298,11 +306,30 @@ class ControlCycle:
         self.buffer.publish_state(result)
         return result
 
+    def _transact(self, ops) -> list:
+        """One exchange; accesses lost on the bus are sent again (only those,
+        at most ``can_retries`` times). A retried status read comes after the
+        watchdog reload of its transaction: an expiry it would have shown has
+        already opened the card's relays (power off, brakes on)."""
+        res = self.client.transact(ops)
+        tries = 0
+        while True:
+            lost = [k for k, r in enumerate(res) if r.__class__ is TransactionTimeout]
+            if not lost:
+                return res
+            self.lost_transactions += len(lost)
+            if tries >= self.can_retries:
+                return res
+            tries += 1
+            res = list(res)
+            for k, r in zip(lost, self.client.transact([ops[k] for k in lost])):
+                res[k] = r
+
     def _read(self, t: int):
         """The read transaction: (IoBits, encoder readings or None, home status
         or None, Fault bits of refused accesses)."""
         ops = self._read_ops_homing if self._want_home_status else self._read_ops
-        res = self.client.transact(ops)
+        res = self._transact(ops)
         present = 0
         raw_ok = True
         for r in res:
@@ -358,7 +385,7 @@ class ControlCycle:
             for a, v in encode_outputs(levels).items():
                 if written.get(a) != v:
                     ops.append(("w", a, 8, v))
-        wres = self.client.transact(ops)
+        wres = self._transact(ops)
         for op, r in zip(ops[3:], wres[3:]):
             if r is None:
                 written[op[1]] = op[3]

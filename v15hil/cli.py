@@ -15,7 +15,10 @@ COMMAND_MODULES = (
     "plant_fmu.cli",
     "io_emulator.cli",
     "controller.cli",
+    "controller.runtime.cli",
     "planner.cli",
+    "planner.validation.cli",
+    "controller.fault_scenarios.cli",
     "v15hil.demo",
 )
 

@@ -1,0 +1,149 @@
+"""Benchmark: the four processes of ``v15 run``.
+
+1. Real time: a run of ``--realtime-s`` seconds (default 60) with the
+   sinewave planner; per periodic task the jitter p50 / p99 / max (lateness
+   of the task starts against their absolute deadlines) and the missed
+   cycles. Target: p99 <= 1 ms and no missed cycles on an idle machine.
+2. Lockstep: ``--lockstep-s`` seconds (default 20) of sinewave motion, as
+   fast as the processes go: the speed (virtual over wall time, the run
+   only, start-up excluded), the median over ``--runs`` runs, and as the
+   baseline measured in the same run the single-process lockstep runner of
+   controller/lockstep.py on the same setpoints (in-process transport and
+   python-can's virtual bus). Target: >= 10x real time. Where the wall time
+   of a lockstep tick goes (the clock master waiting for the tasks,
+   advancing the plant, publishing) is reported too.
+
+    .venv/bin/python benchmarks/bench_runtime.py [--realtime-s 60] [--lockstep-s 20] [--runs 3] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.common import report  # noqa: E402
+
+TARGET_P99_MS = 1.0
+TARGET_SPEED = 10.0
+SINE = {"amplitude": [0.2, 0.1, 0.1], "frequency": [0.25, 0.25, 0.25]}
+
+
+def _run(mode: str, seconds: float, folder: Path, name: str) -> tuple[dict, dict]:
+    from controller.runtime.run import Run
+    from controller.runtime.run_config import Ports, RunConfig
+    from controller.runtime.zenoh_layout import request
+
+    cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
+                    planner_params=SINE)
+    run = Run(cfg, record=folder / f"{name}.mcap")
+    try:
+        run.start()
+        run.wait()
+        hw = request(run.session, run.layout.control("hardware"), {"command": "stats"})
+        summary = run.stop()
+    finally:
+        run.close()
+    return summary, hw
+
+
+def realtime(seconds: float, folder: Path) -> dict:
+    s, _ = _run("realtime", seconds, folder, "realtime")
+    tasks = {f"{p}/{n}": {k: t[k] for k in ("period_ms", "cycles", "missed", "p50_ms", "p99_ms",
+                                            "max_ms")}
+             for p, ts in s["tasks"].items() for n, t in ts.items()}
+    worst_p99 = max(t["p99_ms"] for t in tasks.values())
+    return {"duration_s": s["duration_s"], "controller_cycles": s["cycles"],
+            "missed_cycles": s["missed_cycles"], "stale_setpoints": s["stale_setpoints"],
+            "jitter_ms": s["jitter_ms"], "tasks": tasks, "faults": s["faults"],
+            "target_p99_met": worst_p99 <= TARGET_P99_MS and s["missed_cycles"] == 0}
+
+
+def baseline(seconds: float, transport: str) -> float:
+    """Speed of the single-process lockstep runner on the same motion."""
+    import numpy as np
+
+    from controller import signals as S
+    from controller.lockstep import LockstepRunner
+
+    n = int(round(seconds * 100))
+    with LockstepRunner(transport=transport) as r:
+        sp = S.sinewave(r.q_start, SINE["amplitude"], SINE["frequency"], np.zeros(3), n)
+        t0 = time.perf_counter()
+        r.run(sp)
+        return seconds / (time.perf_counter() - t0)
+
+
+def lockstep(seconds: float, runs: int, folder: Path) -> dict:
+    speeds, base_in, base_can, walls = [], [], [], []
+    for k in range(runs):
+        s, hw = _run("lockstep", seconds, folder, f"lockstep{k}")
+        speeds.append(s["speed"])
+        walls.append(hw.get("lockstep_wall", {}))
+        base_in.append(baseline(seconds, "inprocess"))
+        base_can.append(baseline(seconds, "virtual-can"))
+    med = statistics.median(speeds)
+    per_tick = {k: round(statistics.median(w[k] for w in walls) / (seconds * 100) * 1e3, 3)
+                for k in walls[0]} if walls and walls[0] else {}
+    return {"runs": runs, "virtual_s": seconds, "speed_median": med, "speeds": speeds,
+            "baseline_single_process_inprocess": statistics.median(base_in),
+            "baseline_single_process_virtual_can": statistics.median(base_can),
+            "ratio_to_inprocess": round(med / statistics.median(base_in), 3),
+            "ratio_to_virtual_can": round(med / statistics.median(base_can), 3),
+            "master_ms_per_10ms_tick": per_tick,
+            "target_met": med >= TARGET_SPEED}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--realtime-s", type=float, default=60.0)
+    ap.add_argument("--lockstep-s", type=float, default=20.0)
+    ap.add_argument("--runs", type=int, default=3, help="lockstep runs (median)")
+    ap.add_argument("--skip-realtime", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    import os
+
+    with tempfile.TemporaryDirectory(prefix="v15-bench-runtime-") as tmp:
+        folder = Path(tmp)
+        # the machine's load says how far the real-time figures can be trusted
+        results = {"load_average_start": round(os.getloadavg()[0], 2), "cores": os.cpu_count()}
+        if not args.skip_realtime:
+            results["realtime"] = realtime(args.realtime_s, folder)
+        results["lockstep"] = lockstep(args.lockstep_s, args.runs, folder)
+        results["load_average_end"] = round(os.getloadavg()[0], 2)
+    if args.json:
+        report("runtime", results, True)
+        return 0
+    print(f"machine: {results['cores']} cores, load average {results['load_average_start']} at "
+          f"the start, {results['load_average_end']} at the end")
+    if "realtime" in results:
+        r = results["realtime"]
+        print(f"== real time: {r['duration_s']:g} s, {r['controller_cycles']} controller cycles, "
+              f"{r['missed_cycles']} missed, {r['stale_setpoints']} stale setpoints, "
+              f"faults {r['faults'] or 'none'}")
+        for name, t in r["tasks"].items():
+            print(f"  {name:<24} {t['period_ms']:>3} ms  cycles {t['cycles']:>6}  missed "
+                  f"{t['missed']:>4}  jitter p50 {t['p50_ms']:.3f}  p99 {t['p99_ms']:.3f}  "
+                  f"max {t['max_ms']:.3f} ms")
+        print(f"  target p99 <= {TARGET_P99_MS} ms and no missed cycle: "
+              f"{'met' if r['target_p99_met'] else 'not met'}")
+    lk = results["lockstep"]
+    print(f"== lockstep: {lk['virtual_s']:g} s of motion, {lk['runs']} runs: speed median "
+          f"{lk['speed_median']:.2f}x real time (runs {lk['speeds']})")
+    print(f"  baseline, same run: single-process runner {lk['baseline_single_process_inprocess']:.1f}x "
+          f"(in-process), {lk['baseline_single_process_virtual_can']:.1f}x (virtual CAN); "
+          f"ratios {lk['ratio_to_inprocess']} and {lk['ratio_to_virtual_can']}")
+    print(f"  clock master per 10 ms tick (ms): {lk['master_ms_per_10ms_tick']}")
+    print(f"  target >= {TARGET_SPEED:g}x: {'met' if lk['target_met'] else 'not met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,30 @@
+"""The hand controller server of CPU_0: the six-axis hand controller (x, y,
+z, roll, pitch, yaw) on its RTI-600 channels. Requests OPEN, CLOSE, READ,
+LOOPREAD; a reading is ``{"volts": [6], "axes": [6]}`` with axes = volts /
+10 V (full deflection +-1).
+"""
+
+from __future__ import annotations
+
+from controller.processes.cpu0.device import DeviceServer
+from controller.processes.cpu0.rti600_server import code_volts, read_channels
+
+__all__ = ["HandControllerServer"]
+
+FULL_SCALE_V = 10.0
+
+
+class HandControllerServer(DeviceServer):
+    name = "hand"
+    label = "hand controller"
+
+    def __init__(self, node, client, loop_period_ms: int = 10) -> None:
+        from io_emulator.io_parameters import load_io
+
+        super().__init__(node, client, loop_period_ms)
+        self.channels = list(load_io(node.config.robot).rti600_hand_controller)
+
+    def read(self, msg: dict) -> dict:
+        volts = [code_volts(c) for c in read_channels(self.client, self.channels)]
+        return {"volts": [round(v, 6) for v in volts],
+                "axes": [round(max(-1.0, min(1.0, v / FULL_SCALE_V)), 6) for v in volts]}

@@ -1,0 +1,72 @@
+"""The RTI-600 A/D card server of CPU_0: OPEN, CLOSE, READ, LOOPREAD.
+
+A channel is read as the card wants it: write the channel number to the base
+address (select and start the conversion), then read the base until the busy
+bit D15 is clear; all the channels of one reading go in one pipelined
+exchange (select, read, read per channel - the second read sees the data at
+the card's conversion time), with a follow-up read for a channel still busy.
+
+READ ``{"channels": [..]}`` (default all 32) replies ``{"channels", "codes",
+"volts"}``; a voltage is the middle of its code's interval.
+"""
+
+from __future__ import annotations
+
+from controller.processes.cpu0.device import DeviceServer
+from v15hil.errors import UserError
+
+__all__ = ["Rti600Server", "read_channels", "code_volts"]
+
+CHANNELS = 32
+MAX_BUSY_POLLS = 8
+
+
+def code_volts(code: int) -> float:
+    """Middle of the voltage interval of a 12-bit offset-binary code (+-10 V)."""
+    from io_emulator.rti600 import BITS, FULL_SCALE_V, volts
+
+    return volts(code) + FULL_SCALE_V / (1 << BITS)      # half of one code's 20 V / 4096
+
+
+def read_channels(client, channels) -> list[int]:
+    """The 12-bit codes of ``channels`` (BusError if the card refuses)."""
+    from io_emulator import addresses as A
+    from io_emulator.registers import BusError
+
+    base = A.RTI600_BASE
+    codes = []
+    ops = []
+    for ch in channels:
+        ops += [("w", base, 16, int(ch)), ("r", base, 16), ("r", base, 16)]
+    res = client.transact(ops)
+    for i, ch in enumerate(channels):
+        sel, r1, r2 = res[3 * i: 3 * i + 3]
+        for r in (sel, r1, r2):
+            if isinstance(r, BusError):
+                raise r
+        value = r2 if not r2 & A.RTI600_BUSY else (r1 if not r1 & A.RTI600_BUSY else None)
+        polls = 0
+        while value is None:
+            if polls >= MAX_BUSY_POLLS:
+                raise BusError(base, f"RTI-600 channel {ch} stayed busy")
+            (r,) = client.transact([("r", base, 16)])
+            if isinstance(r, BusError):
+                raise r
+            value = None if r & A.RTI600_BUSY else r
+            polls += 1
+        codes.append(value & A.RTI600_DATA_MASK)
+    return codes
+
+
+class Rti600Server(DeviceServer):
+    name = "rti600"
+    label = "RTI-600 A/D card"
+
+    def read(self, msg: dict) -> dict:
+        chans = msg.get("channels", list(range(CHANNELS)))
+        if not isinstance(chans, list) or not chans or not all(
+                isinstance(c, int) and not isinstance(c, bool) and 0 <= c < CHANNELS for c in chans):
+            raise UserError(f"READ channels = {chans!r}: a list of channel numbers 0-31")
+        codes = read_channels(self.client, chans)
+        return {"channels": list(chans), "codes": codes,
+                "volts": [round(code_volts(c), 6) for c in codes]}

@@ -1,0 +1,129 @@
+"""Fixtures of the runtime tests: a run of the four real processes (real
+Zenoh sessions on their own loopback ports, the real FMU), always stopped,
+and a check that no test leaves a process behind."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.runtime.run_config import Ports, RunConfig
+from plant_fmu.parameters import load_robot
+
+ROBOT = load_robot("v15")
+Q_START = np.asarray(ROBOT.postures["pick_place_start"], dtype=float)
+
+
+def _children() -> dict[int, int]:
+    """pid -> ppid of every live (non-zombie) process."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        rest = stat.rsplit(")", 1)[1].split()
+        if rest[0] == "Z":
+            continue
+        out[int(d)] = int(rest[1])
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def descendants(root: int | None = None) -> set[int]:
+    """Live descendants of ``root`` (default: this process), without
+    multiprocessing's resource tracker (one helper per parent, for its life)."""
+    root = os.getpid() if root is None else root
+    procs = _children()
+    found, todo = set(), [root]
+    while todo:
+        p = todo.pop()
+        for pid, ppid in procs.items():
+            if ppid == p and pid not in found:
+                found.add(pid)
+                todo.append(pid)
+    return {p for p in found if "resource_tracker" not in _cmdline(p)}
+
+
+@pytest.fixture(autouse=True)
+def no_orphans():
+    """Fail a test that leaves a child (or grandchild) process running; kill
+    it by pid."""
+    before = descendants()
+    yield
+    deadline = time.monotonic() + 10.0
+    left = descendants() - before
+    while left and time.monotonic() < deadline:
+        time.sleep(0.1)
+        left = descendants() - before
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, f"processes left running: {sorted(left)}"
+
+
+@pytest.fixture
+def config():
+    """make(**fields) -> a RunConfig on free ports of its own."""
+
+    def make(**fields) -> RunConfig:
+        fields.setdefault("ports", Ports.free())
+        return RunConfig(**fields)
+
+    return make
+
+
+@pytest.fixture
+def start_run(tmp_path):
+    """start(config, name) -> a started Run (recording in tmp_path), always closed."""
+    from controller.runtime.run import Run
+
+    runs = []
+
+    def start(cfg: RunConfig, name: str = "run", **kw):
+        run = Run(cfg, record=tmp_path / f"{name}.mcap", **kw)
+        runs.append(run)
+        return run.start()
+
+    yield start
+    for run in runs:
+        run.close()
+
+
+def overloaded() -> str | None:
+    """Why real-time assertions cannot be judged now (the machine runs more
+    than it has cores), or None."""
+    load = os.getloadavg()[0]
+    cores = os.cpu_count() or 1
+    return f"machine overloaded (load {load:.1f} on {cores} cores)" if load > cores else None
+
+
+def wait_until(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def read(path: Path):
+    from controller.recording.mcap_reader import read_recording
+
+    return read_recording(path)
