@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.force_sensor import apply_tool, check_transform  # the one force-sensor math
+
 from controller.processes.cpu0.device import DeviceServer
 from v15hil.errors import UserError
 
@@ -35,19 +37,6 @@ __all__ = ["ForceSensorServer", "apply_tool"]
 
 TOOLS = 5
 BIAS_SAMPLES = 50
-
-
-def apply_tool(wrench, T) -> np.ndarray:
-    """The wrench (sensor frame) expressed at the tool point in tool axes.
-
-    >>> T = np.eye(4); T[:3, 3] = [0.0, 0.0, 0.1]
-    >>> apply_tool([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], T).round(6).tolist()
-    [1.0, 0.0, 0.0, 0.0, -0.1, 0.0]
-    """
-    w = np.asarray(wrench, float)
-    R, p = np.asarray(T, float)[:3, :3], np.asarray(T, float)[:3, 3]
-    f, m = w[:3], w[3:]
-    return np.concatenate([R.T @ f, R.T @ (m - np.cross(p, f))])
 
 
 def force_data_addresses() -> tuple[int, ...]:
@@ -59,21 +48,6 @@ def force_data_addresses() -> tuple[int, ...]:
         base = A.FORCE_DATA if isinstance(A.FORCE_DATA, int) else A.FORCE_DATA[0]
         words = tuple(base + 2 * i for i in range(8))
     return tuple(words)
-
-
-def check_transform(matrix) -> np.ndarray:
-    try:
-        T = np.array(matrix, dtype=float)
-    except (TypeError, ValueError):
-        raise UserError("TOOL matrix: not numeric") from None
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise UserError(f"TOOL matrix: expected a finite 4x4 matrix, got shape {T.shape}")
-    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
-        raise UserError(f"TOOL matrix: last row {T[3].tolist()} must be [0, 0, 0, 1]")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise UserError("TOOL matrix: the upper left 3x3 is not a rotation")
-    return T
 
 
 class ForceSensorServer(DeviceServer):
