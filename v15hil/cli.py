@@ -34,8 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue  # that package has no commands yet
+            if exc.name and (name == exc.name or name.startswith(exc.name + ".")):
+                continue  # that package (or its cli module) is not installed
             raise
         module.register(sub)
     return parser
