@@ -34,13 +34,13 @@ TARGET_SPEED = 10.0
 SINE = {"amplitude": [0.2, 0.1, 0.1], "frequency": [0.25, 0.25, 0.25]}
 
 
-def _run(mode: str, seconds: float, folder: Path, name: str) -> tuple[dict, dict]:
+def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0) -> tuple[dict, dict]:
     from controller.runtime.run import Run
     from controller.runtime.run_config import Ports, RunConfig
     from controller.runtime.zenoh_layout import request
 
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
-                    planner_params=SINE)
+                    planner_params=SINE, nice=nice)
     run = Run(cfg, record=folder / f"{name}.mcap")
     try:
         run.start()
@@ -52,8 +52,8 @@ def _run(mode: str, seconds: float, folder: Path, name: str) -> tuple[dict, dict
     return summary, hw
 
 
-def realtime(seconds: float, folder: Path) -> dict:
-    s, _ = _run("realtime", seconds, folder, "realtime")
+def realtime(seconds: float, folder: Path, nice: int = 0) -> dict:
+    s, _ = _run("realtime", seconds, folder, "realtime", nice)
     tasks = {f"{p}/{n}": {k: t[k] for k in ("period_ms", "cycles", "missed", "p50_ms", "p99_ms",
                                             "max_ms")}
              for p, ts in s["tasks"].items() for n, t in ts.items()}
@@ -106,6 +106,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lockstep-s", type=float, default=20.0)
     ap.add_argument("--runs", type=int, default=3, help="lockstep runs (median)")
     ap.add_argument("--skip-realtime", action="store_true")
+    ap.add_argument("--skip-lockstep", action="store_true")
+    ap.add_argument("--nice", type=int, default=0,
+                    help="real time: change the processes' niceness (e.g. -10; needs the privilege)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     import os
@@ -115,8 +118,9 @@ def main(argv=None) -> int:
         # the machine's load says how far the real-time figures can be trusted
         results = {"load_average_start": round(os.getloadavg()[0], 2), "cores": os.cpu_count()}
         if not args.skip_realtime:
-            results["realtime"] = realtime(args.realtime_s, folder)
-        results["lockstep"] = lockstep(args.lockstep_s, args.runs, folder)
+            results["realtime"] = realtime(args.realtime_s, folder, args.nice)
+        if not args.skip_lockstep:
+            results["lockstep"] = lockstep(args.lockstep_s, args.runs, folder)
         results["load_average_end"] = round(os.getloadavg()[0], 2)
     if args.json:
         report("runtime", results, True)
@@ -125,7 +129,7 @@ def main(argv=None) -> int:
           f"the start, {results['load_average_end']} at the end")
     if "realtime" in results:
         r = results["realtime"]
-        print(f"== real time: {r['duration_s']:g} s, {r['controller_cycles']} controller cycles, "
+        print(f"== real time (niceness {args.nice:+d}): {r['duration_s']:g} s, {r['controller_cycles']} controller cycles, "
               f"{r['missed_cycles']} missed, {r['stale_setpoints']} stale setpoints, "
               f"faults {r['faults'] or 'none'}")
         for name, t in r["tasks"].items():
@@ -134,7 +138,9 @@ def main(argv=None) -> int:
                   f"max {t['max_ms']:.3f} ms")
         print(f"  target p99 <= {TARGET_P99_MS} ms and no missed cycle: "
               f"{'met' if r['target_p99_met'] else 'not met'}")
-    lk = results["lockstep"]
+    lk = results.get("lockstep")
+    if lk is None:
+        return 0
     print(f"== lockstep: {lk['virtual_s']:g} s of motion, {lk['runs']} runs: speed median "
           f"{lk['speed_median']:.2f}x real time (runs {lk['speeds']})")
     print(f"  baseline, same run: single-process runner {lk['baseline_single_process_inprocess']:.1f}x "

@@ -35,7 +35,8 @@ def _run(args) -> int:
         print(f"{summary['mode']} run: {summary['duration_s']:g} s, {summary['cycles']} cycles, "
               f"{summary['missed_cycles']} missed, {summary['stale_setpoints']} stale setpoints, "
               f"jitter p50 {j['p50']:.3f} / p99 {j['p99']:.3f} / max {j['max']:.3f} ms, "
-              f"energy {summary['energy_J']:.2f} J, {summary['speed']}x real time")
+              f"energy {summary['energy_J']:.2f} J"
+              + (f", {summary['speed']}x real time" if summary["mode"] == "lockstep" else ""))
         for f in summary["faults"]:
             print(f"  fault: {f}")
         print(f"recording: {summary['recording']}")

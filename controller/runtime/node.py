@@ -106,6 +106,7 @@ class Node:
         self._ready_token = None
         self._inboxes: dict[str, tuple[list, Callable[[dict], None]]] = {}
         self._inbox_lock = threading.Lock()
+        self._signalled = False
         listen, connect = config.ports.session(name)
         self.session = zenoh.open(loopback_config(listen, connect))
         self._events = self.counted(self.layout.events(name), "event")
@@ -388,13 +389,28 @@ class Node:
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
             return
-        signal.signal(signal.SIGTERM, lambda *_: self.stop())
+
+        def on_signal(signum, frame) -> None:
+            # no lock may be taken here: the handler runs in the main thread,
+            # possibly in the middle of a wait on the very lock stop() needs
+            self._signalled = True
+
+        signal.signal(signal.SIGTERM, on_signal)
         if self.config.supervised:
             # the supervisor stops the run in order on Ctrl-C; the terminal
             # sends SIGINT to the whole process group
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         else:
-            signal.signal(signal.SIGINT, lambda *_: self.stop())
+            signal.signal(signal.SIGINT, on_signal)
+        threading.Thread(target=self._watch_signals, name=f"{self.name}-signals",
+                         daemon=True).start()
+
+    def _watch_signals(self) -> None:
+        """Acts on a signal outside the handler."""
+        while not self._stop.wait(0.05):
+            if self._signalled:
+                self.stop()
+                return
 
     def _watch_parent(self) -> None:
         parent = os.getppid()

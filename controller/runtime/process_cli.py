@@ -113,7 +113,7 @@ def _process(args) -> int:
 def _router(args) -> int:
     """A Zenoh router (the multi-host hub) until Ctrl-C."""
     import signal
-    import threading
+    import time
 
     import zenoh
 
@@ -121,12 +121,12 @@ def _router(args) -> int:
 
     listen = args.listen or ["tcp/127.0.0.1:7446"]
     session = zenoh.open(router_config(listen, allow_remote=args.allow_remote))
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stopped = []      # set by the handler: no lock there
+    signal.signal(signal.SIGTERM, lambda *_: stopped.append(True))
     print(f"zenoh router listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
     try:
-        while not stop.wait(0.2):
-            pass
+        while not stopped:
+            time.sleep(0.1)
     except KeyboardInterrupt:
         pass
     finally:

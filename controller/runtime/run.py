@@ -420,10 +420,24 @@ class Run:
         self.close()
 
 
+class _Flag:
+    """A stop flag a signal handler may set: no lock (the handler runs in the
+    main thread, possibly inside a lock of the code it interrupts)."""
+
+    def __init__(self) -> None:
+        self.value = False
+
+    def set(self) -> None:
+        self.value = True
+
+    def is_set(self) -> bool:
+        return self.value
+
+
 def run_with_signals(run: Run, progress=None) -> dict:
     """Start, wait, stop: Ctrl-C or SIGTERM stops the run in order (a second
     one kills every process at once)."""
-    stop = threading.Event()
+    stop = _Flag()
     signals = (signal.SIGINT, signal.SIGTERM)
     previous = {s: signal.getsignal(s) for s in signals}
 

@@ -19,7 +19,6 @@ import multiprocessing as mp
 import os
 import signal
 import sys
-import threading
 
 from controller.runtime.run_config import RunConfig
 
@@ -28,8 +27,15 @@ __all__ = ["Supervisor", "child_main"]
 
 def child_main(name: str, config: RunConfig) -> None:
     """Entry point of a spawned child: the process ``name`` of the run."""
+    spawner = mp.parent_process()
+    parent = spawner.pid if spawner is not None else os.getppid()
     if config.supervised:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        from controller.runtime.node import die_with_parent
+
+        die_with_parent()           # from the first moment: start-up can take a while
+        if os.getppid() != parent:  # the parent died before that
+            os._exit(1)
     try:
         os.dup2(2, 1)            # keep the supervisor's stdout for its own output
     except OSError:
@@ -62,15 +68,13 @@ class Supervisor:
         self._ctx = mp.get_context("spawn")
         self.procs: dict[str, mp.process.BaseProcess] = {}
         self.exit_codes: dict[str, int | None] = {}
-        self._lock = threading.Lock()
         atexit.register(self.kill_all)
 
     def spawn(self, name: str) -> int:
         """Start process ``name``; its pid."""
         p = self._ctx.Process(target=child_main, args=(name, self.config), name=f"v15-{name}")
         p.start()
-        with self._lock:
-            self.procs[name] = p
+        self.procs[name] = p
         return p.pid
 
     def pid(self, name: str) -> int | None:
@@ -116,10 +120,9 @@ class Supervisor:
         return dict(self.exit_codes)
 
     def kill_all(self) -> None:
-        """SIGKILL every child still running, by pid, and reap it."""
-        with self._lock:
-            procs = list(self.procs.items())
-        for name, p in procs:
+        """SIGKILL every child still running, by pid, and reap it (also from a
+        signal handler: no lock; children are added by the main thread only)."""
+        for name, p in list(self.procs.items()):
             try:
                 if p.is_alive():
                     os.kill(p.pid, signal.SIGKILL)

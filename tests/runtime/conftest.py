@@ -60,17 +60,41 @@ def descendants(root: int | None = None) -> set[int]:
     return {p for p in found if "resource_tracker" not in _cmdline(p)}
 
 
+def started_by(nodeid: str) -> set[int]:
+    """Live processes started during test ``nodeid``, wherever they are now:
+    one that lost its parent is re-parented to init, but keeps the
+    PYTEST_CURRENT_TEST it inherited."""
+    mark = f"PYTEST_CURRENT_TEST={nodeid} (".encode()
+    me = os.getpid()
+    found = set()
+    for pid in _children():
+        if pid == me:
+            continue
+        try:
+            with open(f"/proc/{pid}/environ", "rb") as fh:
+                env = fh.read()
+        except OSError:
+            continue
+        if mark in env and "resource_tracker" not in _cmdline(pid):
+            found.add(pid)
+    return found
+
+
 @pytest.fixture(autouse=True)
-def no_orphans():
-    """Fail a test that leaves a child (or grandchild) process running; kill
-    it by pid."""
+def no_orphans(request):
+    """Fail a test that leaves a process running - a child, a grandchild, or
+    one orphaned by a killed parent; kill it by pid."""
     before = descendants()
     yield
+
+    def left_now() -> set[int]:
+        return (descendants() - before) | started_by(request.node.nodeid)
+
     deadline = time.monotonic() + 10.0
-    left = descendants() - before
+    left = left_now()
     while left and time.monotonic() < deadline:
         time.sleep(0.1)
-        left = descendants() - before
+        left = left_now()
     for pid in left:
         try:
             os.kill(pid, signal.SIGKILL)
