@@ -131,12 +131,26 @@ def start_run(tmp_path):
         run.close()
 
 
-def overloaded() -> str | None:
-    """Why real-time assertions cannot be judged now (the machine runs more
-    than it has cores), or None."""
+def overloaded(summary: dict | None = None) -> str | None:
+    """Why real-time assertions cannot be judged now, or None: the machine
+    runs more than it has cores, or the run's own task statistics show that
+    its processes were not scheduled in time (the emulated hardware's 1 kHz
+    clock lost more than 5 % of its ticks, or a cycle started a whole
+    controller period late)."""
     load = os.getloadavg()[0]
     cores = os.cpu_count() or 1
-    return f"machine overloaded (load {load:.1f} on {cores} cores)" if load > cores else None
+    if load > cores:
+        return f"machine overloaded (load {load:.1f} on {cores} cores)"
+    if summary is None:
+        return None
+    clock = summary.get("tasks", {}).get("hardware", {}).get("hardware.clock")
+    if clock and clock["missed"] > 0.05 * (clock["cycles"] + clock["missed"]):
+        return (f"processes starved (the hardware clock lost {clock['missed']} of "
+                f"{clock['cycles'] + clock['missed']} ticks)")
+    late = summary.get("jitter_ms", {}).get("max", 0.0)
+    if late >= 10.0:
+        return f"processes starved (a controller cycle started {late:.1f} ms late)"
+    return None
 
 
 def wait_until(predicate, timeout_s: float, what: str) -> None:

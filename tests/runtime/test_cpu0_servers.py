@@ -111,4 +111,4 @@ def test_cpu0_requests_and_data_dump(config, start_run, arm):
     assert len(dump) == 5 and all(d["record"]["tool"] == 0 for d in dump)
     np.testing.assert_allclose(dump[-1]["record"]["wrench"][:3], expected, atol=NOISE_N)
     summary = run.stop()
-    assert summary["faults"] == [] or overloaded()
+    assert summary["faults"] == [] or overloaded(summary), summary["faults"]

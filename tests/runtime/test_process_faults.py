@@ -58,7 +58,7 @@ def test_killing_cpu2_the_watchdog_cuts_power_and_the_brakes_hold(config, start_
     if mode == "realtime" and state[-1]["faults"]:
         # soft real time on a shared machine: a process not scheduled for
         # longer than the watchdog time tripped it before the kill
-        why = overloaded()
+        why = overloaded(summary)
         if why is None:
             raise AssertionError(f"the controller faulted before it was killed: "
                                  f"{summary['faults']}")

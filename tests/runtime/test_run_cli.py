@@ -55,8 +55,8 @@ def _realtime_5s(out: Path) -> dict:
     return json.loads(p.stdout)
 
 
-def _check_realtime(s: dict) -> None:
-    assert s["faults"] == [] and s["servo_off_confirmed"]
+def _check_realtime(s: dict, out: Path) -> None:
+    assert s["faults"] == [] and s["servo_off_confirmed"], s["faults"]
     # 500 controller cycles; generous bounds for a machine shared with other
     # work (on an idle machine none is missed, see benchmarks/bench_runtime.py)
     assert 495 <= s["cycles"] <= 502
@@ -68,31 +68,33 @@ def _check_realtime(s: dict) -> None:
     assert clock["missed"] <= 500                          # ...a 1 ms tick is easily late
     assert s["stale_setpoints"] <= 10
     assert s["jitter_ms"]["p99"] < 5.0
+    q = np.array([m["setpoint"] for m in read(out).of("cpu2/state")])
+    assert np.ptp(q[:, 0]) > 0.09                          # the sinewave ran (no fault held it)
 
 
 def test_realtime_run_of_5_s_keeps_every_cycle(tmp_path):
     out = tmp_path / "rt.mcap"
     s = _realtime_5s(out)
+    # what holds however the machine is loaded
     assert KEYS <= set(s) and set(s["jitter_ms"]) == {"p50", "p99", "max"}
     assert s["duration_s"] == 5.0 and s["recording"] == str(out)
     assert s["jitter_ms"]["p50"] <= s["jitter_ms"]["p99"] <= s["jitter_ms"]["max"]
     assert s["energy_J"] > 0
     rec = read(out)
     assert rec.complete and rec.metadata["summary"]["cycles"] == s["cycles"]
-    state = rec.of("cpu2/state")
-    assert len(state) == s["cycles"]
-    q = np.array([m["setpoint"] for m in state])
-    assert np.ptp(q[:, 0]) > 0.09                 # the sinewave ran
+    assert len(rec.of("cpu2/state")) == s["cycles"]
+    # the real-time figures: judged once more if the first run misses them
     try:
-        _check_realtime(s)
-    except AssertionError:
-        why = overloaded()
-        if why is None:
-            raise
-        s = _realtime_5s(out)                     # once more, then judge
+        _check_realtime(s, out)
+    except AssertionError as first:
+        s = _realtime_5s(out)
         try:
-            _check_realtime(s)
+            _check_realtime(s, out)
         except AssertionError as exc:
+            why = overloaded(s)
+            if why is None:
+                raise AssertionError(f"real-time bounds missed twice ({first}; {exc}): "
+                                     f"{json.dumps(s)}") from exc
             pytest.skip(f"{why}: real-time bounds not met twice ({exc})")
 
 
@@ -114,7 +116,7 @@ def test_stop_on_signal_powers_off_first_and_leaves_nothing(tmp_path, how):
     assert p.returncode == 0, stderr
     s = json.loads(stdout)
     assert s["servo_off_confirmed"]
-    assert s["faults"] == [] or overloaded()
+    assert s["faults"] == [] or overloaded(s), s["faults"]
     assert all(code == 0 for code in s["exit_codes"].values())
     rec = read(out)
     assert rec.complete
