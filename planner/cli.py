@@ -1,10 +1,15 @@
-"""``v15 evaluate`` and ``v15 plan``: the planner's command line.
+"""``v15 evaluate``, ``v15 plan`` and ``v15 study``: the planner's command line.
 
 - ``v15 evaluate PROBLEM [--representation time|phase] [--json]``: the cost of
   the problem's initial trajectory (one evaluation);
-- ``v15 plan PROBLEM --method powell [--representation c1|c2|quartic]
-  [--out SETPOINTS] [--json]``: optimise and optionally write the setpoint
-  file; a progress line goes to stderr every few seconds.
+- ``v15 plan PROBLEM --method METHOD [--representation c1|c2|quartic]
+  [--workers N] [--executor local|dask|serial --scheduler ADDRESS]
+  [--out SETPOINTS] [--plot DIR] [--json]``: optimise and optionally write
+  the setpoint file and figures; a progress line goes to stderr every few
+  seconds. METHOD: powell, mdp-time, mdp-phase, mdp-time+phase, mdp+powell,
+  dp, annealing, genetic, dual-annealing (:mod:`planner.methods`);
+- ``v15 study random-starts PROBLEM [--n 100] [--methods powell,mdp-time,mdp+powell]
+  [--json] [--plot DIR]``: planner.md's random-start study.
 
 PROBLEM is a built-in problem name (see ``v15 plan --help``) or a TOML file.
 """
@@ -17,8 +22,9 @@ import shlex
 import sys
 import time
 
-from planner.optimizer import METHODS
+from planner.methods import METHOD_NAMES, PARALLEL_METHODS, make_method
 from planner.splines import KINDS
+from v15hil.errors import UserError
 
 __all__ = ["register"]
 
@@ -85,21 +91,64 @@ class ProgressLine:
               f"{where}, {evaluator.wall_s:.1f} s", file=self.stream, flush=True)
 
 
-def _plan(args) -> int:
+def _executor(args, problem, parallel: bool):
+    """The executor context of the options (None: evaluate in this process)."""
+    import contextlib
+
+    from planner.parallel import open_executor
+
+    if args.executor == "serial" or not parallel:
+        if args.workers is not None and args.workers < 1:
+            raise UserError(f"--workers must be at least 1, got {args.workers}")
+        return contextlib.nullcontext(None)
+    return open_executor(args.executor, args.workers, args.scheduler, problem)
+
+
+def _run_with(args, problem, method, parallel, label, representation=None):
+    from concurrent.futures.process import BrokenProcessPool
+
     from planner.evaluation import Evaluator
+
+    progress = None if args.quiet else ProgressLine(label)
+    try:
+        with _executor(args, problem, parallel) as executor:
+            evaluator = Evaluator(problem, on_evaluation=progress, executor=executor)
+            return method.run(problem, representation=representation, evaluator=evaluator)
+    except BrokenProcessPool as exc:
+        raise UserError(f"the local process pool lost its workers ({exc}); "
+                        "try --executor serial") from None
+
+
+def _plan(args) -> int:
     from planner.setpoint_file import write_setpoints
 
+    if args.representation is not None and args.method != "powell":
+        raise UserError(f"--representation applies to --method powell only; {args.method} "
+                        "chooses its own (mdp-time, mdp+powell and the baselines: c2; "
+                        "mdp-phase: control vertices)")
+    method = make_method(args.method, max_evaluations=args.max_evaluations, stages=args.stages,
+                         points=args.points, spacing=args.spacing,
+                         terminal_points=args.terminal_points,
+                         terminal_spacing=args.terminal_spacing,
+                         phase_points=args.phase_points, phase_spacing=args.phase_spacing,
+                         tessellation=args.tessellation, axis_device=args.axis_device,
+                         seed=args.seed)
     problem = _problem(args)
-    rep = args.representation or problem.representation
-    method = METHODS[args.method](max_evaluations=args.max_evaluations)
-    progress = None if args.quiet else ProgressLine(f"plan {problem.name} {args.method} {rep}")
-    evaluator = Evaluator(problem, on_evaluation=progress)
+    rep = args.representation or (problem.representation if args.method == "powell" else None)
+    parallel = args.method in PARALLEL_METHODS
     try:
-        result = method.run(problem, representation=rep, evaluator=evaluator)
+        result = _run_with(args, problem, method, parallel,
+                           f"plan {problem.name} {args.method}", rep)
+        out = result.summary()
+        out["executor"] = args.executor if parallel and args.executor != "serial" else "serial"
+        out["workers"] = args.workers
+        out["setpoints"] = None
+        if args.plot:
+            from planner.plots import plan_figures
+
+            out["figures"] = plan_figures(problem, result, args.plot)
     finally:
         problem.close()
-    out = result.summary()
-    out["setpoints"] = None
     if args.out:
         period = problem.energy.period
         sp = result.trajectory.setpoints(period)
@@ -111,7 +160,7 @@ def _plan(args) -> int:
             "duration_s": result.trajectory.duration,
             "admissible": result.best.admissible,
             "energy_model": problem.energy.model,
-            "representation": rep,
+            "representation": result.representation,
             "method": args.method,
             "evaluations": result.evaluations,
             "created_by": "v15 " + " ".join(shlex.quote(a) for a in sys.argv[1:])
@@ -126,6 +175,52 @@ def _plan(args) -> int:
     else:
         _print_human(out)
     return 0
+
+
+def _study(args) -> int:
+    from concurrent.futures.process import BrokenProcessPool
+
+    from planner.study import final_energies, random_start_study
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    problem = _problem(args)
+    try:
+        with _executor(args, problem, True) as executor:
+            summary = random_start_study(problem, args.n, methods, args.seed, executor,
+                                         args.max_evaluations)
+        if args.plot:
+            from pathlib import Path
+
+            from planner.plots import study_figure
+
+            Path(args.plot).mkdir(parents=True, exist_ok=True)
+            summary["figures"] = [study_figure(summary, final_energies(summary),
+                                               Path(args.plot) / "random_starts.png")]
+    except BrokenProcessPool as exc:
+        raise UserError(f"the local process pool lost its workers ({exc})") from None
+    finally:
+        problem.close()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for m, st in summary["methods"].items():
+            print(f"{m:>12}: energy min {st['min_energy_J']:.6g} median "
+                  f"{st['median_energy_J']:.6g} max {st['max_energy_J']:.6g} J, "
+                  f"mean {st['mean_evaluations']:.0f} evaluations, "
+                  f"{st['admissible']}/{summary['starts']} admissible")
+    return 0
+
+
+def _add_executor_options(p) -> None:
+    from planner.parallel import EXECUTORS
+
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the local pool (default: all cores)")
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="where independent evaluations run: a local process pool "
+                        "(default), a Dask cluster (--scheduler), or in this process")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="Dask scheduler address, tcp://host:port (--executor dask)")
 
 
 def register(sub) -> None:
@@ -145,12 +240,55 @@ def register(sub) -> None:
         "plan", help="optimise a planning problem's trajectory",
         description=f"Optimise a problem. Built-in problems: {names}.")
     pl.add_argument("problem", metavar="PROBLEM", help="built-in problem name or TOML file")
-    pl.add_argument("--method", choices=sorted(METHODS), required=True)
+    pl.add_argument("--method", choices=METHOD_NAMES, required=True)
     pl.add_argument("--representation", choices=KINDS, default=None,
-                    help="time-domain spline (default: the problem's)")
+                    help="time-domain spline of --method powell (default: the problem's)")
     pl.add_argument("--out", metavar="SETPOINTS", help="write the setpoint file here")
     pl.add_argument("--max-evaluations", type=int, default=None, metavar="N",
                     help="cap on energy evaluations (default: the problem's)")
+    pl.add_argument("--stages", metavar="N[,N...]", default=None,
+                    help="MDP stages, e.g. 3,5 for a three-stage run, then five stages "
+                         "inserted (default: the initial knots, or 5)")
+    pl.add_argument("--points", metavar="Q[,Q...]", default=None,
+                    help="MDP angle points per joint and stage, one per stage count "
+                         "(default 3; the V15 reference: 5,3)")
+    pl.add_argument("--spacing", type=float, default=None, metavar="RAD",
+                    help="MDP angle spacing (default 0.2 rad)")
+    pl.add_argument("--terminal-points", type=int, default=None, metavar="M",
+                    help="time-scale points of the terminal stage (default 9)")
+    pl.add_argument("--terminal-spacing", type=float, default=None, metavar="S",
+                    help="their spacing (default: a tenth of the initial time)")
+    pl.add_argument("--phase-points", type=int, default=None, metavar="Q",
+                    help="phase-space points per stage (default 3)")
+    pl.add_argument("--phase-spacing", type=float, default=None, metavar="DELTA",
+                    help="phase-space spacing delta (default 0.1)")
+    pl.add_argument("--tessellation", choices=("1d", "2d"), default="1d",
+                    help="phase-space stage tessellation (default 1d, perpendicular)")
+    pl.add_argument("--axis-device", choices=("curved", "flat"), default="curved",
+                    help="how phase-space curves meet the thetadot = 0 axis: curved "
+                         "(finite acceleration, default) or flat (planner.md's device)")
+    pl.add_argument("--seed", type=int, default=0, help="seed of the stochastic baselines")
+    _add_executor_options(pl)
+    pl.add_argument("--plot", metavar="DIR", default=None, help="write PNG figures here")
     pl.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     pl.add_argument("--json", action="store_true", help="print one JSON object")
     pl.set_defaults(func=_plan)
+
+    st = sub.add_parser("study", help="planner studies (random starts)",
+                        description="Planner studies of planner.md.")
+    st_sub = st.add_subparsers(dest="study", metavar="STUDY")
+    st_sub.required = True
+    rs = st_sub.add_parser(
+        "random-starts", help="Powell and MDP from random starts",
+        description="planner.md's random-start study: final-energy statistics per method.")
+    rs.add_argument("problem", metavar="PROBLEM", help="built-in problem name or TOML file")
+    rs.add_argument("--n", type=int, default=100, help="number of starts (default 100)")
+    rs.add_argument("--methods", default="powell,mdp-time,mdp+powell",
+                    help="comma-separated, from powell, mdp-time, mdp+powell")
+    rs.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    rs.add_argument("--max-evaluations", type=int, default=None, metavar="N",
+                    help="cap per method and start")
+    _add_executor_options(rs)
+    rs.add_argument("--plot", metavar="DIR", default=None, help="write the histograms here")
+    rs.add_argument("--json", action="store_true", help="print one JSON object")
+    rs.set_defaults(func=_study)

@@ -7,8 +7,10 @@ representation, knots, values, slopes and time, bit for bit) is answered
 from the cache and not counted again. ``evaluations`` counts the energy-model
 runs exactly, line-search evaluations included; ``calls`` counts every
 request. ``map`` evaluates several trajectories, through an
-``concurrent.futures.Executor`` when one is given (a later optimiser's
-parallel stages); results come back in order and are counted the same way.
+``concurrent.futures.Executor`` when one is given (the parallel stages of
+the MDP; :mod:`planner.parallel` sends the trajectories to worker processes
+that build the problem once); results come back in order and are counted
+the same way.
 
 >>> from planner.problem import load_problem
 >>> ev = Evaluator(load_problem("single-link-min-energy"))
@@ -88,6 +90,12 @@ class Evaluator:
     def cost(self, trajectory) -> float:
         return self.evaluate(trajectory).cost
 
+    def pending(self, trajectories: Iterable) -> int:
+        """How many model runs evaluating these trajectories would take (the
+        distinct ones not in the cache); counts nothing."""
+        keys = {tr.key() for tr in trajectories}
+        return sum(1 for k in keys if k not in self._cache)
+
     def map(self, trajectories: Iterable) -> list:
         """Evaluate several trajectories (in parallel through the executor,
         if any); cached ones are not recomputed."""
@@ -108,7 +116,9 @@ class Evaluator:
         keys = list(todo)
         first = [trajectories[todo[k][0]] for k in keys]
         if self.executor is not None and len(first) > 1:
-            results = list(self.executor.map(self.problem.evaluate, first))
+            from planner.parallel import evaluate_all
+
+            results = evaluate_all(self.executor, self.problem, first)
         else:
             results = [self.problem.evaluate(tr) for tr in first]
         for key, tr, ev in zip(keys, first, results):

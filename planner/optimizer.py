@@ -30,8 +30,15 @@ from scipy.optimize import minimize
 from planner.evaluation import Evaluator
 from planner.splines import KINDS
 from planner.variables import TimeDomainVariables
+from v15hil.errors import UserError
 
-__all__ = ["KnotRefinementOptimizer", "Level", "METHODS", "Optimizer", "Powell", "Result"]
+__all__ = ["KnotRefinementOptimizer", "Level", "METHODS", "MethodError", "Optimizer", "Powell",
+           "Result"]
+
+
+class MethodError(UserError, ValueError):
+    """A method cannot run as configured (grid too large, bad option); the
+    message names the option."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +68,9 @@ class Result:
     wall_s: float
     levels: list[Level] = field(default_factory=list)
     stopped: str = ""
+    passes: list[dict] = field(default_factory=list)   # MDP passes (docs/planner.md)
+    grid: list[dict] = field(default_factory=list)     # the MDP grids the passes ran on
+    initial_trajectory: object = None                  # where the run started (for plots)
 
     def summary(self) -> dict:
         """The ``v15 plan --json`` fields (``setpoints`` is added by the CLI)."""
@@ -83,6 +93,8 @@ class Result:
                         "cost": lv.cost, "evaluations": lv.evaluations,
                         "iterations": lv.iterations} for lv in self.levels],
             "stopped": self.stopped,
+            "passes": list(self.passes),
+            "grid": list(self.grid),
         }
 
 

@@ -1,67 +1,67 @@
-"""``v15 demo``: the main job on its built-in defaults.
+"""``v15 demo`` (what ``make demo`` runs): the main job on its built-in
+defaults.
 
-The emulated Reis V15 at the pick-and-place start posture: CPU_2's controller
-(PI, 100 Hz, through the emulated I/O registers) holds the arm with servo power
-on; then the emergency stop input is pressed, the controller opens the servo
-enable relays within one cycle, and the brakes hold joints 2 and 3 while joint
-1 coasts to rest. Runs in virtual time (lockstep) and prints a short summary.
+Plans the Reis V15 pick and place (20 s, from (0.7853, -0.7853, -0.524) to
+(-2.356, -0.7853, -0.524) rad) as the original experiment did - time domain
+(three stages, then five), then phase space - executes the initial and the
+optimised trajectories on the emulated robot (the four processes in
+lockstep: hardware with the plant FMU, CPU_0's sensor servers, CPU_1's file
+planner, CPU_2's PI controller), measures each one's energy from the
+RTI-600's current-monitor and tachometer channels, prints the comparison
+table and writes setpoint files, recordings, plots and the table into one
+folder, named at the end. The ``quick`` planning profile keeps it to a few
+minutes on two cores (docs/validation.md says what it trims).
 """
 
 from __future__ import annotations
 
 import json
-
-import numpy as np
+import sys
+from pathlib import Path
 
 __all__ = ["register", "run_demo"]
 
 
-def run_demo(hold_s: float = 2.0, after_s: float = 2.0) -> dict:
-    from controller.lockstep import LockstepRunner
+def run_demo(out=None, profile: str = "quick", engine: str = "processes",
+             truth: str = "nominal", workers: int = 2, quiet: bool = False):
+    from planner.validation.report import build_report, default_out, progress_printer
 
-    with LockstepRunner(homing="skip") as run:
-        q0 = np.asarray(run.q_start, dtype=float)
-        held = run.run(lambda t: q0, duration_s=hold_s)
-        hold_err = np.abs(held.q_true[-1] - q0)
-        shoulder_current = float(held.current[-1][1])
-        energy_hold = float(held.energy_end)
-        run.emulator.set_input("emergency_stop", True)
-        stopped = run.run(lambda t: q0, duration_s=after_s)
-        off = ~stopped.servo_on
-        first_off = float(stopped.t[np.argmax(off)] - stopped.t[0]) if off.any() else None
-        q_after = stopped.q_true[off] if off.any() else stopped.q_true[-1:]
-        drift = np.max(np.abs(q_after - q_after[0]), axis=0)
-        return {
-            "posture_rad": q0.round(4).tolist(),
-            "hold_s": hold_s,
-            "hold_error_mrad": (hold_err * 1e3).round(3).tolist(),
-            "shoulder_holding_current_A": round(shoulder_current, 3),
-            "energy_holding_J": round(energy_hold, 2),
-            "servo_off_after_estop_s": first_off,
-            "brakes_engaged": bool(run.emulator.plant.outputs().brake_engaged),
-            "motion_after_servo_off_mrad": (drift * 1e3).round(4).tolist(),
-            "faults": [str(m) for m in stopped.messages][-3:],
-        }
+    out = Path(out) if out is not None else default_out("demo")
+    say = progress_printer(quiet)
+    if say is not None:
+        say(f"v15 demo: V15 pick and place, planned and executed on the emulated robot -> {out}/")
+    return build_report(out, profile, truth, engine, workers, False, True, say)
 
 
 def _cmd(args) -> int:
-    summary = run_demo()
+    report = run_demo(args.out, args.profile, args.engine, args.truth, args.workers,
+                      quiet=args.quiet or args.json)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(report.as_dict()))
         return 0
-    print("v15 demo: Reis V15 at the pick-and-place start posture (lockstep, virtual time)")
-    print(f"  posture (rad)                 {summary['posture_rad']}")
-    print(f"  held for {summary['hold_s']} s, error (mrad)  {summary['hold_error_mrad']}")
-    print(f"  shoulder holding current      {summary['shoulder_holding_current_A']} A")
-    print(f"  energy while holding          {summary['energy_holding_J']} J")
-    print(f"  emergency stop -> servo off   {summary['servo_off_after_estop_s']} s")
-    print(f"  brakes engaged                {summary['brakes_engaged']}")
-    print(f"  motion after servo off (mrad) {summary['motion_after_servo_off_mrad']}"
-          "  (joints 2, 3 braked; joint 1 coasts)")
+    print()
+    print(report.markdown())
+    print()
+    for p in report.plots:
+        print(f"plot: {p}")
+    print(f"recordings: {Path(report.out_dir) / 'recordings'}/ (v15 export RECORDING reads them)")
+    print(f"output folder: {report.out_dir}/  ({report.wall_s:.0f} s)")
+    sys.stdout.flush()
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="the main job: hold the arm, emergency stop, brakes (built-in defaults)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p = sub.add_parser("demo", help="the main job: plan the V15 pick and place, execute it on "
+                                    "the emulated robot, measure, report",
+                       description=__doc__.split("\n\n")[1].replace("\n", " "))
+    p.add_argument("--out", metavar="DIR", help="output folder (default out/demo-<time>/)")
+    p.add_argument("--profile", choices=("quick", "reference"), default="quick",
+                   help="planning budgets: quick (default, a few minutes) or reference")
+    p.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
+                   help="execute on the four processes (default) or in one process")
+    p.add_argument("--truth", default="nominal", metavar="nominal|mismatch|FILE",
+                   help="the plant executed on (default nominal)")
+    p.add_argument("--workers", type=int, default=2, help="planning worker processes")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.set_defaults(func=_cmd)

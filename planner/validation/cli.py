@@ -1,0 +1,116 @@
+"""``v15 validate`` and ``v15 report``: planner-to-execution validation on
+the emulated robot (docs/validation.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+__all__ = ["register"]
+
+
+def _progress(args):
+    if args.json or args.quiet:
+        return None
+    tty = sys.stderr.isatty()
+
+    def show(text: str) -> None:
+        if tty:
+            sys.stderr.write(f"\r  {text}   ")
+        else:
+            sys.stderr.write(f"  {text}\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _mrad(values) -> str:
+    return "[" + ", ".join(f"{1000.0 * v:.3f}" for v in values) + "] mrad"
+
+
+def print_validation(d: dict, out=None) -> None:
+    out = out or sys.stdout
+    model = d["model_energy_J"]
+    diff = d["difference_pct"]
+    p = lambda *a: print(*a, file=out)  # noqa: E731
+    p(f"validate {d['setpoints']}: {d['engine']} engine, {d['mode']}, truth {d['truth']}")
+    p(f"  model energy      {'-' if model is None else f'{model:10.2f} J'}   (the file's header)")
+    p(f"  measured energy   {d['measured_energy_J']:10.2f} J   "
+      + ("" if diff is None else f"({diff:+.2f} % of the model) ")
+      + f"RTI-600: {d['samples']} samples every {d['sample_period_ms']:g} ms, quantisation "
+        f"within {d['quantisation_bound_J']:.2f} J")
+    if d.get("plant_energy_J") is not None:
+        p(f"  plant energy      {d['plant_energy_J']:10.2f} J   (the FMU's supply energy, truth)")
+    p(f"  tracking error    rms {_mrad(d['tracking_rms_rad'])}, max {_mrad(d['tracking_max_rad'])}")
+    peaks = ", ".join(f"{x:.2f}" for x in d["peak_current_A"])
+    p(f"  peak current      [{peaks}] A   "
+      + ("OVERCURRENT: inadmissible" if d["overcurrent"] else "admissible"))
+    bad = [c for c in d["channels"] if not c["plausible"]]
+    if bad:
+        for c in bad:
+            p(f"  IMPLAUSIBLE       channel {c['channel']} ({c['signal']}) from "
+              f"{c['first_bad_ms']} ms: {c['reason']}")
+    else:
+        p("  channels          all six plausible")
+    for f in d.get("faults", []):
+        p(f"  FAULT             {f}  (the run did not execute the whole file)")
+    p(f"  recording         {d['recording']}")
+
+
+def _validate(args) -> int:
+    from planner.validation.validate import validate
+
+    progress = _progress(args)
+    result = validate(args.setpoints, args.truth, engine=args.engine, realtime=args.realtime,
+                      record=args.record, overwrite=args.overwrite,
+                      sample_period_ms=args.sample_ms, seed=args.seed, progress=progress)
+    if progress is not None and sys.stderr.isatty():
+        sys.stderr.write("\n")
+    d = result.as_dict()
+    if args.json:
+        print(json.dumps(d))
+    else:
+        print_validation(d)
+    return 1 if d["faults"] else 0
+
+
+def _report(args) -> int:
+    from planner.validation.report import run_report_command
+
+    return run_report_command(args)
+
+
+def register(sub) -> None:
+    v = sub.add_parser(
+        "validate", help="execute a setpoint file on the emulated robot and measure its energy",
+        description="Execute a setpoint file on the emulated robot (the four processes, lockstep "
+                    "by default), measure the energy from the RTI-600's current-monitor and "
+                    "tachometer channels, compare with the model estimate in the file's header, "
+                    "report tracking error, peak currents and admissibility. docs/validation.md.")
+    v.add_argument("setpoints", metavar="SETPOINTS", help="setpoint file (v15 plan --out)")
+    v.add_argument("--truth", default="nominal", metavar="nominal|mismatch|FILE",
+                   help="the plant executed on: nominal (the planner's model, default), mismatch "
+                        "(link 3 28.5 kg, improved friction) or a TOML file")
+    v.add_argument("--realtime", action="store_true", help="soft real time instead of lockstep")
+    v.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
+                   help="the four processes (default) or the single-process lockstep runner")
+    v.add_argument("--sample-ms", type=int, default=10, metavar="MS",
+                   help="RTI-600 sampling period (default 10 ms: every controller cycle)")
+    v.add_argument("--record", metavar="PATH", help="recording file (default "
+                                                    "recordings/validate-<name>-<time>.mcap)")
+    v.add_argument("--overwrite", action="store_true", help="replace an existing recording")
+    v.add_argument("--seed", type=int, default=0, help="seeds the emulator")
+    v.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    v.add_argument("--json", action="store_true", help="print one JSON object")
+    v.set_defaults(func=_validate)
+
+    from planner.validation.report import add_report_arguments
+
+    r = sub.add_parser(
+        "report", help="the V15 pick-and-place comparison table: plan, execute, measure",
+        description="The comparison table of the original experiment for the V15 pick and "
+                    "place: initial, three-stage and five-stage time domain, phase space; model "
+                    "energy, reduction, evaluations, measured energy on the emulated robot, "
+                    "reduction. Markdown, plots, --json. docs/validation.md.")
+    add_report_arguments(r)
+    r.set_defaults(func=_report)

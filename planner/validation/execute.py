@@ -1,0 +1,236 @@
+"""Execute a setpoint file on the emulated robot and record what happened.
+
+Two engines, one recording format (the runtime's MCAP topics, read back by
+:mod:`planner.validation.run_data`):
+
+- ``processes`` (the default): the four processes of ``v15 run`` - hardware,
+  CPU_0 (its motor state server samples the RTI-600 every
+  ``sample_period_ms``), CPU_1 (the file planner replays the file), CPU_2
+  (PI control) - in lockstep, or in soft real time with ``realtime``. The
+  controller runs half a period after the planner (as in real time; in
+  lockstep that is ``controller_phase_ms``), so every cycle applies the line
+  sent just before it and line k reaches the controller at its cycle k, the
+  timing the planner's closed-loop model assumes (docs/validation.md);
+- ``inprocess``: the single-process lockstep runner (controller and emulated
+  hardware in one process, the planner's own start: servo power and the law
+  from the first cycle), the RTI-600 sampled through the same registers
+  before every cycle. Fast and deterministic; the tests use it.
+
+The truth plant (:mod:`planner.validation.truth`) replaces the plant FMU's
+parameters; the controller is always the nominal one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from planner.validation.run_data import RunData, from_recording
+from planner.validation.truth import Truth, load_truth
+from v15hil.errors import UserError
+
+__all__ = ["ENGINES", "Execution", "execute", "load_setpoints"]
+
+ENGINES = ("processes", "inprocess")
+PREFIX = "v15"
+
+
+@dataclass
+class Execution:
+    """One execution of a setpoint file: its recording as arrays, and the
+    window of virtual time in which the file's lines were applied."""
+
+    path: str
+    setpoints: object               # planner.setpoint_file.SetpointFile
+    truth: Truth
+    engine: str
+    mode: str
+    data: RunData
+    t_from_ms: int                  # the cycle that applied line 1
+    t_to_ms: int                    # t_from + (lines - 1) * period: the file's time span
+    summary: dict
+    wall_s: float
+
+    @property
+    def period_ms(self) -> int:
+        return int(round(self.setpoints.period * 1000.0))
+
+    @property
+    def recording(self) -> str:
+        return self.data.recording
+
+
+def load_setpoints(path, robot: str = "v15"):
+    """The checked setpoint file (UserError naming the file and line) and
+    its period in whole milliseconds."""
+    from controller.processes.cpu1.file_planner import load_setpoint_file
+
+    p = Path(path)
+    if not p.exists():
+        raise UserError(f"{p}: no such setpoint file")
+    if p.is_dir():
+        raise UserError(f"{p}: is a folder, not a setpoint file")
+    return load_setpoint_file(p, robot)
+
+
+def default_record_path(path, engine: str) -> Path:
+    import datetime
+
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("recordings") / f"validate-{Path(path).stem}-{stamp}"
+    out, n = base.with_suffix(".mcap"), 1
+    while out.exists():
+        n += 1
+        out = Path(f"{base}-{n}.mcap")
+    return out
+
+
+def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
+            realtime: bool = False, record=None, overwrite: bool = False,
+            sample_period_ms: int = 10, seed: int = 0, faults=None,
+            progress: Callable[[str], None] | None = None) -> Execution:
+    """Run the setpoint file ``path`` on the emulated robot (see the module
+    text); the file and the truth are checked before anything moves."""
+    if engine not in ENGINES:
+        raise UserError(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    if isinstance(sample_period_ms, bool) or not isinstance(sample_period_ms, int) \
+            or not 1 <= sample_period_ms <= 1000:
+        raise UserError(f"sample period {sample_period_ms!r} ms: whole milliseconds in 1..1000")
+    sp, period_ms = load_setpoints(path)
+    truth = truth if isinstance(truth, Truth) else load_truth(truth)
+    record = Path(record) if record is not None else default_record_path(path, engine)
+    if record.exists() and not overwrite:
+        raise UserError(f"{record}: a recording of that name exists (nothing recorded is "
+                        "overwritten; choose another name)")
+    t0 = time.perf_counter()
+    if engine == "processes":
+        summary = _run_processes(path, sp, period_ms, truth, realtime, record, sample_period_ms,
+                                 seed, faults, progress)
+        mode = "realtime" if realtime else "lockstep"
+    else:
+        if realtime:
+            raise UserError("the in-process engine runs in lockstep only (use the processes "
+                            "engine for --realtime)")
+        if sample_period_ms != period_ms:
+            raise UserError(f"the in-process engine samples once per controller cycle "
+                            f"({period_ms} ms), not every {sample_period_ms} ms")
+        summary = _run_inprocess(sp, period_ms, truth, record, seed, faults, progress)
+        mode = "lockstep"
+    from controller.recording.mcap_reader import read_recording
+
+    data = from_recording(read_recording(record))
+    if not len(data.cycles.t_ms):
+        raise UserError(f"{record}: the run recorded no control cycle")
+    # the file spans (lines - 1) periods: its last line is the final state, held
+    # (the planner's closed-loop model runs the same cycles)
+    t_from = int(data.cycles.t_ms[0])
+    return Execution(str(path), sp, truth, engine, mode, data, t_from,
+                     t_from + (len(sp.t) - 1) * period_ms, summary, time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------- the four processes
+
+
+def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed, faults,
+                   progress) -> dict:
+    from controller.runtime.run import Run
+    from controller.runtime.run_config import Ports, RunConfig
+
+    # to the end of the file's span and two cycles more (its last samples)
+    duration_s = round(((len(sp.t) + 2) * period_ms + period_ms // 2) / 1000.0, 3)
+    cfg = RunConfig(ports=Ports.free(), mode="realtime" if realtime else "lockstep",
+                    prefix=PREFIX, robot="v15", seed=int(seed), planner="file",
+                    setpoints=str(path), duration_s=duration_s, controller_period_ms=period_ms,
+                    controller_phase_ms=period_ms // 2, loopread=("motor",),
+                    loop_period_ms=int(sample_ms), faults=list(faults or []),
+                    plant_overrides=dict(truth.overrides))
+    run = Run(cfg, record=record, overwrite=True)
+    duration = run.config.duration_s
+
+    def show(r) -> None:
+        if progress is not None:
+            progress(f"t = {r.t_ms / 1000.0:6.2f} / {duration:g} s")
+
+    try:
+        run.start()
+        run.wait(progress=show if progress is not None else None, interval_s=1.0)
+        summary = run.stop()
+    finally:
+        run.close()
+    bad = {k: v for k, v in summary.get("exit_codes", {}).items() if v not in (0, None)}
+    if bad:
+        raise UserError("the run's processes did not end cleanly: "
+                        + ", ".join(f"{k} exit code {v}" for k, v in sorted(bad.items()))
+                        + f" (recording kept: {record})")
+    return summary
+
+
+# ---------------------------------------------------------------- in one process
+
+
+def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict:
+    from controller.lockstep import LockstepRunner
+    from controller.master import Mode
+    from controller.recording.mcap_writer import RecordingWriter
+    from controller.runtime.zenoh_layout import encode
+    from planner.validation.measurement import Scaling, code_volts, read_motor_channels
+    from plant_fmu.plant import Plant
+
+    scaling = Scaling.for_robot("v15")
+    modes = list(Mode)
+    q = np.asarray(sp.q, float)
+    plant = Plant(truth.robot, q_start=q[0])
+    topics = {k: f"{PREFIX}/{k}" for k in ("cpu2/state", "cpu0/motor/data", "hardware/plant",
+                                           "cpu1/setpoint")}
+    seq = dict.fromkeys(topics, 0)
+    settings = {"engine": "inprocess", "truth": truth.name, "truth_overrides": truth.overrides,
+                "setpoints": str(sp.header.get("created_by", "")), "period_ms": period_ms,
+                "seed": seed, "faults": list(faults or [])}
+    writer = RecordingWriter(record, {"settings": settings}, overwrite=True)
+
+    def put(topic: str, msg: dict) -> None:
+        seq[topic] += 1
+        msg["seq"] = seq[topic]
+        writer.write(topics[topic], msg["t_ms"], msg["seq"], encode(msg))
+
+    def plant_record(run, t_ms: int) -> None:
+        o = plant.outputs()
+        put("hardware/plant", {"t_ms": t_ms, "q": o.q, "qd": o.qd, "motor_speed": o.motor_speed,
+                               "current": o.current, "energy_J": o.energy_total,
+                               "servo_powered": run.emulator.servo_powered,
+                               "brake_engaged": o.brake_engaged, "overcurrent": o.overcurrent})
+
+    def on_cycle(run, k: int) -> None:
+        t = run.time_ms
+        cur, tach = read_motor_channels(run.client, scaling)
+        put("cpu0/motor/data", {"t_ms": t,
+                                "current_A": np.round(code_volts(cur) * scaling.A_per_V, 6),
+                                "motor_speed_rad_s": np.round(code_volts(tach) / scaling.V_per_rad_s, 6)})
+        plant_record(run, t)
+        put("cpu1/setpoint", {"t_ms": t, "q": q[k], "row": k + 1, "planner": "file"})
+        if progress is not None and k % 500 == 0:
+            progress(f"t = {t / 1000.0:6.2f} / {len(q) * period_ms / 1000.0:g} s")
+
+    summary = {}
+    try:
+        with LockstepRunner(robot="v15", q_start=q[0], period_ms=period_ms, plant=plant,
+                            seed=seed, faults=faults) as run:
+            rec = run.run(q, on_cycle=on_cycle)
+            plant_record(run, run.time_ms)
+            for k in range(len(rec.t)):
+                put("cpu2/state", {"t_ms": int(round(rec.t[k] * 1000)), "cycle": k + 1,
+                                   "q": rec.q_measured[k], "setpoint": rec.setpoint[k],
+                                   "fresh": bool(rec.fresh[k]), "servo_counts": rec.servo_counts[k],
+                                   "servo_on": bool(rec.servo_on[k]), "faults": int(rec.faults[k]),
+                                   "mode": modes[int(rec.mode[k])].value,
+                                   "stale": int(rec.stale_count[k])})
+            summary = rec.summary()
+            summary["energy_J"] = rec.energy
+    finally:
+        plant.close()
+        writer.close(summary)
+    return summary

@@ -1,0 +1,218 @@
+"""``v15 report``: the comparison table of the original experiment for the
+V15 pick-and-place - rows initial, three-stage time domain, five-stage time
+domain, phase space; columns model energy, % reduction, evaluations,
+measured energy on the emulated robot, % reduction.
+
+The pipeline: plan the rows (:mod:`planner.validation.plan_rows`), execute
+each setpoint file on the emulated robot and measure it
+(:mod:`planner.validation.validate`), tabulate, plot. One output folder::
+
+    OUT/setpoints/<row>.sp      the planned trajectories (headers: model energy, method, evaluations)
+    OUT/recordings/<row>.mcap   the executions (v15 export reads them)
+    OUT/plots/*.png             energy per row, joint angles, currents, energy over time
+    OUT/report.md, report.json  the table
+
+Reductions are relative to the initial row: model against the model's
+initial energy, measured against the measured initial energy.
+``--json`` prints ``{"rows": [{"trajectory", "model_energy_J",
+"model_reduction_pct", "evaluations", "measured_energy_J",
+"measured_reduction_pct"}, ...]}`` in the table's order (each row also
+carries its method, files, the model-to-measured difference and the
+admissibility).
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from planner.validation.plan_rows import PROFILES, PlannedRow, plan_rows
+
+__all__ = ["Report", "add_report_arguments", "build_report", "run_report_command"]
+
+
+def _reduction(initial: float | None, value: float | None) -> float | None:
+    if initial is None or value is None or not initial:
+        return None
+    return 100.0 * (initial - value) / initial
+
+
+@dataclass
+class Report:
+    planned: list[PlannedRow]
+    validations: list            # ValidationResult per row (None if not executed)
+    truth: str
+    engine: str
+    profile: str
+    out_dir: str
+    wall_s: float = 0.0
+    plots: list[str] = field(default_factory=list)
+
+    def rows(self) -> list[dict]:
+        m0 = self.planned[0].model_energy_J if self.planned else None
+        v0 = self.validations[0].measured_energy_J if self.validations and self.validations[0] \
+            else None
+        out = []
+        for p, v in zip(self.planned, self.validations):
+            measured = v.measured_energy_J if v is not None else None
+            d = v.as_dict() if v is not None else {}
+            out.append({
+                "trajectory": p.label,
+                "model_energy_J": p.model_energy_J,
+                "model_reduction_pct": _reduction(m0, p.model_energy_J),
+                "evaluations": p.evaluations,
+                "measured_energy_J": measured,
+                "measured_reduction_pct": _reduction(v0, measured),
+                "difference_pct": d.get("difference_pct"),
+                "method": p.method,
+                "admissible": d.get("admissible", p.admissible),
+                "peak_current_A": d.get("peak_current_A"),
+                "tracking_max_rad": d.get("tracking_max_rad"),
+                "implausible_channels": d.get("implausible_channels"),
+                "faults": d.get("faults", []),
+                "quantisation_bound_J": d.get("quantisation_bound_J"),
+                "plant_energy_J": d.get("plant_energy_J"),
+                "setpoints": p.setpoints,
+                "recording": d.get("recording"),
+                "planning_s": round(p.wall_s, 1),
+                "stopped": p.note,
+            })
+        return out
+
+    def as_dict(self) -> dict:
+        return {"rows": self.rows(), "truth": self.truth, "engine": self.engine,
+                "profile": self.profile, "out": self.out_dir, "plots": self.plots,
+                "wall_s": round(self.wall_s, 1)}
+
+    def markdown(self) -> str:
+        def f(x, fmt="{:.1f}"):
+            return "-" if x is None else fmt.format(x)
+
+        lines = ["| trajectory | model energy (J) | reduction (%) | evaluations | "
+                 "measured energy (J) | reduction (%) |",
+                 "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        for r in self.rows():
+            lines.append(f"| {r['trajectory']} | {f(r['model_energy_J'])} | "
+                         f"{f(r['model_reduction_pct'])} | {r['evaluations']} | "
+                         f"{f(r['measured_energy_J'])} | {f(r['measured_reduction_pct'])} |")
+        for r in self.rows():
+            if r["faults"]:
+                lines.append(f"| (!) {r['trajectory']}: the run faulted ({r['faults'][0]}); "
+                             "its measurement is not the trajectory's | | | | | |")
+            if r["implausible_channels"]:
+                lines.append(f"| (!) {r['trajectory']}: implausible A/D channels "
+                             f"{r['implausible_channels']} | | | | | |")
+        methods = ", ".join(f"{r['trajectory']}: {r['method']}" for r in self.rows())
+        how = self.profile if self.profile.startswith("reused") else f"profile {self.profile}"
+        lines += ["", f"V15 pick and place, 20 s. Planned with: {methods} ({how}). "
+                      f"Measured on the emulated robot ({self.engine}, truth "
+                      f"{self.truth}) from the RTI-600's current-monitor and tachometer "
+                      "channels; reductions against the initial row."]
+        return "\n".join(lines)
+
+
+def _fresh(path: Path) -> Path:
+    """path, or path with -2, -3, ... when it exists (a recording is never overwritten)."""
+    out, n = path, 1
+    while out.exists():
+        n += 1
+        out = path.with_name(f"{path.stem}-{n}{path.suffix}")
+    return out
+
+
+def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
+                 engine: str = "processes", workers: int = 2, reuse: bool = False,
+                 plots: bool = True, progress: Callable[[str], None] | None = None) -> Report:
+    """Plan, execute, measure, tabulate and plot into ``out_dir``."""
+    from planner.validation.truth import load_truth
+    from planner.validation.validate import validate
+
+    from v15hil.errors import UserError
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    say = progress or (lambda text: None)
+    truth_obj = load_truth(truth)          # checked before any planning
+    kept = sorted(p.name for p in (out / "recordings").glob("*.mcap")) if out.exists() else []
+    if kept and not reuse:
+        raise UserError(f"{out}: holds the recordings of an earlier report ({', '.join(kept)}); "
+                        "choose another --out, or --reuse to execute its setpoint files again "
+                        "(new recordings beside the old: nothing recorded is overwritten)")
+    planned = plan_rows(out / "setpoints", profile, workers, say, reuse)
+    validations = []
+    for k, row in enumerate(planned):
+        say(f"executing {row.label} on the emulated robot ({engine}, truth {truth_obj.name}) "
+            f"[{k + 1}/{len(planned)}]")
+        v = validate(row.setpoints, truth_obj, engine=engine,
+                     record=_fresh(out / "recordings" / f"{row.key}.mcap"),
+                     progress=lambda text: say("  " + text))
+        say(f"  measured {v.measured_energy_J:.1f} J (model {row.model_energy_J:.1f} J)")
+        validations.append(v)
+    report = Report(planned, validations, truth_obj.name, engine,
+                    "reused setpoint files" if reuse and all(p.note == "reused" for p in planned)
+                    else profile, str(out))
+    if plots:
+        from planner.validation.plots import report_plots
+
+        say("plotting")
+        report.plots = [str(p) for p in report_plots(report, out / "plots")]
+    report.wall_s = time.perf_counter() - t0
+    # a report run again over the same files goes beside the earlier one
+    _fresh(out / "report.md").write_text(report.markdown() + "\n")
+    _fresh(out / "report.json").write_text(json.dumps(report.as_dict(), indent=1))
+    return report
+
+
+def add_report_arguments(p) -> None:
+    p.add_argument("--out", metavar="DIR", help="output folder (default out/report-<time>/)")
+    p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
+                   help="planning methods and budgets: quick (a few minutes, default) or "
+                        "reference (the original's MDP sequence, unbounded)")
+    p.add_argument("--truth", default="nominal", metavar="nominal|mismatch|FILE",
+                   help="the plant the trajectories are executed on")
+    p.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
+                   help="the four processes in lockstep (default) or the single-process runner")
+    p.add_argument("--workers", type=int, default=2, help="planning worker processes (default 2)")
+    p.add_argument("--reuse", action="store_true",
+                   help="take the setpoint files already in OUT/setpoints instead of planning")
+    p.add_argument("--no-plots", action="store_true", help="no figures")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help='print {"rows": [...]}')
+
+
+def default_out(stem: str) -> Path:
+    """``out/<stem>-<time>/`` (out/ is where the project's runs go; git ignores it)."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out, n = Path("out") / f"{stem}-{stamp}", 1
+    while out.exists():
+        n += 1
+        out = Path("out") / f"{stem}-{stamp}-{n}"
+    return out
+
+
+def progress_printer(quiet: bool) -> Callable[[str], None] | None:
+    if quiet:
+        return None
+    t0 = time.perf_counter()
+
+    def say(text: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.1f} s] {text}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def run_report_command(args) -> int:
+    out = Path(args.out) if args.out else default_out("report")
+    report = build_report(out, args.profile, args.truth, args.engine, args.workers, args.reuse,
+                          not args.no_plots, progress_printer(args.quiet or args.json))
+    if args.json:
+        print(json.dumps(report.as_dict()))
+    else:
+        print(report.markdown())
+        print(f"\nsetpoints, recordings, plots and the table: {out}/")
+    return 0

@@ -1,0 +1,104 @@
+"""Phase-space MDP: quadratic bowls in the vertex coordinates (1-D moves
+along the perpendicular and along the axis, the 2-D tessellation), the
+pass cost of planner.md, the single-link bounds, the axis devices."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from planner.energy import EnergyResult
+from planner.mdp_phase import MdpPhase
+from planner.phase_stages import build_curve, phase_trajectory, user_vertices
+from planner.problem import Evaluation, Tolerances, load_problem
+
+
+class PhaseBowl:
+    """One joint; cost = squared distance of the user vertices from a target."""
+
+    name = "phase-bowl"
+    n_joints = 1
+    free_time = True
+    time_initial = 1.0
+    axis_fraction = 0.5
+    points_per_segment = 16
+    energy = SimpleNamespace(period=0.01)
+    tolerances = Tolerances(max_evaluations=100000)
+
+    def __init__(self, vertices, target):
+        self.phase_vertices = (np.asarray(vertices, float),)
+        self.target = np.asarray(target, float)
+
+    def evaluate(self, traj):
+        cost = float(np.sum((user_vertices(traj)[0] - self.target) ** 2))
+        return Evaluation(cost, cost, EnergyResult(cost, True, traj.duration, "torque", 0, 1),
+                          {}, True)
+
+
+STRAIGHT = [(0.0, 0.0), (0.25, 0.5), (0.5, 0.5), (0.75, 0.5), (1.0, 0.0)]
+TURN = [(0.0, 0.0), (0.3, 0.5), (0.6, 0.0), (0.3, -0.5), (0.0, 0.0)]
+
+
+def test_one_dimensional_move_along_the_perpendicular_reaches_the_bowl():
+    target = np.array(STRAIGHT)
+    target[2] += (0.0, 0.2)          # the chord of its neighbours is horizontal
+    r = MdpPhase(points=3, spacing=0.1).run(PhaseBowl(STRAIGHT, target))
+    assert r.best.cost < 1e-20
+    assert np.allclose(user_vertices(r.trajectory)[0], target, atol=1e-12)
+
+
+def test_a_crossing_moves_along_the_axis_to_the_bowl():
+    target = np.array(TURN)
+    target[2] = (0.8, 0.0)
+    r = MdpPhase(points=3, spacing=0.1).run(PhaseBowl(TURN, target))
+    V = user_vertices(r.trajectory)[0]
+    assert r.best.cost < 1e-20 and V[2, 1] == 0.0
+    assert V[2, 0] == pytest.approx(0.8, abs=1e-12)
+
+
+def test_two_dimensional_tessellation_reaches_an_arbitrary_lattice_bowl():
+    target = np.array(STRAIGHT) + [(0, 0), (0.0, 0.2), (0.1, -0.2), (0.0, -0.1), (0, 0)]
+    r = MdpPhase(points=3, spacing=0.1, tessellation="2d").run(PhaseBowl(STRAIGHT, target))
+    assert r.best.cost < 1e-20
+    assert np.allclose(user_vertices(r.trajectory)[0], target, atol=1e-12)
+
+
+def test_a_pass_costs_planner_md_s_count_per_joint():
+    problem = load_problem("three-link")
+    r = MdpPhase(points=3, max_passes=1).run(problem)
+    Q, N = 3, 6                                   # six user vertices per joint
+    per_joint = Q * (N - 3) * (Q - 1) + (Q - 1)
+    assert [p["joint"] for p in r.passes] == [1, 2, 3]
+    assert [p["trajectories"] for p in r.passes] == [per_joint] * 3
+    assert all(p["evaluations"] <= per_joint for p in r.passes)
+    assert r.passes[0]["evaluations"] == per_joint          # nothing cached before
+    assert r.best.cost < r.initial.cost
+
+
+def test_single_link_minimum_time_stays_above_the_bang_bang_optimum():
+    optimum = 2.0 * np.sqrt(1.57 / 30.0)          # bang-bang at the 30 N m limit
+    problem = load_problem("single-link-min-time")
+    r = MdpPhase(points=5, rel_tol=1e-4, patience=3).run(problem)
+    assert r.best.admissible and r.best.result.peak <= 30.0
+    # within 15 % of the bang-bang optimum with three interior vertices (the
+    # initial time-domain start takes 1 s)
+    assert optimum <= r.trajectory.duration <= 1.15 * optimum
+
+
+def test_the_curved_device_has_finite_acceleration_at_axis_points():
+    V = [(0.0, 0.0), (0.1, 0.2), (0.3, 0.3), (0.5, 0.3), (0.7, 0.2), (0.8, 0.0)]
+    problem = load_problem("three-link")
+    peaks = {}
+    for device in ("curved", "flat"):
+        for period in (0.01, 0.0025):
+            traj = phase_trajectory(problem, [np.array(V)] * 3, sample_period=period,
+                                    device=device)
+            peaks[device, period] = problem.evaluate(traj).result.peak
+    # flat: singular at the axis, the sampled peak grows like period^-1/2
+    assert peaks["flat", 0.0025] > 1.8 * peaks["flat", 0.01]
+    assert peaks["curved", 0.0025] == pytest.approx(peaks["curved", 0.01], rel=0.05)
+    c = build_curve(V, "curved")
+    assert c.axis_limit(0, 0) == pytest.approx(c.axis_limit(c.n_segments - 1, 1), rel=1e-9)
+    assert np.isfinite(c.axis_limit(0, 0)) and np.isinf(build_curve(V, "flat").axis_limit(0, 0))
+    # the curve meets the axis exactly at the user's end vertices
+    assert c.timeline[1][[0, -1]] == pytest.approx([0.0, 0.8], abs=1e-12)
