@@ -21,7 +21,7 @@ One cycle, in this order (docs/controller.md, "the control cycle"):
 
 A fatal error seen in step 1-3 opens the relays in step 6 of the same cycle.
 
->>> # see controller.lockstep for a cycle wired to the emulated hardware
+A cycle wired to the emulated hardware: controller.lockstep.
 """
 
 from __future__ import annotations

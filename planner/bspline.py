@@ -45,6 +45,7 @@ __all__ = [
     "basis",
     "expand_vertices",
     "limit_ratio",
+    "phase_vertices",
 ]
 
 # Q_i(u) = sum_k u^k * BASIS[k] @ [V_{i-3}, V_{i-2}, V_{i-1}, V_i]
@@ -122,6 +123,17 @@ def limit_ratio(num: np.ndarray, den: np.ndarray, root: float) -> tuple[np.ndarr
     return num, den
 
 
+def phase_vertices(vertices) -> np.ndarray:
+    """The user vertices of a phase curve as an (m+1) x 2 array of finite
+    (theta, thetadot) pairs, m >= 1 (ValueError otherwise)."""
+    v = np.asarray(vertices, float)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 2:
+        raise ValueError("a phase curve needs at least two (theta, thetadot) vertices")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("phase vertices must be finite")
+    return v
+
+
 def expand_vertices(vertices, axis_fraction: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """The full vertex list (phantoms and axis-point vertices inserted) and,
     for each user vertex, its index in that list.
@@ -132,11 +144,7 @@ def expand_vertices(vertices, axis_fraction: float = 0.5) -> tuple[np.ndarray, n
     >>> idx.tolist()
     [1, 3, 5]
     """
-    v = np.asarray(vertices, float)
-    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 2:
-        raise ValueError("a phase curve needs at least two (theta, thetadot) vertices")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("phase vertices must be finite")
+    v = phase_vertices(vertices)
     m = v.shape[0] - 1
     out: list[np.ndarray] = []
     index = []

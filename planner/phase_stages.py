@@ -44,7 +44,7 @@ from typing import Sequence
 
 import numpy as np
 
-from planner.bspline import PhaseCurve, PhaseTrajectory, expand_vertices
+from planner.bspline import PhaseCurve, PhaseTrajectory, expand_vertices, phase_vertices
 from planner.trajectory import SampledTrajectory
 
 __all__ = [
@@ -81,11 +81,7 @@ def expand_curved(vertices, axis_fraction: float = 0.5,
     >>> idx.tolist()
     [1, 3, 5]
     """
-    v = np.asarray(vertices, float)
-    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 2:
-        raise ValueError("a phase curve needs at least two (theta, thetadot) vertices")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("phase vertices must be finite")
+    v = phase_vertices(vertices)
     m = v.shape[0] - 1
     out: list[np.ndarray] = []
     index = []

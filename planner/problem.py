@@ -27,6 +27,7 @@ from planner.penalties import Penalties
 from planner.splines import KINDS, build_spline
 from planner.trajectory import TimeDomainTrajectory
 from v15hil.errors import UserError
+from v15hil.toml_fields import Fields
 
 __all__ = [
     "BUILTIN_DIR",
@@ -51,64 +52,18 @@ class ProblemError(UserError, ValueError):
 # ---------------------------------------------------------------- validation
 
 
-class _Fields:
-    """Typed access to one TOML table, errors naming ``source: [table].key``."""
+class _Fields(Fields):
+    """One table of a problem file, errors naming ``source: [table].key``."""
 
     def __init__(self, source: str, table: dict, where: str) -> None:
-        self.source, self.t, self.where = source, table, where
-        self.used: set[str] = set()
+        super().__init__(source, table, where, ProblemError)
 
-    def fail(self, key: str, msg: str):
+    def name(self, key) -> str:
         if not self.where:
-            name = f"[{key}]"
-        else:
-            name = f"[{self.where}].{key}" if key else f"[{self.where}]"
-        raise ProblemError(f"{self.source}: {name}: {msg}")
+            return f"[{key}]"
+        return f"[{self.where}].{key}" if key else f"[{self.where}]"
 
-    def has(self, key: str) -> bool:
-        return key in self.t
-
-    def raw(self, key: str, default=...):
-        self.used.add(key)
-        if key not in self.t:
-            if default is ...:
-                self.fail(key, "missing")
-            return default
-        return self.t[key]
-
-    def number(self, key: str, default=..., *, positive=False, minimum=None) -> float | None:
-        v = self.raw(key, default)
-        if v is None or (v is default and default is not ...):
-            return v
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(key, f"expected a finite number, got {v!r}")
-        if positive and v <= 0:
-            self.fail(key, f"must be positive, got {v}")
-        if minimum is not None and v < minimum:
-            self.fail(key, f"must be at least {minimum}, got {v}")
-        return float(v)
-
-    def integer(self, key: str, default=..., *, minimum=None) -> int:
-        v = self.raw(key, default)
-        if isinstance(v, bool) or not isinstance(v, int):
-            self.fail(key, f"expected an integer, got {v!r}")
-        if minimum is not None and v < minimum:
-            self.fail(key, f"must be at least {minimum}, got {v}")
-        return int(v)
-
-    def boolean(self, key: str, default=...) -> bool:
-        v = self.raw(key, default)
-        if not isinstance(v, bool):
-            self.fail(key, f"expected true or false, got {v!r}")
-        return v
-
-    def string(self, key: str, default=..., choices=None) -> str:
-        v = self.raw(key, default)
-        if not isinstance(v, str):
-            self.fail(key, f"expected a string, got {v!r}")
-        if choices is not None and v not in choices:
-            self.fail(key, f"{v!r} is not one of {', '.join(map(repr, choices))}")
-        return v
+    raw = Fields.get
 
     def array(self, key: str, shape: tuple, default=...) -> np.ndarray | None:
         v = self.raw(key, default)
@@ -132,12 +87,6 @@ class _Fields:
         if not isinstance(v, dict):
             self.fail(key, "expected a table")
         return _Fields(self.source, v, f"{self.where}.{key}" if self.where else key)
-
-    def done(self) -> None:
-        extra = sorted(set(self.t) - self.used)
-        if extra:
-            self.fail(extra[0], "unknown field" + (f" (also: {', '.join(extra[1:])})"
-                                                   if len(extra) > 1 else ""))
 
 
 def _shape_text(shape) -> str:

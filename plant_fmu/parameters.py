@@ -4,9 +4,9 @@ Every component (FMU generator, pinocchio model, controller, I/O emulator,
 planner) takes its figures from here.
 
 >>> robot = load_robot("v15")
->>> robot.links.mass[2]
+>>> float(robot.links.mass[2])
 39.9
->>> load_robot("v15-mismatch").links.mass[2]
+>>> float(load_robot("v15-mismatch").links.mass[2])
 28.5
 """
 

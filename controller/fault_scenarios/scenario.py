@@ -23,12 +23,12 @@ not one of ...``) and nothing runs.
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from v15hil.errors import UserError
+from v15hil.toml_fields import Fields
 
 __all__ = ["ACTIONS", "CATALOGUE", "DETECTORS", "Injection", "SAFE_STATES", "Scenario",
            "ScenarioError", "catalogue_names", "find_scenarios", "load_scenario", "parse_scenario"]
@@ -46,83 +46,9 @@ class ScenarioError(UserError, ValueError):
     """A scenario file is malformed; the message names the file and field."""
 
 
-class _Table:
-    """Typed access to one table; errors name ``source: where: key``."""
-
-    def __init__(self, source: str, where: str, table) -> None:
-        self.source, self.where = source, where
-        if not isinstance(table, dict):
-            self.fail(None, f"expected a table, got {table!r}")
-        self.t = table
-        self.used: set[str] = set()
-
-    def fail(self, key, msg: str):
-        name = self.where if key is None else f"{self.where}: {key}"
-        raise ScenarioError(f"{self.source}: {name}: {msg}")
-
-    def get(self, key, default=...):
-        self.used.add(key)
-        if key not in self.t:
-            if default is ...:
-                self.fail(key, "missing")
-            return default
-        return self.t[key]
-
-    def string(self, key, default=..., choices=None) -> str:
-        v = self.get(key, default)
-        if v is default and default is not ...:
-            return v
-        if not isinstance(v, str) or not v:
-            self.fail(key, f"expected a string, got {v!r}")
-        if choices is not None and v not in choices:
-            self.fail(key, f"{v!r} is not one of {', '.join(choices)}")
-        return v
-
-    def number(self, key, default=..., minimum=None, maximum=None) -> float:
-        v = self.get(key, default)
-        if v is default and default is not ...:
-            return v
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(key, f"expected a finite number, got {v!r}")
-        if minimum is not None and v < minimum:
-            self.fail(key, f"must be at least {minimum}, got {v}")
-        if maximum is not None and v > maximum:
-            self.fail(key, f"must be at most {maximum}, got {v}")
-        return float(v)
-
-    def integer(self, key, default=..., minimum=None) -> int:
-        v = self.get(key, default)
-        if v is default and default is not ...:
-            return v
-        if isinstance(v, bool) or not isinstance(v, int):
-            self.fail(key, f"expected a whole number, got {v!r}")
-        if minimum is not None and v < minimum:
-            self.fail(key, f"must be at least {minimum}, got {v}")
-        return int(v)
-
-    def boolean(self, key, default=...) -> bool:
-        v = self.get(key, default)
-        if not isinstance(v, bool):
-            self.fail(key, f"expected true or false, got {v!r}")
-        return v
-
-    def numbers(self, key, n=None, default=...) -> list[float]:
-        v = self.get(key, default)
-        if v is default and default is not ...:
-            return v
-        if not isinstance(v, list) or not all(
-                not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
-                for x in v):
-            self.fail(key, f"expected a list of numbers, got {v!r}")
-        if n is not None and len(v) != n:
-            self.fail(key, f"expected {n} numbers, got {len(v)}")
-        return [float(x) for x in v]
-
-    def done(self) -> None:
-        extra = sorted(set(self.t) - self.used)
-        if extra:
-            self.fail(extra[0], "unknown field" + (f" (also {', '.join(extra[1:])})"
-                                                   if len(extra) > 1 else ""))
+def _table(source: str, where: str, table) -> Fields:
+    """One table of a scenario file; errors name ``source: where: key``."""
+    return Fields(source, table, where, ScenarioError)
 
 
 @dataclass(frozen=True)
@@ -169,7 +95,7 @@ def _run_table(src: str, t: _Table) -> dict:
         t.fail("planner_params", "expected a table")
     run["planner_params"] = params
     if "move" in t.t:
-        m = _Table(src, "[run.move]", t.get("move"))
+        m = _table(src, "[run.move]", t.get("move"))
         run["move"] = {"dq": m.numbers("dq", 3), "seconds": m.number("seconds", minimum=0.01),
                        "hold_s": m.number("hold_s", 0.5, minimum=0.0)}
         m.done()
@@ -195,7 +121,7 @@ def _run_table(src: str, t: _Table) -> dict:
 
 
 def _injection(src: str, k: int, raw) -> Injection:
-    t = _Table(src, f"[[inject]] #{k}", raw)
+    t = _table(src, f"[[inject]] #{k}", raw)
     at = t.integer("at_ms", minimum=0)
     action = t.string("action", choices=ACTIONS)
     if action in ("kill", "stop"):
@@ -252,7 +178,7 @@ EXPECT_KEYS = {
 
 
 def _expect(src: str, raw) -> dict:
-    t = _Table(src, "[expect]", raw)
+    t = _table(src, "[expect]", raw)
     out = {}
     for key in list(t.t):
         kind = EXPECT_KEYS.get(key)
@@ -286,15 +212,15 @@ def _expect(src: str, raw) -> dict:
 
 def parse_scenario(doc: dict, source: str = "<scenario>", folder: Path | None = None) -> Scenario:
     """A checked scenario from a parsed TOML document."""
-    top = _Table(source, "the file", doc)
-    s = _Table(source, "[scenario]", top.get("scenario"))
+    top = _table(source, "the file", doc)
+    s = _table(source, "[scenario]", top.get("scenario"))
     name = s.string("name")
     if any(c in name for c in "/\\ ") or name.startswith("."):
         s.fail("name", f"{name!r}: letters, digits, '-' and '_' only (it names the recording)")
     description = s.string("description", "")
     expected = s.string("expected", "")
     s.done()
-    run = _run_table(source, _Table(source, "[run]", top.get("run")))
+    run = _run_table(source, _table(source, "[run]", top.get("run")))
     raw = top.get("inject")
     if not isinstance(raw, list) or not raw:
         top.fail("inject", "expected at least one [[inject]] table")

@@ -1,24 +1,11 @@
-"""The >>> examples of the controller modules, and the command line."""
+"""`v15 control run`, the controller on the emulated hardware from the command line."""
 
-import doctest
-import importlib
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import controller.law
 from v15hil.cli import main
-
-PACKAGE = Path(controller.law.__file__).parent
-MODULES = sorted(f"controller.{p.stem}" for p in PACKAGE.glob("*.py") if ">>>" in p.read_text())
-
-
-@pytest.mark.parametrize("name", MODULES)
-def test_module_examples(name):
-    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
-    assert result.failed == 0
 
 
 def test_cli_hold_json(capsys):
