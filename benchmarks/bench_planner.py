@@ -8,9 +8,13 @@ run, so that the ratio does not depend on the machine):
 - one inverse-dynamics evaluation of the three-link problem (target 2 ms);
   baseline: the same evaluation with one pinocchio RNEA call per sample
   (the unbatched way);
-- one closed-loop evaluation of the 20 s V15 move (target 100 ms);
+- one closed-loop evaluation of the 20 s V15 move (target 100 ms), the
+  problem's own evaluate (the compiled closed loop when it can be built);
   baseline: the bare plant FMU stepped over the same 2000 periods with
-  constant inputs (the floor any closed-loop evaluation on this FMU has).
+  constant inputs through the Python wrapper (the plant's own cost plus one
+  wrapper call per period). Also timed: the reference Python loop
+  (controller.timing.direct_closed_loop with compiled=False) on the same
+  setpoints, whose energy must equal the evaluation's bit for bit.
 
 Powell runs (knot refinement, the problems' own tolerances): three-link with
 the C1 cubic, C2 cubic and quartic, and v15-pick-place (C2): initial and
@@ -31,6 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from common import median_time as _median_time  # noqa: E402
+from controller import direct_loop  # noqa: E402
+from controller.timing import direct_closed_loop  # noqa: E402
 from planner.optimizer import Powell  # noqa: E402
 from planner.problem import load_problem, parse_problem  # noqa: E402
 
@@ -79,9 +85,21 @@ def bench_closed_loop(runs: int) -> dict:
             plant.step(model.period)
         plant.outputs()
 
+    def python_loop():
+        plant.reset(q_start=rows[0], overrides=model.plant_overrides)
+        model.law.reset()
+        return direct_closed_loop(rows, plant, model.law, model.period_ms, model.quantise,
+                                  compiled=False)
+
     t = median_time(lambda: problem.evaluate(traj), runs)
     base = median_time(bare_fmu, runs)
-    energy = problem.evaluate(traj).cost
+    t_py = median_time(python_loop, max(5, runs // 4))
+    evaluation = problem.evaluate(traj)
+    energy = evaluation.cost
+    run = python_loop()
+    identical = evaluation.result.energy_J == float(run.energy_total[-1] - run.energy_total[0])
+    if not identical:
+        raise SystemExit("the closed-loop evaluation differs from the reference Python loop")
     problem.close()
     # informative: the documented plant_step option (FMU internal step 2 ms)
     coarse = parse_problem(problem.text.replace('period = 0.01 ',
@@ -94,6 +112,9 @@ def bench_closed_loop(runs: int) -> dict:
             "baseline": "bare FMU, same 2000 periods", "baseline_median_s": base,
             "ratio": t / base, "target_s": TARGET_CL_S, "meets_target": t <= TARGET_CL_S,
             "cycles": int(rows.shape[0]),
+            "loop": "compiled" if direct_loop.available() else "python",
+            "python_loop_median_s": t_py, "energy_J": evaluation.result.energy_J,
+            "energy_equals_python_loop": identical,
             "plant_step_2ms_median_s": t2,
             "plant_step_2ms_energy_change": energy2 / energy - 1.0}
 
@@ -123,6 +144,11 @@ def main(argv=None) -> int:
               f"(target {t['target_s'] * 1e3:g} ms: {'met' if t['meets_target'] else 'NOT met'}); "
               f"baseline {t['baseline']}: {t['baseline_median_s'] * 1e3:.3f} ms, "
               f"ratio {t['ratio']:.3f}", flush=True)
+        if "python_loop_median_s" in t:
+            print(f"  loop: {t['loop']}; reference Python loop: median "
+                  f"{t['python_loop_median_s'] * 1e3:.3f} ms, energy {t['energy_J']:.6f} J "
+                  f"({'identical' if t['energy_equals_python_loop'] else 'DIFFERENT'})",
+                  flush=True)
         if "plant_step_2ms_median_s" in t:
             print(f"  with plant_step = 2 ms: median {t['plant_step_2ms_median_s'] * 1e3:.3f} ms,"
                   f" energy changes by {t['plant_step_2ms_energy_change'] * 100:+.4f} %",

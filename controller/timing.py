@@ -19,6 +19,9 @@ enabled from t_0. :func:`closed_loop_cycle` is that cycle in one function;
 model the planner's energy evaluation uses, and agrees with the lockstep
 runner (the controller talking to the emulated I/O cards through registers)
 to the last bit when the runner starts homed at the plant's start posture.
+With the PI law it runs its cycles in C (:mod:`controller.direct_loop`: the
+same arithmetic and FMI calls, the same bits, a fraction of the time); the
+Python loop here stays the reference (``compiled=False``).
 
 >>> cycle_time_s(3, period_ms=10)
 0.03
@@ -54,11 +57,12 @@ class EncoderModel:
         hw = hardware_parameters(robot)
         self.counts_per_rad = hw.encoder_counts_per_rev / (2.0 * math.pi)
         self.angles = JointAngles.for_robot(robot)
-        self._c0 = [math.floor(m * self.counts_per_rad) for m in motor_angle0]
+        self.zero_counts = [math.floor(m * self.counts_per_rad) for m in motor_angle0]
         self.angles.set_posture(q_known, [0, 0, 0])
 
     def measured(self, motor_angle: Sequence[float]) -> np.ndarray:
-        c = [math.floor(m * self.counts_per_rad) - c0 for m, c0 in zip(motor_angle, self._c0)]
+        c = [math.floor(m * self.counts_per_rad) - c0
+             for m, c0 in zip(motor_angle, self.zero_counts)]
         return self.angles.angles(c)
 
 
@@ -83,7 +87,8 @@ class DirectResult:
 
 
 def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: bool = True,
-                       q_known: Sequence[float] | None = None) -> DirectResult:
+                       q_known: Sequence[float] | None = None,
+                       compiled: bool | None = None) -> DirectResult:
     """The closed-loop model without the I/O emulation: the law and a Plant
     (already reset to its start posture, at rest) under the cycle convention.
 
@@ -92,6 +97,10 @@ def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: boo
         does) rather than the plant's exact joint angles.
     :param q_known: the posture the encoders are zeroed at (the lockstep
         runner's q_start; default: the plant's joint angles now).
+    :param compiled: run the cycles in C (:mod:`controller.direct_loop`, the
+        same results to the last bit); None (default) when the law is a
+        PiLaw and the loop can be built, False for the Python loop below (the
+        reference), True to insist.
     """
     sp = np.asarray(setpoints, dtype=float)
     if sp.ndim != 2 or sp.shape[1] != 3 or not np.all(np.isfinite(sp)):
@@ -107,6 +116,13 @@ def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: boo
     n = len(sp)
     qm = np.empty((n, 3)); qt = np.empty((n, 3)); cur = np.empty((n, 3))
     counts = np.empty((n, 3), dtype=np.int64); energy = np.empty(n + 1)
+    t = np.arange(n) * period_ms / 1000.0
+    if _use_compiled(law, plant, compiled):
+        from controller import direct_loop
+
+        direct_loop.run(np.ascontiguousarray(sp), plant, law, period_ms, K_DAC, enc,
+                        probe.value_references, qm, qt, counts, cur, energy)
+        return DirectResult(t, qm, qt, counts, cur, energy, bool(plant.outputs().overcurrent))
     v = probe.read()
     for k in range(n):
         qt[k] = v[0:3]
@@ -116,5 +132,18 @@ def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: boo
         counts[k] = closed_loop_cycle(law, plant, sp[k], qm[k], period_ms, K_DAC)
         v = probe.read()
     energy[n] = v[9]
-    t = np.arange(n) * period_ms / 1000.0
     return DirectResult(t, qm, qt, counts, cur, energy, bool(plant.outputs().overcurrent))
+
+
+def _use_compiled(law, plant, compiled: bool | None) -> bool:
+    if compiled is False:
+        return False
+    from controller import direct_loop
+
+    if not direct_loop.supports(law, plant):
+        if compiled:
+            raise UserError(f"the compiled loop runs the PI law on a Plant only, not "
+                            f"{type(law).__name__} on {type(plant).__name__}")
+        return False
+    # insisting: direct_loop.run raises CompiledLoopError if it cannot be built
+    return True if compiled else direct_loop.available()

@@ -28,7 +28,7 @@ from plant_fmu.build import fmu_path
 from plant_fmu.parameters import Robot, load_robot
 from plant_fmu.variables import bool_variables, parameter_values, real_variables
 
-__all__ = ["Plant", "PlantError", "PlantOutputs", "Probe"]
+__all__ = ["Plant", "PlantError", "PlantOutputs", "Probe", "RawFmi2"]
 
 _REAL_OUTPUTS = [v.name for v in real_variables() if v.causality == "output"]
 _BOOL_OUTPUTS = ["overcurrent", "brake_engaged"]
@@ -62,6 +62,26 @@ class PlantOutputs:
     potential_energy: float
     overcurrent: bool
     brake_engaged: bool
+
+
+@dataclass(frozen=True)
+class RawFmi2:
+    """The instance's fmi2 entry points and input buffers, for a master loop
+    in compiled code (controller/direct_loop.py) that steps the FMU without a
+    Python call per cycle. Addresses are plain ints; the buffers are the
+    Plant's own, so inputs written through them are what ``set_inputs`` keeps.
+    """
+
+    component: int
+    get_real: int              # fmi2GetReal
+    set_real: int              # fmi2SetReal
+    set_boolean: int           # fmi2SetBoolean
+    do_step: int               # fmi2DoStep
+    input_vr: ctypes.Array     # servo_voltage[1..3], force_ext[1..3]
+    input_buf: ctypes.Array    # their values (c_double * 6)
+    enable_vr: ctypes.Array    # servo_enable
+    enable_buf: ctypes.Array   # c_int * 1
+    servo_enable: bool         # servo power as last set
 
 
 _UNPACKED: dict[str, Path] = {}
@@ -247,6 +267,28 @@ class Plant:
             raise PlantError(f"no variable {exc.args[0]!r} in the plant FMU") from None
         return self._fmu.getReal(vrs)
 
+    # ---- compiled master loops ----
+
+    def raw_fmi2(self) -> RawFmi2:
+        """The fmi2 entry points and buffers of this instance (see RawFmi2).
+        After stepping through them, call :meth:`raw_fmi2_advanced`."""
+        dll = self._fmu.dll
+
+        def addr(name):
+            return ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+
+        component = self._fmu.component
+        component = component.value if isinstance(component, ctypes.c_void_p) else component
+        return RawFmi2(component, addr("fmi2GetReal"), addr("fmi2SetReal"),
+                       addr("fmi2SetBoolean"), addr("fmi2DoStep"), self._in_vr, self._in_buf,
+                       self._enable_vr, self._enable_buf, self._servo_enable)
+
+    def raw_fmi2_advanced(self, t: float, servo_enable: bool) -> None:
+        """A compiled loop stepped the instance to time t (s), leaving servo
+        power as given; the wrapper takes over from there."""
+        self._t = float(t)
+        self._servo_enable = bool(servo_enable)
+
     # ---- FMU state ----
 
     def get_state(self):
@@ -269,6 +311,7 @@ class Probe:
     def __init__(self, fmu: FMU2Slave, vrs: list[int]) -> None:
         self._fmu = fmu
         self._n = len(vrs)
+        self.value_references = tuple(vrs)
         self._vr = (ctypes.c_uint * self._n)(*vrs)
         self._buf = (ctypes.c_double * self._n)()
         self.values = np.frombuffer(self._buf, dtype=np.float64)
