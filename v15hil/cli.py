@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "planner.validation.cli",
     "controller.fault_scenarios.cli",
     "v15hil.demo",
+    "v15hil.ui.cli",
 )
 
 
