@@ -206,3 +206,9 @@ class ForceArea:
     def latest(self) -> ForceSample | None:
         with self._lock:
             return self._sample
+
+    def clear(self) -> None:
+        """Forget the newest sample (the device was opened again)."""
+        with self._lock:
+            self._sample = None
+            self.samples = 0

@@ -9,8 +9,16 @@ handed to it at construction.
 
 Laws are made by name through a small registry, so the switch controller task
 and the operator interface can select them; a later law registers itself with
-:func:`register_law`.
+:func:`register_law`. :func:`law_parameters` turns ``NAME: value`` settings
+(the command line's ``--param``, a request over Zenoh) into a law's checked
+parameters; an unknown name or a bad value is a UserError naming it.
 
+A law may name the CPU_0 devices it reads (``devices``, e.g. the impedance
+law's ``("force",)``): the CPU_2 process opens them before the switch to it
+and closes them after the switch away.
+
+>>> law_parameters("pi", period_s=0.01, settings={"K_P": 4000}).K_P.tolist()
+[4000.0, 4000.0, 4000.0]
 >>> law = make_law("pi", "v15")
 >>> law.reset(HoldState(q=[0.0, 0.0, 0.0], servo_counts=[0, 0, 0]))
 >>> law.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]).tolist()
@@ -26,7 +34,8 @@ import numpy as np
 
 from v15hil.errors import UserError
 
-__all__ = ["ControllerLaw", "HoldState", "law_names", "make_law", "register_law"]
+__all__ = ["ControllerLaw", "HoldState", "law_devices", "law_names", "law_parameters",
+           "make_law", "register_law"]
 
 
 @dataclass(frozen=True)
@@ -66,11 +75,17 @@ class ControllerLaw(Protocol):
 
 
 _FACTORIES: dict[str, Callable[..., ControllerLaw]] = {}
+_PARAMETERS: dict[str, Callable[..., Any]] = {}
 
 
-def register_law(name: str, factory: Callable[..., ControllerLaw]) -> None:
-    """Make ``factory(robot, parameters=None)`` selectable as ``name``."""
+def register_law(name: str, factory: Callable[..., ControllerLaw],
+                 parameters: Callable[..., Any] | None = None) -> None:
+    """Make ``factory(robot, parameters=None)`` selectable as ``name``;
+    ``parameters(period_s, settings, base)`` builds its checked parameters
+    from ``NAME: value`` settings (on top of ``base``, or the defaults)."""
     _FACTORIES[name] = factory
+    if parameters is not None:
+        _PARAMETERS[name] = parameters
 
 
 def law_names() -> list[str]:
@@ -82,6 +97,58 @@ def make_law(name: str, robot="v15", parameters: Any = None) -> ControllerLaw:
     if name not in _FACTORIES:
         raise UserError(f"unknown controller {name!r}; known: {', '.join(law_names())}")
     return _FACTORIES[name](robot, parameters)
+
+
+def law_parameters(name: str, period_s: float = 0.010, settings: dict | None = None,
+                   base: Any = None) -> Any:
+    """The checked parameters of law ``name`` at controller period
+    ``period_s`` with ``settings`` (``NAME: value``) applied to ``base`` (the
+    law's defaults if None); a UserError names an unknown setting or a bad
+    value."""
+    if name not in _FACTORIES:
+        raise UserError(f"unknown controller {name!r}; known: {', '.join(law_names())}")
+    settings = dict(settings or {})
+    builder = _PARAMETERS.get(name)
+    if builder is None:
+        if settings:
+            raise UserError(f"controller {name!r} takes no parameters (got "
+                            f"{', '.join(sorted(settings))})")
+        return base
+    return builder(float(period_s), settings, base)
+
+
+def law_devices(law) -> tuple[str, ...]:
+    """The CPU_0 devices a law reads (its ``devices``; none by default)."""
+    return tuple(getattr(law, "devices", ()) or ())
+
+
+_PI_SETTINGS = ("K_P", "K_I", "limit")
+
+
+def _pi_parameters(period_s: float, settings: dict, base=None):
+    from dataclasses import replace
+
+    from controller.pi_law import PiGains
+
+    unknown = [n for n in settings if n not in _PI_SETTINGS]
+    if unknown:
+        raise UserError(f"unknown PI parameter {unknown[0]!r}; known: {', '.join(_PI_SETTINGS)}")
+    g = base if base is not None else PiGains()
+    for name, value in settings.items():
+        if isinstance(value, bool) or isinstance(value, str):
+            raise UserError(f"PI {name} = {value!r}: expected a number"
+                            + (" or 3 numbers" if name != "limit" else ""))
+        g = replace(g, **{name: value})
+    return replace(g, period=period_s).validated()
+
+
+def _impedance_parameters(period_s: float, settings: dict, base=None):
+    from dataclasses import replace
+
+    from controller.impedance.parameters import ImpedanceParameters, parameters_with
+
+    p = base if base is not None else ImpedanceParameters()
+    return parameters_with(replace(p, period=period_s), settings)
 
 
 def _pi_factory(robot, parameters=None) -> ControllerLaw:
@@ -96,5 +163,5 @@ def _impedance_factory(robot, parameters=None) -> ControllerLaw:
     return ImpedanceLaw(robot, parameters)
 
 
-register_law("pi", _pi_factory)
-register_law("impedance", _impedance_factory)
+register_law("pi", _pi_factory, _pi_parameters)
+register_law("impedance", _impedance_factory, _impedance_parameters)

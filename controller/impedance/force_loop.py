@@ -6,9 +6,16 @@ In a lockstep run virtual time stands still between the reads of one tick,
 so the 50 readings of BIAS are taken on 50 successive ticks (the original
 averaged 50 readings taken one after another in time, too): while a bias is
 being collected, the area keeps receiving unbiased samples.
+
+``delay``: the area receives each reading that many ticks late - the
+latency of the four-process run, where CPU_2 uses CPU_0's LOOPREAD sample
+one controller period after it was read in lockstep (half a period in real
+time); none by default (the reading just before the cycle).
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 from controller.force_sensor import (BIAS_SAMPLES, ForceArea, ForceChain, read_raw,
                                      start_conversion, stop_conversion)
@@ -20,10 +27,15 @@ __all__ = ["ForceLoop"]
 class ForceLoop:
     """:param client: a RegisterClient to the force board.
     :param chain: calibration, bias and tools (default: the robot's).
-    :param area: the shared area the samples go to (default: a new one)."""
+    :param area: the shared area the samples go to (default: a new one).
+    :param delay: ticks between a reading and its arrival in the area."""
 
     def __init__(self, client, chain: ForceChain | None = None, area: ForceArea | None = None,
-                 robot="v15") -> None:
+                 robot="v15", delay: int = 0) -> None:
+        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 100:
+            raise UserError(f"force loop delay = {delay!r}: whole ticks in 0..100")
+        self.delay = delay
+        self._queue: deque = deque()
         self.client = client
         self.chain = chain or ForceChain.for_robot(robot)
         self.area = area or ForceArea()
@@ -62,4 +74,6 @@ class ForceLoop:
             if len(self._bias_raws) >= self._bias_n:
                 self.chain.set_bias(self._bias_raws)
                 self._bias_raws = None
-        self.area.put(t_ms, self.chain.wrench(raw))
+        self._queue.append((t_ms, self.chain.wrench(raw)))
+        if len(self._queue) > self.delay:
+            self.area.put(*self._queue.popleft())

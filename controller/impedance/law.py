@@ -85,6 +85,7 @@ class ImpedanceLaw:
     """
 
     name = "impedance"
+    devices = ("force",)      # CPU_0 devices the law reads (opened by the CPU_2 process)
 
     def __init__(self, robot="v15", parameters: ImpedanceParameters | None = None,
                  force=None, arm=None, device=None) -> None:
@@ -227,3 +228,15 @@ class ImpedanceLaw:
     @property
     def last_output(self) -> np.ndarray:
         return self.pi.last_output
+
+    def report(self) -> dict | None:
+        """The last cycle in plain numbers (base frame, m, N, kg/s) for the
+        process's state message; None before the first cycle."""
+        s = self.last
+        if s is None:
+            return None
+        return {"x_command": s.x_command.round(6).tolist(),
+                "x_desired": s.x_desired.round(6).tolist(),
+                "x_measured": s.x_measured.round(6).tolist(),
+                "force": s.force.round(4).tolist(), "b": s.b.round(3).tolist(),
+                "fresh_force": bool(s.fresh_force), "ik_residual": round(float(s.ik_residual), 9)}

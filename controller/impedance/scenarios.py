@@ -48,7 +48,8 @@ T_BIAS_S = 0.4
 T_SWITCH_S = 1.0
 
 # scenario (not law) parameters and their defaults; None: the plant's default
-_COMMON = {"duration_s": 12.0, "t_event": 2.0, "noise_N": None, "seed": 0}
+_COMMON = {"duration_s": 12.0, "t_event": 2.0, "noise_N": None, "seed": 0,
+           "force_delay_cycles": 0}
 _CONTACT = {"duration_s": 10.0, "gap_m": 0.05, "depth_m": 0.10, "surface_stiffness": None,
             "surface_damping": None, "pad_thickness": 0.0, "pad_stiffness": None,
             "pad_damping": None, "world_model_error_m": 0.0}
@@ -59,9 +60,11 @@ SCENARIOS = {
     "padded-contact": ({**_COMMON, **_CONTACT, "pad_thickness": 0.01}, {"b": 500.0}),
     "adaptive-contact": ({**_COMMON, **_CONTACT}, {"b": 500.0, "adaptation": True}),
 }
+_INTEGERS = ("seed", "force_delay_cycles")
 SCENARIO_PARAMETERS = sorted({n for s, _ in SCENARIOS.values() for n in s})
 _RANGES = {"duration_s": (0.5, 600.0), "t_event": (0.0, 600.0), "noise_N": (0.0, 100.0),
-           "seed": (0, 2 ** 32 - 1), "step_N": (0.0, 500.0), "step_m": (-0.5, 0.5),
+           "seed": (0, 2 ** 32 - 1), "force_delay_cycles": (0, 10), "step_N": (0.0, 500.0),
+           "step_m": (-0.5, 0.5),
            "gap_m": (0.0, 0.5), "depth_m": (0.0, 0.5), "surface_stiffness": (0.0, 1e8),
            "surface_damping": (0.0, 1e6), "pad_thickness": (0.0, 0.1), "pad_stiffness": (0.0, 1e8),
            "pad_damping": (0.0, 1e6), "world_model_error_m": (-0.5, 0.5)}
@@ -115,12 +118,12 @@ def _split(name: str, params: dict) -> tuple[dict, dict]:
             continue
         lo, hi = _RANGES[key]
         try:
-            v = int(value) if key == "seed" else float(value)
+            v = int(value) if key in _INTEGERS else float(value)
         except (TypeError, ValueError):
             raise UserError(f"{key} = {value!r}: expected a number") from None
         if isinstance(value, bool) or not math.isfinite(v) or not lo <= v <= hi \
-                or (key == "seed" and float(value) != v):
-            kind = "an integer" if key == "seed" else "a number"
+                or (key in _INTEGERS and float(value) != v):
+            kind = "an integer" if key in _INTEGERS else "a number"
             raise UserError(f"{key} = {value!r}: must be {kind} in [{lo:g}, {hi:g}]")
         scenario[key] = v
     if scenario["t_event"] >= scenario["duration_s"]:
@@ -172,7 +175,7 @@ def simulate(name: str, params: dict | None = None, robot: str = "v15") -> Scena
         first_law = law if name == "step-force" else None
         runner = LockstepRunner(robot, q_start=q0, plant=plant, homing="skip", law=first_law,
                                 seed=int(s["seed"]), faults=faults)
-        loop = ForceLoop(runner.client, robot=robot)
+        loop = ForceLoop(runner.client, robot=robot, delay=int(s["force_delay_cycles"]))
         loop.open()
         law.connect_force(loop.area)
         # one period with the servos still off (brakes on) so that the board

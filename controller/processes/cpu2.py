@@ -1,7 +1,24 @@
-"""The CPU_2 process: the controller of :mod:`controller.control_cycle` (PI
-or any registered law) every controller period, talking to the hardware
-process through the register protocol over the Zenoh CAN bus, fed by the
-setpoint buffer from CPU_1's setpoints and returning its state.
+"""The CPU_2 process: the controller of :mod:`controller.control_cycle` (PI,
+impedance or any registered law) every controller period, talking to the
+hardware process through the register protocol over the Zenoh CAN bus, fed
+by the setpoint buffer from CPU_1's setpoints and returning its state.
+
+- the law: ``config.controller`` with ``config.controller_params`` at the
+  start; ``controller`` requests switch it at run time through the switch
+  controller (:mod:`controller.switch`: hold, then a bumpless start), and
+  ``parameters`` requests change the running law's parameters (validated
+  first: a bad value is refused naming it, the running law is untouched);
+- the devices a law reads (the impedance law: CPU_0's force sensor) are
+  opened on CPU_0 before the switch to it (OPEN, BIAS if asked, LOOPREAD at
+  the controller period - the requests of CPU_1's
+  :class:`~controller.processes.cpu1.devices.DeviceControl`) and closed after
+  the switch away; the switch starts once the first sample has arrived.
+  In lockstep the requests run inside the tick (virtual time waits: the
+  switch is repeatable), in real time in a worker thread while the running
+  law keeps the period;
+- force task: every LOOPREAD sample of ``cpu0/force/data`` (calibrated,
+  unbiased, at the selected tool: CPU_0's chain) goes into the shared
+  :class:`~controller.force_sensor.ForceArea` the impedance law reads;
 
 - buffer task: every setpoint sample goes into the
   :class:`~controller.setpoint_buffer.SetpointBuffer` (a refused one - not
@@ -27,20 +44,40 @@ import threading
 
 import numpy as np
 
+from controller.processes.cpu1.devices import DeviceControl
 from controller.runtime.node import Node
 from controller.runtime.pacing import Task
 from controller.runtime.run_config import RunConfig
 from v15hil.errors import UserError
 
-__all__ = ["Cpu2Process", "main"]
+__all__ = ["Cpu2Process", "LawDevices", "describe_parameters", "main"]
 
 MAX_REFUSAL_EVENTS = 20   # a flood of bad setpoints is counted, not all reported
+DATA_WAIT_CYCLES = 100    # a law's devices must deliver a first sample within this
+
+
+class LawDevices(DeviceControl):
+    """CPU_1's device requests (OPEN + LOOPREAD, LOOPREAD off + CLOSE) and
+    BIAS of the force sensor."""
+
+    def bias(self, device: str) -> dict:
+        return self._ask(device, {"request": "BIAS", "zero": False})
+
+
+def describe_parameters(p) -> dict | None:
+    """A law's parameters in plain numbers (replies, status)."""
+    if p is None:
+        return None
+    if hasattr(p, "as_dict"):
+        return p.as_dict()
+    return {"K_P": np.asarray(p.K_P, float).tolist(), "K_I": np.asarray(p.K_I, float).tolist(),
+            "limit": int(p.limit), "period": float(p.period), "integral": p.integral}
 
 
 class Cpu2Process:
     def __init__(self, node: Node) -> None:
         from controller.control_cycle import ControlCycle
-        from controller.law import make_law
+        from controller.force_sensor import ForceArea
         from controller.master import OperatorMessages
         from io_emulator.client import RegisterClient
         from io_emulator.transports.can_bus import CanTransport
@@ -51,9 +88,20 @@ class Cpu2Process:
         lay = node.layout
         bus = ZenohCanBus(channel=lay.can_channel("cpu2"), connect=[cfg.ports.can("cpu2")])
         self.client = RegisterClient(CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True))
+        self.force_area = ForceArea()
+        self.force_refused = 0
+        self.devices = LawDevices(node.session, lay, cfg.controller_period_ms)
+        self._opened: set[str] = set()                 # devices this process opened on CPU_0
+        self._preopened = set(cfg.loopread)            # looped by CPU_0 from the start: left alone
+        self._switch_req: dict | None = None
+        self._devices_lock = threading.Lock()          # device jobs one after another
+        self.switches = 0
+        self._law_cycles = -1
         try:
             self.client.wait_ready(timeout_s=60.0)
-            law = make_law(cfg.controller, cfg.robot, self._law_parameters())
+            self._warm_up()
+            law = self._build_law(cfg.controller, cfg.controller_params)
+            self._open_devices_at_start(law)
             self.cycle = ControlCycle(
                 self.client, cfg.robot, law=law, period_ms=cfg.controller_period_ms,
                 known_posture=cfg.q_start if cfg.homing == "skip" else None,
@@ -71,23 +119,181 @@ class Cpu2Process:
         self._delay = dict(cfg.setpoint_delay or {})
         self._delay_rng = np.random.default_rng(int(cfg.seed) + 1)
         self.state_pub = node.counted(lay.state, "realtime")
+        self._running = self.cycle.law
         node.subscribe(lay.setpoint, self.on_setpoint, consumed=True)
+        node.subscribe(lay.device_data("force"), self.on_force, consumed=True)
         node.on_lost(self._on_lost)
         node.on_back(self._on_back)
         node.on_control("servo_off", self.servo_off)
         node.on_control("parameters", self.parameters)
+        node.on_control("controller", self.controller)
         node.on_control("status", lambda msg: self.status())
         node.add_stats(self.status)
         node.add_task(Task("cpu2.control", cfg.controller_period_ms, self.tick,
                            phase_ms=cfg.controller_phase))
         node.at_close(self.close)
 
-    def _law_parameters(self):
-        if self.config.controller == "pi":
-            from controller.pi_law import PiGains
+    # ---- laws and their devices ----
 
-            return PiGains(period=self.config.controller_period_ms / 1000.0)
-        return None
+    @property
+    def period_s(self) -> float:
+        return self.config.controller_period_ms / 1000.0
+
+    def _build_law(self, name: str, settings: dict | None = None):
+        """A new law with its parameters (UserError naming a bad one), wired
+        to the force area if it reads the force sensor."""
+        from controller.law import law_parameters, make_law
+
+        law = make_law(name, self.config.robot, law_parameters(name, self.period_s, settings))
+        if "force" in self._law_devices(law):
+            law.connect_force(self.force_area)
+        return law
+
+    def _warm_up(self) -> None:
+        """Build every registered law once before the start: its imports
+        (the impedance law's pinocchio model: about 0.35 s) would otherwise
+        come with the first switch request, and a thread importing holds the
+        interpreter long enough to starve the control cycle (the watchdog
+        cuts after 20 ms)."""
+        from controller.law import law_names, law_parameters, make_law
+
+        for name in law_names():
+            make_law(name, self.config.robot, law_parameters(name, self.period_s))
+
+    @staticmethod
+    def _law_devices(law) -> tuple[str, ...]:
+        from controller.law import law_devices
+
+        return law_devices(law)
+
+    def _open_devices_at_start(self, law) -> None:
+        wanted = [d for d in self._law_devices(law) if d not in self._preopened]
+        if not wanted:
+            return
+        missing = self.node.wait_alive(["cpu0"], 60.0)
+        if missing:
+            raise UserError(f"cpu0 did not come up: the {law.name} law's devices "
+                            f"({', '.join(wanted)}) cannot open")
+        self._open_devices(wanted, bias=False)
+
+    def _open_devices(self, names, bias: bool) -> None:
+        """OPEN + LOOPREAD on CPU_0 of the devices not open yet (the force
+        area starts empty), then BIAS of the force sensor if asked."""
+        for d in names:
+            if d not in self._preopened and d not in self._opened:
+                if d == "force":
+                    self.force_area.clear()
+                self.devices.open(d)
+                self._opened.add(d)
+            if bias and d == "force":
+                self.devices.bias(d)
+
+    def _close_devices(self, names) -> None:
+        for d in names:
+            if d in self._opened:
+                self._opened.discard(d)
+                self.devices.close(d)
+
+    def _job(self, fn, *args) -> dict:
+        """Device requests: inside the tick in lockstep, a worker thread in
+        real time. The job's ``done`` / ``error``."""
+        job = {"done": False, "error": None}
+
+        def work() -> None:
+            try:
+                with self._devices_lock:
+                    fn(*args)
+            except Exception as exc:  # noqa: BLE001 - reported by the tick
+                job["error"] = str(exc)
+            finally:
+                job["done"] = True
+
+        if self.config.lockstep:
+            work()
+        else:
+            threading.Thread(target=work, name="cpu2-law-devices", daemon=True).start()
+        return job
+
+    def _has_data(self, law) -> bool:
+        return "force" not in self._law_devices(law) or self.force_area.samples > 0
+
+    def _refuse_switch(self, req: dict, reason: str) -> None:
+        self._switch_req = None
+        self.node.event("refused", f"switch to controller {req['law'].name} failed: {reason}; "
+                                   f"{self.cycle.law.name} goes on", controller=req["law"].name)
+        unneeded = [d for d in req["opened"] if d not in self._law_devices(self.cycle.law)]
+        if unneeded:
+            self._job(self._close_devices, unneeded)
+
+    def _advance_switch(self, now: int) -> None:
+        """The stages of a requested switch, one look per cycle (under the lock)."""
+        req = self._switch_req
+        if req is None:
+            return
+        if req["stage"] == "due":
+            if now < req["at_ms"]:
+                return
+            law = req["law"]
+            needed = self._law_devices(law)
+            req["opened"] = [d for d in needed
+                             if d not in self._opened and d not in self._preopened]
+            req["job"] = self._job(self._open_devices, needed, req["bias"])
+            req["stage"] = "opening"
+            self.node.event("controller", f"switching controller {self.cycle.law.name} -> "
+                                          f"{law.name}" + (f": opening {', '.join(req['opened'])}"
+                                                           if req["opened"] else ""),
+                            controller=law.name, stage="opening")
+        if req["stage"] == "opening":
+            job = req["job"]
+            if not job["done"]:
+                return
+            if job["error"] is not None:
+                self._refuse_switch(req, job["error"])
+                return
+            req["stage"] = "data"
+            req["waited"] = 0
+        if req["stage"] == "data":
+            law = req["law"]
+            if not self._has_data(law):
+                req["waited"] += 1
+                if req["waited"] > DATA_WAIT_CYCLES:
+                    self._refuse_switch(req, f"no data from {', '.join(self._law_devices(law))} "
+                                             f"within {DATA_WAIT_CYCLES} cycles")
+                return
+            try:
+                self.cycle.request_switch(law)
+            except UserError as exc:
+                self._refuse_switch(req, str(exc))
+                return
+            req["stage"] = "switching"
+
+    def _after_cycle(self) -> None:
+        """A switch completed in this cycle: report it, close the old law's devices."""
+        law = self.cycle.law
+        if law is self._running:
+            return
+        old, self._running = self._running, law
+        self.switches += 1
+        req = self._switch_req
+        if req is not None and req["law"] is law:
+            self._switch_req = None
+        self.node.event("controller", f"controller switched {old.name} -> {law.name}",
+                        controller=law.name, stage="running")
+        unneeded = [d for d in self._law_devices(old) if d not in self._law_devices(law)]
+        if unneeded:
+            self._job(self._close_devices, unneeded)
+
+    # ---- the force task ----
+
+    def on_force(self, msg: dict) -> None:
+        """A LOOPREAD sample of CPU_0's force sensor server into the area."""
+        try:
+            self.force_area.put_message(msg)
+        except UserError as exc:
+            self.force_refused += 1
+            if self.force_refused <= MAX_REFUSAL_EVENTS:
+                self.node.event("refused", f"force sample refused: {exc}",
+                                sample_seq=msg.get("seq"))
 
     # ---- the buffer task ----
 
@@ -138,14 +344,24 @@ class Cpu2Process:
                 cycle.buffer.hold(last, drop_pending=True)
                 self.node.event("planner_lost", "cpu1 (path planner) lost: holding the last "
                                 f"setpoint {np.round(last, 6).tolist()} rad", setpoint=last)
+            self._advance_switch(now)
             r = cycle.step(self.node.time.now_ms())
+            self._after_cycle()
             stale = cycle.buffer.stale_count
-        self.state_pub.put({
+            law = cycle.law
+            ran = getattr(law, "cycles", None)
+            report = getattr(law, "report", None)
+            law_state = report() if callable(report) and ran != self._law_cycles else None
+            self._law_cycles = ran
+        state = {
             "t_ms": r.t_ms, "cycle": cycle.cycles, "q": r.q, "setpoint": r.setpoint,
             "fresh": r.fresh, "servo_counts": r.servo_counts, "servo_on": r.servo_on,
             "faults": r.faults, "mode": r.mode.value, "stale": stale,
-            "planner_alive": self.planner_alive,
-        })
+            "planner_alive": self.planner_alive, "law": law.name,
+        }
+        if law_state is not None:
+            state["law_state"] = law_state
+        self.state_pub.put(state)
         history = cycle.faults.history
         while self._faults_reported < len(history):
             f = history[self._faults_reported]
@@ -176,22 +392,68 @@ class Cpu2Process:
         return {"ok": not bad, "servo_on": False, "errors": bad}
 
     def parameters(self, msg: dict) -> dict:
-        """Change controller parameters task: new PI gains / period (from the
-        next cycle; refused with the reason, nothing changed)."""
-        from controller.pi_law import PiGains
+        """Change controller parameters task: new parameters of the running
+        law (``{"command": "parameters", NAME: value, ...}`` or ``"params":
+        {...}``; PI: K_P, K_I, limit; impedance: m, b, k, b_z, adaptation,
+        threshold_N, ... - docs/impedance.md), effective from the next
+        cycle. Validated first: a bad one is refused with the reason and
+        changes nothing."""
+        from controller.law import law_parameters
 
-        if self.cycle.law.name != "pi":
-            raise UserError(f"parameters: only the PI law takes gains (running {self.cycle.law.name})")
-        g = self.cycle.law.parameters
-        gains = PiGains(K_P=msg.get("K_P", g.K_P), K_I=msg.get("K_I", g.K_I),
-                        period=msg.get("period_ms", g.period * 1000.0) / 1000.0,
-                        limit=msg.get("limit", g.limit), integral=g.integral)
+        settings = self._settings(msg, exclude=("command", "law"))
         with self._lock:
-            if abs(gains.period * 1000.0 - self.config.controller_period_ms) > 1e-9:
-                raise UserError("parameters: the controller period of a running process is fixed "
-                                f"at {self.config.controller_period_ms} ms (its task period)")
-            self.cycle.request_parameters(gains)
-        return {"ok": True, "K_P": np.asarray(gains.K_P, float), "K_I": np.asarray(gains.K_I, float)}
+            law = self.cycle.law
+            wanted = msg.get("law")
+            if wanted is not None and wanted != law.name:
+                raise UserError(f"parameters for the {wanted!r} law: the running law is "
+                                f"{law.name!r}")
+            if "period_ms" in settings:
+                period = settings.pop("period_ms")
+                if isinstance(period, bool) or not isinstance(period, (int, float)) \
+                        or abs(float(period) - self.config.controller_period_ms) > 1e-9:
+                    raise UserError(f"parameters: period_ms = {period!r}: the controller period "
+                                    f"of a running process is fixed at "
+                                    f"{self.config.controller_period_ms} ms (its task period)")
+            p = law_parameters(law.name, self.period_s, settings, base=law.parameters)
+            self.cycle.request_parameters(p)
+        return {"ok": True, "law": law.name, "parameters": describe_parameters(p)}
+
+    @staticmethod
+    def _settings(msg: dict, exclude) -> dict:
+        params = msg.get("params")
+        if params is not None:
+            if not isinstance(params, dict):
+                raise UserError(f"params = {params!r}: expected an object of NAME: value")
+            return dict(params)
+        return {k: v for k, v in msg.items() if k not in exclude}
+
+    def controller(self, msg: dict) -> dict:
+        """Switch controller task: ``{"command": "controller", "name": "pi" |
+        "impedance", "params": {NAME: value}, "at_ms": T, "bias": false}``.
+        The law is built and its parameters checked now (refused naming a
+        bad one, nothing changes); from the first cycle at or after ``at_ms``
+        (default: the next) its devices open, then the switch controller
+        holds the arm and starts the new law bumpless."""
+        name = msg.get("name")
+        if not isinstance(name, str):
+            raise UserError(f"controller name = {name!r}: expected a law's name")
+        at_ms = msg.get("at_ms", 0)
+        if isinstance(at_ms, bool) or not isinstance(at_ms, int) or at_ms < 0:
+            raise UserError(f"controller at_ms = {at_ms!r}: a time stamp in whole ms >= 0")
+        bias = msg.get("bias", False)
+        if not isinstance(bias, bool):
+            raise UserError(f"controller bias = {bias!r}: expected true or false")
+        settings = self._settings({"params": msg.get("params") or {}}, exclude=())
+        law = self._build_law(name, settings)         # outside the lock: takes a while
+        with self._lock:
+            busy = self._switch_req is not None or self.cycle.switch.pending is not None \
+                or self.cycle.switch.holding
+            if busy:
+                raise UserError("a controller switch is already in progress")
+            self._switch_req = {"law": law, "at_ms": at_ms, "bias": bias, "stage": "due",
+                                "opened": []}
+        return {"ok": True, "switching_to": name, "at_ms": at_ms,
+                "parameters": describe_parameters(law.parameters)}
 
     def status(self) -> dict:
         c = self.cycle
@@ -200,7 +462,13 @@ class Cpu2Process:
                 "refused_setpoints": self.refused, "controller_mode": c.mode.value,
                 "lost_transactions": c.lost_transactions,
                 "faults": [f"{r.t_ms} ms: {r.fault.label} ({r.detail})" for r in c.faults.history],
-                "planner_alive": self.planner_alive, "servo_stopped": self.stopped}
+                "planner_alive": self.planner_alive, "servo_stopped": self.stopped,
+                "law": c.law.name, "law_parameters": describe_parameters(c.law.parameters),
+                "switching": None if self._switch_req is None else {
+                    "to": self._switch_req["law"].name, "stage": self._switch_req["stage"],
+                    "at_ms": self._switch_req["at_ms"]},
+                "switches": self.switches, "devices_opened": sorted(self._opened),
+                "force_samples": self.force_area.samples, "force_refused": self.force_refused}
 
     def close(self) -> None:
         try:

@@ -89,6 +89,7 @@ class RunConfig:
     seed: int = 0
     duration_s: float | None = None
     controller: str = "pi"
+    controller_params: dict = field(default_factory=dict)  # NAME: value of the law (--param)
     controller_period_ms: int = 10
     controller_phase_ms: int | None = None
     homing: str = "skip"
@@ -124,6 +125,14 @@ class RunConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10000:
                 raise UserError(f"{name.replace('_', ' ')} = {v!r}: whole milliseconds in 1..10000")
+        from controller.law import law_parameters
+
+        if not isinstance(self.controller_params, dict):
+            raise UserError(f"controller parameters {self.controller_params!r}: expected "
+                            "NAME: value pairs")
+        # the law's name and parameters are checked before any process starts
+        law_parameters(self.controller, self.controller_period_ms / 1000.0,
+                       self.controller_params)
         if self.duration_s is not None and not (self.duration_s > 0):
             raise UserError(f"duration {self.duration_s!r} s: must be positive")
         if self.planner == "file" and not self.setpoints:

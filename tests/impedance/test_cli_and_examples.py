@@ -48,7 +48,12 @@ def test_run_scenario_json(capsys):
      "does not apply"),
     (["--controller", "impedance", "--scenario", "step-force", "--param", "duration_s=1e9"],
      "duration_s"),
-    (["--controller", "impedance", "--param", "b=3"], "needs --scenario"),
+    # without --scenario: the four processes, checked before anything starts
+    (["--controller", "impedance", "--param", "b=-3", "--lockstep", "--duration", "1"],
+     "impedance b"),
+    (["--controller", "pi", "--param", "b=3", "--lockstep", "--duration", "1"],
+     "unknown PI parameter 'b'"),
+    (["--controller", "fuzzy", "--lockstep", "--duration", "1"], "unknown controller 'fuzzy'"),
 ])
 def test_bad_input_is_one_clear_line(argv, message, capsys):
     assert main(["run"] + argv) == 2
