@@ -5,8 +5,11 @@
    of the task starts against their absolute deadlines) and the missed
    cycles. Target: p99 <= 1 ms and no missed cycles on an idle machine.
 2. Lockstep: ``--lockstep-s`` seconds (default 20) of sinewave motion, as
-   fast as the processes go: the speed (virtual over wall time, the run
-   only, start-up excluded), the median over ``--runs`` runs, and as the
+   fast as the processes go: the speed (virtual over wall time of the run
+   only: from the start message to the last tick's recording, timed here),
+   the start-up (spawning the four processes until the start, FMU load and
+   Zenoh sessions included) and the clock master's own time from its first
+   tick to its last, each the median over ``--runs`` runs, and as the
    baseline measured in the same run the single-process lockstep runner of
    controller/lockstep.py on the same setpoints (in-process transport and
    python-can's virtual bus). Target: >= 10x real time. Where the wall time
@@ -35,6 +38,8 @@ SINE = {"amplitude": [0.2, 0.1, 0.1], "frequency": [0.25, 0.25, 0.25]}
 
 
 def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0) -> tuple[dict, dict]:
+    """(summary, hardware stats) of one run; the hardware stats get
+    ``startup_s`` and ``run_s`` (wall seconds) of this run."""
     from controller.runtime.run import Run
     from controller.runtime.run_config import Ports, RunConfig
     from controller.runtime.zenoh_layout import request
@@ -43,12 +48,16 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0) -> t
                     planner_params=SINE, nice=nice)
     run = Run(cfg, record=folder / f"{name}.mcap")
     try:
+        t0 = time.perf_counter()
         run.start()
+        t1 = time.perf_counter()
         run.wait()
+        t2 = time.perf_counter()
         hw = request(run.session, run.layout.control("hardware"), {"command": "stats"})
         summary = run.stop()
     finally:
         run.close()
+    hw = dict(hw, startup_s=t1 - t0, run_s=t2 - t1)
     return summary, hw
 
 
@@ -80,22 +89,32 @@ def baseline(seconds: float, transport: str) -> float:
 
 
 def lockstep(seconds: float, runs: int, folder: Path) -> dict:
-    speeds, base_in, base_can, walls = [], [], [], []
+    speeds, run_s, startup_s, master_s, base_in, base_can, walls = [], [], [], [], [], [], []
+    faults = []
     for k in range(runs):
         s, hw = _run("lockstep", seconds, folder, f"lockstep{k}")
-        speeds.append(s["speed"])
+        run_s.append(hw["run_s"])
+        startup_s.append(hw["startup_s"])
+        speeds.append(round(seconds / hw["run_s"], 3))
+        if hw.get("lockstep_wall_s"):
+            master_s.append(hw["lockstep_wall_s"])
         walls.append(hw.get("lockstep_wall", {}))
+        faults += s["faults"]
         base_in.append(baseline(seconds, "inprocess"))
         base_can.append(baseline(seconds, "virtual-can"))
     med = statistics.median(speeds)
-    per_tick = {k: round(statistics.median(w[k] for w in walls) / (seconds * 100) * 1e3, 3)
-                for k in walls[0]} if walls and walls[0] else {}
+    per_period = {k: round(statistics.median(w[k] for w in walls) / (seconds * 100) * 1e3, 3)
+                  for k in walls[0]} if walls and walls[0] else {}
     return {"runs": runs, "virtual_s": seconds, "speed_median": med, "speeds": speeds,
+            "run_s_median": round(statistics.median(run_s), 3),
+            "startup_s_median": round(statistics.median(startup_s), 3),
+            "master_s_median": round(statistics.median(master_s), 3) if master_s else None,
+            "speed_master_median": round(seconds / statistics.median(master_s), 3) if master_s else None,
             "baseline_single_process_inprocess": statistics.median(base_in),
             "baseline_single_process_virtual_can": statistics.median(base_can),
             "ratio_to_inprocess": round(med / statistics.median(base_in), 3),
             "ratio_to_virtual_can": round(med / statistics.median(base_can), 3),
-            "master_ms_per_10ms_tick": per_tick,
+            "master_ms_per_10ms": per_period, "faults": faults,
             "target_met": med >= TARGET_SPEED}
 
 
@@ -143,10 +162,13 @@ def main(argv=None) -> int:
         return 0
     print(f"== lockstep: {lk['virtual_s']:g} s of motion, {lk['runs']} runs: speed median "
           f"{lk['speed_median']:.2f}x real time (runs {lk['speeds']})")
+    print(f"  run {lk['run_s_median']:.3f} s wall (median; start-up excluded), start-up "
+          f"{lk['startup_s_median']:.3f} s; the clock master alone {lk['master_s_median']} s "
+          f"({lk['speed_master_median']}x); faults {lk['faults'] or 'none'}")
     print(f"  baseline, same run: single-process runner {lk['baseline_single_process_inprocess']:.1f}x "
           f"(in-process), {lk['baseline_single_process_virtual_can']:.1f}x (virtual CAN); "
           f"ratios {lk['ratio_to_inprocess']} and {lk['ratio_to_virtual_can']}")
-    print(f"  clock master per 10 ms tick (ms): {lk['master_ms_per_10ms_tick']}")
+    print(f"  clock master per 10 ms of virtual time (ms): {lk['master_ms_per_10ms']}")
     print(f"  target >= {TARGET_SPEED:g}x: {'met' if lk['target_met'] else 'not met'}")
     return 0
 

@@ -51,7 +51,7 @@ class ServerStats:
 class _Held:
     due_ms: int
     seq: int
-    msg: can.Message = field(compare=False)
+    msg: tuple = field(compare=False)     # (arbitration id, data)
 
 
 class CanRegisterServer:
@@ -76,21 +76,30 @@ class CanRegisterServer:
         self._drop_counts: dict[int, int] = {}
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._serving = threading.RLock()    # one batch at a time (direct mode: several threads)
+        self.direct = False
 
     # ---- one frame ----
 
     def handle(self, msg: can.Message) -> bool:
         """Serve one received frame; True if it was a request for this node."""
-        out: list[can.Message] = []
-        served = self._serve(msg, out)
-        self._send_all(out)
+        out: list[tuple[int, bytes]] = []
+        with self._serving:
+            served = self._serve(msg, out)
+            self._send_all(out)
         return served
 
     def _serve(self, msg: can.Message, out: list) -> bool:
-        """Execute one frame; its response (unless dropped or held) goes to ``out``."""
-        arb = msg.arbitration_id
+        flags = ((1 if msg.is_extended_id else 0) | (2 if msg.is_remote_frame else 0)
+                 | (4 if msg.is_error_frame else 0))
+        return self._serve_record(msg.arbitration_id, flags, msg.data, out)
+
+    def _serve_record(self, arb: int, flags: int, data, out: list) -> bool:
+        """Execute one frame (arbitration id, flags of the Zenoh payload: 1
+        extended, 2 remote, 4 error frame; data); its response (unless
+        dropped or held) goes to ``out`` as (arbitration id, data)."""
         # one compare: our protocol, a request (bit 23 clear), this node
-        if arb >> 16 != self._request_hi or not msg.is_extended_id or msg.is_error_frame:
+        if arb >> 16 != self._request_hi or flags & 5 != 1:
             self.stats.ignored += 1
             return False
         tag = arb & P.TAG_MAX
@@ -103,9 +112,9 @@ class CanRegisterServer:
                 stats.dropped += 1
                 return True
             try:
-                if msg.is_remote_frame:
+                if flags & 2:
                     raise P.MalformedFrame("remote frame")
-                op, addr, width, value = P.parse_request(msg.data)
+                op, addr, width, value = P.parse_request(data)
             except P.MalformedFrame as exc:
                 stats.malformed += 1
                 head, addr, value, error = ((P.STATUS_ERROR << 4) | (exc.width_code & 0x0F),
@@ -125,8 +134,7 @@ class CanRegisterServer:
             delay = (max((s.params["delay_ms"] for s in emu.faults.of("can_delay")), default=0)
                      if faulty else 0)
             now = emu.time_ms
-        reply = can.Message(arbitration_id=self._response_base | tag, is_extended_id=True,
-                            data=P.pack_frame(head, addr, value, error), check=False)
+        reply = (self._response_base | tag, P.pack_frame(head, addr, value, error))
         if delay > 0:
             stats.delayed += 1
             self._seq += 1
@@ -134,6 +142,18 @@ class CanRegisterServer:
         else:
             out.append(reply)
         return True
+
+    def serve_records(self, records) -> int:
+        """Serve the frame records of one received Zenoh sample - ``(timestamp,
+        arbitration id, flags, dlc, data)``, see ZenohCanBus.recv_frames -
+        and send their responses together; returns the number of requests."""
+        out: list[tuple[int, bytes]] = []
+        n = 0
+        with self._serving:
+            for r in records:
+                n += self._serve_record(r[1], r[2], r[4], out)
+            self._send_all(out)
+        return n
 
     def _dropped(self) -> bool:
         drop = False
@@ -147,24 +167,35 @@ class CanRegisterServer:
                 drop = True
         return drop
 
-    def _send_all(self, msgs: list) -> None:
-        if not msgs:
+    def _send_all(self, frames: list) -> None:
+        """Send responses given as (arbitration id, data), in one sample where
+        the bus can."""
+        if not frames:
             return
-        send_many = getattr(self.bus, "send_many", None)
-        if send_many is not None and len(msgs) > 1:
-            send_many(msgs)
+        send_frames = getattr(self.bus, "send_frames", None)
+        if send_frames is not None:
+            send_frames(frames)
         else:
-            for m in msgs:
-                self.bus.send(m)
-        self.stats.responses += len(msgs)
+            msgs = [can.Message(arbitration_id=arb, is_extended_id=True, data=data, check=False)
+                    for arb, data in frames]
+            send_many = getattr(self.bus, "send_many", None)
+            if send_many is not None and len(msgs) > 1:
+                send_many(msgs)
+            else:
+                for m in msgs:
+                    self.bus.send(m)
+        self.stats.responses += len(frames)
 
     def release_due(self) -> int:
         """Send the held (delayed) responses whose time has come."""
+        if not self._held:
+            return 0
         out = []
-        now = self.emulator.time_ms
-        while self._held and self._held[0].due_ms <= now:
-            out.append(heapq.heappop(self._held).msg)
-        self._send_all(out)
+        with self._serving:
+            now = self.emulator.time_ms
+            while self._held and self._held[0].due_ms <= now:
+                out.append(heapq.heappop(self._held).msg)
+            self._send_all(out)
         return len(out)
 
     # ---- lockstep ----
@@ -177,15 +208,16 @@ class CanRegisterServer:
         if msg is None:
             self.release_due()
             return 0
-        out: list[can.Message] = []
-        n = self._serve(msg, out)
-        recv = self.bus.recv
-        while True:
-            msg = recv(0.0)
-            if msg is None:
-                break
-            n += self._serve(msg, out)
-        self._send_all(out)
+        out: list[tuple[int, bytes]] = []
+        with self._serving:
+            n = self._serve(msg, out)
+            recv = self.bus.recv
+            while True:
+                msg = recv(0.0)
+                if msg is None:
+                    break
+                n += self._serve(msg, out)
+            self._send_all(out)
         self.release_due()
         return n
 
@@ -196,22 +228,35 @@ class CanRegisterServer:
 
     # ---- thread mode ----
 
-    def start(self) -> "CanRegisterServer":
-        """Serve in a background thread until :meth:`stop`."""
+    def start(self, direct: bool = False) -> "CanRegisterServer":
+        """Serve in a background thread until :meth:`stop`. ``direct`` (a bus
+        with ``set_receiver``, the Zenoh bus): every received sample is served
+        at once in the thread that received it - no hand-over to the server
+        thread, which then only releases delayed responses."""
         if self._thread is not None:
             raise RuntimeError("server already started")
         self._stop.clear()
+        self.direct = bool(direct) and hasattr(self.bus, "set_receiver")
+        if self.direct:
+            self.bus.set_receiver(self.serve_records)
         self._thread = threading.Thread(target=self._run, name=f"can-register-server-{self.node}",
                                         daemon=True)
         self._thread.start()
         return self
 
     def _run(self) -> None:
+        if self.direct:
+            while not self._stop.wait(0.002):
+                self.release_due()
+            return
         while not self._stop.is_set():
             self.poll(0.002)
 
     def stop(self) -> None:
         if self._thread is not None:
+            if self.direct:
+                self.bus.set_receiver(None)
+                self.direct = False
             self._stop.set()
             self._thread.join(timeout=5.0)
             self._thread = None

@@ -53,7 +53,11 @@ class HardwareProcess:
             for cpu in CAN_CLIENTS:
                 self.buses[cpu] = ZenohCanBus(channel=lay.can_channel(cpu),
                                               listen=[cfg.ports.can(cpu)])
-                self.servers[cpu] = CanRegisterServer(self.emu, self.buses[cpu]).start()
+                # lockstep: requests are served in the Zenoh thread that receives
+                # them (no hand-over); real time keeps the server thread, whose
+                # queue the clock drains before a late jump
+                self.servers[cpu] = CanRegisterServer(self.emu, self.buses[cpu]).start(
+                    direct=cfg.lockstep)
         except Exception:
             self.close()
             raise

@@ -9,8 +9,10 @@ Protocol (keys of :class:`~controller.runtime.zenoh_layout.Layout`):
    master's ``clock/register`` queryable before it reports ready, and may add
    or remove tasks later (a registration made while a tick runs applies from
    the next tick on);
-2. the master publishes ``clock/tick`` ``{"t_ms", "due": {process: [task, ...]},
-   "seq": {stream: count}}`` and waits for one ``clock/done``
+2. the master publishes the tick ``{"t_ms", "due": {process: [task, ...]},
+   "seq": {stream: count}}`` to each process with a task due, on
+   ``clock/tick/<process>`` (a process with nothing due is not woken), and
+   waits for one ``clock/done``
    ``{"t_ms", "process", "seq": {...}}`` from every process named in ``due``
    (a process whose liveliness token disappears is no longer waited for);
 3. then it advances the emulator to the next time any task is due (one FMU
@@ -23,6 +25,10 @@ each stream it consumes before it runs its tasks, so a task at tick t sees
 exactly the messages of the ticks before t, whatever the network did: a
 message sent in tick t is seen from the next tick on. That rule, not arrival
 order, decides every input, which makes the run repeatable.
+
+The recorder, which only needs the counts, gets them on ``clock/tick`` at
+most once per ``mark_ms`` of virtual time (it writes the messages of all the
+ticks up to a mark sorted by time stamp, so fewer marks give the same file).
 
 At the end (``duration``) the master publishes ``clock/finished`` with the
 final counts and stops ticking; it keeps serving the register protocol (the
@@ -40,7 +46,12 @@ from controller.runtime.pacing import Task
 from controller.runtime.zenoh_layout import (Layout, RequestFailed, decode, encode, qos, reply,
                                              request)
 
-__all__ = ["ClockMaster", "ClockParticipant", "SeqTracker"]
+__all__ = ["ClockMaster", "ClockParticipant", "SeqTracker", "tick_key"]
+
+
+def tick_key(layout: Layout, process: str) -> str:
+    """The key of ``process``'s ticks: ``<p>/clock/tick/<process>``."""
+    return f"{layout.tick}/{process}"
 
 
 class SeqTracker:
@@ -111,7 +122,8 @@ class ClockMaster:
     def __init__(self, session, layout: Layout, advance: Callable[[int], None],
                  on_time: Callable[[int], None], next_own: Callable[[int], int],
                  own_counts: Callable[[], dict], event: Callable[..., None],
-                 duration_ms: int | None = None, task_timeout_s: float = 30.0) -> None:
+                 duration_ms: int | None = None, task_timeout_s: float = 30.0,
+                 mark_ms: int = 100) -> None:
         import zenoh
 
         self._zenoh = zenoh
@@ -131,9 +143,18 @@ class ClockMaster:
         self._lock = threading.Lock()
         self.seq: dict[str, int] = {}
         self.dead: set[str] = set()
-        self._done: queue.Queue = queue.Queue()
+        self._step = threading.RLock()     # the clock's state: one thread moves it at a time
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._tick_t: int | None = None    # the tick whose dones are awaited
+        self._waiting: set[str] = set()
+        self._deadline = 0.0
+        self._t_wait = 0.0
         self.finished = threading.Event()
+        self.mark_ms = int(mark_ms)
+        self._next_mark = 0
         self._tick_pub = session.declare_publisher(layout.tick, **qos("realtime"))
+        self._proc_pubs: dict[str, object] = {}     # process -> publisher of its ticks
         self._finished_pub = session.declare_publisher(layout.finished, **qos("realtime"))
         self._done_sub = session.declare_subscriber(layout.done, self._on_done)
         self._reg = session.declare_queryable(layout.register, self._on_register)
@@ -143,20 +164,29 @@ class ClockMaster:
         # tasks, advancing the plant, publishing
         self.wall = {"wait_s": 0.0, "advance_s": 0.0, "publish_s": 0.0}
 
-    # ---- callbacks (zenoh threads: enqueue only) ----
+    # ---- callbacks (zenoh threads) ----
 
     def _on_done(self, sample) -> None:
         try:
-            self._done.put(decode(sample.payload))
+            msg = decode(sample.payload)
         except Exception:  # noqa: BLE001 - a malformed done is ignored
-            pass
+            return
+        with self._step:
+            if msg.get("t_ms") != self._tick_t or msg.get("process") not in self._waiting:
+                return
+            self._merge(msg.get("seq") or {})
+            self._waiting.discard(msg["process"])
+            if not self._waiting:
+                # the last done of the tick: advance and publish the next tick
+                # here, without a hand-over to the master's thread
+                self._tick_complete()
 
     def _on_alive(self, sample) -> None:
         proc = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == self._zenoh.SampleKind.DELETE:
             with self._lock:
                 self.dead.add(proc)
-            self._done.put({"dead": proc})
+            self._wake.set()
         else:
             with self._lock:
                 self.dead.discard(proc)
@@ -204,78 +234,133 @@ class ClockMaster:
                 self.seq[k] = v
 
     def run(self, stop: threading.Event) -> None:
-        """Tick until the duration is reached or ``stop`` is set."""
-        t = self.t_ms
+        """Tick until the duration is reached or ``stop`` is set.
+
+        The clock moves on in whichever thread completes a tick: the Zenoh
+        thread that receives its last ``done`` advances the emulator and
+        publishes the next tick at once. This thread starts the first tick
+        and watches for processes gone, tasks timing out, and ``stop``."""
+        self._stop = stop
+        with self._step:
+            self._start_tick(self.t_ms)
+        while not self.finished.is_set():
+            self._wake.wait(0.05)
+            self._wake.clear()
+            with self._step:
+                if self.finished.is_set():
+                    break
+                if stop.is_set():
+                    self._finish(self.t_ms)
+                    break
+                self._check_waiting()
+
+    def _start_tick(self, t: int) -> None:
+        """Stop the clock at t (called with ``_step`` held): publish the tick
+        to the processes with a task due and return to wait for their dones;
+        with nothing due, advance at once to the next stop."""
         end = self.duration_ms
         wall = self.wall
         clock = time.perf_counter
-        while not stop.is_set():
+        while True:
             t0 = clock()
+            if self._stop.is_set():
+                self._finish(t)
+                return
             self._apply_pending()
             if end is not None and t >= end:
                 self.on_time(t)
-                break
+                self._finish(t)
+                return
             due: dict[str, list[str]] = {}
             for (proc, name), task in sorted(self.tasks.items()):
                 if task.due(t):
                     due.setdefault(proc, []).append(name)
             if due:
-                self._tick_pub.put(encode({"t_ms": t, "due": due, "seq": self.seq}))
+                self._tick_t = t
+                self._waiting = set(due)
+                self._deadline = time.monotonic() + self.task_timeout_s
+                self._publish_tick(t, due)
             # the master's own samples at t go out while the tasks run (off the
             # critical path); they are announced with the next tick
             self.on_time(t)
             self._merge(self.own_counts())
+            self._t_wait = clock()
+            wall["publish_s"] += self._t_wait - t0
             if due:
-                t1 = clock()
-                wall["publish_s"] += t1 - t0
-                self._wait_done(t, set(due), stop)
-                self.ticks += 1
-                t0 = clock()
-                wall["wait_s"] += t0 - t1
-            self._apply_pending()
-            nxt = self.next_own(t)
-            for task in self.tasks.values():
-                nxt = min(nxt, task.next_after(t))
-            if end is not None:
-                nxt = min(nxt, end)
-            self.advance(nxt - t)
-            t = self.t_ms = nxt
-            wall["advance_s"] += clock() - t0
+                self._wake.set()      # a process may be gone already
+                return
+            t = self._advance_from(t)
+
+    def _advance_from(self, t: int) -> int:
+        """Advance the emulator from t to the next time any task (or the
+        master itself) is due; returns that time."""
+        t0 = time.perf_counter()
+        self._apply_pending()
+        nxt = self.next_own(t)
+        for task in self.tasks.values():
+            nxt = min(nxt, task.next_after(t))
+        if self.duration_ms is not None:
+            nxt = min(nxt, self.duration_ms)
+        self.advance(nxt - t)
+        self.t_ms = nxt
+        self.wall["advance_s"] += time.perf_counter() - t0
+        return nxt
+
+    def _tick_complete(self) -> None:
+        """Every process with a task due finished the tick (``_step`` held)."""
+        self.wall["wait_s"] += time.perf_counter() - self._t_wait
+        self.ticks += 1
+        t = self._tick_t
+        self._tick_t = None
+        self._start_tick(self._advance_from(t))
+
+    def _check_waiting(self) -> None:
+        """Processes gone or too slow are no longer waited for (``_step`` held)."""
+        waiting = self._waiting
+        t = self._tick_t
+        if t is None or not waiting:
+            return
+        with self._lock:
+            gone = waiting & self.dead
+        for proc in sorted(gone):
+            self.event("lost", f"{proc} is gone: lockstep continues without its tasks "
+                               f"(t = {t} ms)", process_lost=proc)
+        waiting -= gone
+        if waiting and time.monotonic() > self._deadline:
+            for proc in sorted(waiting):
+                self.event("error", f"{proc} did not finish tick {t} ms within "
+                                    f"{self.task_timeout_s:g} s: its tasks are dropped")
+                for key in [k for k in self.tasks if k[0] == proc]:
+                    del self.tasks[key]
+            waiting.clear()
+        if not waiting:
+            self._tick_complete()
+
+    def _finish(self, t: int) -> None:
+        if self.finished.is_set():
+            return
+        self._tick_t = None
+        self._waiting = set()
         self._merge(self.own_counts())
         self._finished_pub.put(encode({"t_ms": t, "seq": self.seq}))
         self.finished.set()
+        self._wake.set()
 
-    def _wait_done(self, t: int, waiting: set[str], stop: threading.Event) -> None:
-        deadline = time.monotonic() + self.task_timeout_s
-        while waiting and not stop.is_set():
-            with self._lock:
-                gone = waiting & self.dead
-            if gone:
-                for proc in sorted(gone):
-                    self.event("lost", f"{proc} is gone: lockstep continues without its tasks "
-                                       f"(t = {t} ms)", process_lost=proc)
-                waiting -= gone
-                continue
-            try:
-                msg = self._done.get(timeout=min(0.5, max(0.0, deadline - time.monotonic())))
-            except queue.Empty:
-                if time.monotonic() > deadline:
-                    for proc in sorted(waiting):
-                        self.event("error", f"{proc} did not finish tick {t} ms within "
-                                            f"{self.task_timeout_s:g} s: its tasks are dropped")
-                        with self._lock:
-                            for key in [k for k in self.tasks if k[0] == proc]:
-                                del self.tasks[key]
-                    return
-                continue
-            if "dead" in msg:
-                continue
-            if msg.get("t_ms") == t and msg.get("process") in waiting:
-                self._merge(msg.get("seq") or {})
-                waiting.discard(msg["process"])
+    def _publish_tick(self, t: int, due: dict[str, list[str]]) -> None:
+        seq = self.seq
+        for proc, names in due.items():
+            pub = self._proc_pubs.get(proc)
+            if pub is None:
+                pub = self._proc_pubs[proc] = self.session.declare_publisher(
+                    tick_key(self.layout, proc), **qos("realtime"))
+            pub.put(encode({"t_ms": t, "due": {proc: names}, "seq": seq}))
+        if t >= self._next_mark:
+            self._tick_pub.put(encode({"t_ms": t, "due": due, "seq": seq}))
+            self._next_mark = t + self.mark_ms
 
     def close(self) -> None:
-        for e in (self._done_sub, self._reg, self._alive, self._tick_pub, self._finished_pub):
+        for e in (self._done_sub, self._reg, self._alive, self._tick_pub, self._finished_pub,
+                  *self._proc_pubs.values()):
             try:
                 e.undeclare()
             except Exception:  # noqa: BLE001
@@ -310,7 +395,7 @@ class ClockParticipant:
         self._ticks: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
         self._done_pub = session.declare_publisher(layout.done, **qos("realtime"))
-        self._tick_sub = session.declare_subscriber(layout.tick, self._on_tick)
+        self._tick_sub = session.declare_subscriber(tick_key(layout, process), self._on_tick)
         self._fin_sub = session.declare_subscriber(layout.finished, self._on_finished)
         self.finished = threading.Event()
         self._stop = threading.Event()

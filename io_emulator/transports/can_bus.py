@@ -6,6 +6,10 @@ matched by tag (and address) until all have come or the timeout passes; a
 transaction without a response gets a TransactionTimeout result, and a late
 response is discarded and counted (``stale``).
 
+On a bus offering ``send_frames`` / ``recv_frames`` (the Zenoh bus) the
+frames travel as ``(arbitration id, data)`` pairs instead of python-can
+Message objects: the same frames, less work per exchange.
+
 Lockstep use (one thread, deterministic): give a ``pump`` - typically the
 server's ``serve_pending`` - that the transport calls after sending; the
 responses that the pump produced are collected, and a transaction still
@@ -58,8 +62,28 @@ class CanTransport:
         self.stats = CanTransportStats()
         self._tag = 0
         self._response_hi = P.response_id(node, 0) >> 16
+        self._request_base = P.request_id(node, 0)
+        self._data: dict[tuple, bytes] = {}     # op -> request data bytes (tag-free)
+        raw = pump is None and hasattr(bus, "send_frames") and hasattr(bus, "recv_frames")
+        self._raw = raw
+
+    def _request_data(self, op: tuple) -> bytes:
+        data = self._data.get(op)
+        if data is None:
+            kind, addr, width = op[0], op[1], op[2]
+            if kind == "r":
+                data = P.encode_request(self.node, 0, P.OP_READ, addr, width)[1]
+            else:
+                data = P.encode_request(self.node, 0, P.OP_WRITE, addr, width,
+                                        op[3] & ((1 << width) - 1))[1]
+            if len(self._data) >= 4096:
+                self._data.clear()
+            self._data[op] = data
+        return data
 
     def exchange(self, ops: Sequence[tuple]) -> list:
+        if self._raw:
+            return self._exchange_raw(ops)
         results: list = [None] * len(ops)
         pending: dict[int, tuple[int, int, str]] = {}
         frames = []
@@ -82,6 +106,69 @@ class CanTransport:
             results[i] = TransactionTimeout(addr)
             self.stats.timeouts += 1
         return results
+
+    def _exchange_raw(self, ops: Sequence[tuple]) -> list:
+        """:meth:`exchange` over ``send_frames`` / ``recv_frames``."""
+        results: list = [None] * len(ops)
+        pending: dict[int, tuple[int, int, str]] = {}
+        frames = []
+        tag = self._tag
+        base = self._request_base
+        data_of = self._request_data
+        for i, op in enumerate(ops):
+            pending[tag] = (i, op[1], op[0])
+            frames.append((base | tag, data_of(op)))
+            tag = (tag + 1) & P.TAG_MAX
+        self._tag = tag
+        self.bus.send_frames(frames)
+        self.stats.frames_sent += len(ops)
+        recv_frames = self.bus.recv_frames
+        accept = self._accept_record
+        deadline = time.monotonic() + self.timeout_s
+        while pending:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            records = recv_frames(remaining)
+            if records is None:
+                break
+            for record in records:
+                accept(record, pending, results)
+        for i, addr, _ in pending.values():
+            results[i] = TransactionTimeout(addr)
+            self.stats.timeouts += 1
+        return results
+
+    def _accept_record(self, record: tuple, pending: dict, results: list) -> None:
+        """One received record ``(timestamp, arbitration id, flags, dlc, data)``."""
+        arb, flags = record[1], record[2]
+        if arb >> 16 != self._response_hi or flags & 5 != 1:   # extended, not an error frame
+            return
+        tag = arb & P.TAG_MAX
+        entry = pending.get(tag)
+        if entry is None:
+            self.stats.stale += 1
+            return
+        i, addr, kind = entry
+        try:
+            head, r_addr, value, error = P.unpack_frame(record[4])
+            status = head >> 4
+            if status not in (P.STATUS_READ_OK, P.STATUS_WRITE_OK, P.STATUS_ERROR):
+                raise P.MalformedFrame(f"unknown response status {status:#x}")
+        except P.MalformedFrame as exc:
+            self.stats.malformed += 1
+            del pending[tag]
+            results[i] = BusError(addr, f"malformed response ({exc})", BusErrorCode.MALFORMED)
+            return
+        if r_addr != addr:
+            self.stats.stale += 1  # an old transaction's response reusing this tag
+            return
+        del pending[tag]
+        self.stats.responses += 1
+        if status == P.STATUS_READ_OK:
+            results[i] = value
+        elif status == P.STATUS_ERROR:
+            results[i] = BusError.from_code(addr, error)
 
     def _send_all(self, frames: list) -> None:
         send_many = getattr(self.bus, "send_many", None)

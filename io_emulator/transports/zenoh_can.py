@@ -16,6 +16,15 @@ priority. :meth:`ZenohCanBus.send_many` (an extension of python-can's API)
 carries several frames in one sample: the register transport sends a whole
 pipelined exchange that way. The payload layout is in docs/can_protocol.md.
 
+The register protocol's hot path skips python-can's Message objects (the
+same payloads, the same order): :meth:`ZenohCanBus.send_frames` sends
+extended data frames given as ``(arbitration id, data)``,
+:meth:`ZenohCanBus.recv_frames` returns the frames of the next sample as
+records ``(timestamp, arbitration id, flags, dlc, data)``, and
+:meth:`ZenohCanBus.set_receiver` hands every received sample's records to a
+function in the receiving Zenoh thread instead of queueing them (a server
+that answers at once, without a thread hand-over).
+
 Zenoh does not survive fork(): open the bus in the process that uses it
 (start children with the multiprocessing "spawn" method).
 """
@@ -35,7 +44,7 @@ from can.bus import BusABC, CanProtocol
 
 from io_emulator.zenoh_config import loopback_config
 
-__all__ = ["ZenohCanBus", "decode_frame", "encode_frame"]
+__all__ = ["ZenohCanBus", "decode_frame", "decode_records", "encode_frame"]
 
 # sender id (8 bytes), timestamp (float64), arbitration id, flags, dlc, data length
 _HEAD = struct.Struct(">8sdIBBB")
@@ -57,32 +66,61 @@ def encode_frame(sender: bytes, *msgs: can.Message) -> bytes:
     return bytes([MAGIC_VERSION]) + b"".join(_record(sender, m) for m in msgs)
 
 
-def decode_frame(payload: bytes, channel: str) -> tuple[bytes, list[can.Message]] | None:
-    """(sender, messages) of a payload, or None if it is not ours or is truncated."""
+def _extended_records(sender: bytes, frames, ts: float) -> bytes:
+    """The payload of extended data frames given as (arbitration id, data)."""
+    pack = _HEAD.pack
+    parts = [_VERSION_BYTE]
+    for arb, data in frames:
+        n = len(data)
+        parts.append(pack(sender, ts, arb, F_EXTENDED, n, n))
+        parts.append(data)
+    return b"".join(parts)
+
+
+_VERSION_BYTE = bytes([MAGIC_VERSION])
+
+
+def decode_records(payload: bytes) -> tuple[bytes, list[tuple]] | None:
+    """(sender, records) of a payload - a record is ``(timestamp, arbitration
+    id, flags, dlc, data)`` - or None if it is not ours or is truncated."""
     if len(payload) < 1 + _HEAD.size or payload[0] != MAGIC_VERSION:
         return None
-    msgs = []
+    records = []
     pos, end, sender = 1, len(payload), None
+    size, unpack = _HEAD.size, _HEAD.unpack_from
     while pos < end:
-        if end - pos < _HEAD.size:
+        if end - pos < size:
             return None
-        sender, ts, arb, flags, dlc, n = _HEAD.unpack_from(payload, pos)
-        pos += _HEAD.size
+        sender, ts, arb, flags, dlc, n = unpack(payload, pos)
+        pos += size
         data = payload[pos:pos + n]
         if len(data) != n:
             return None
         pos += n
-        if flags == F_EXTENDED:  # the common case: fewer keyword arguments
-            msgs.append(can.Message(timestamp=ts, arbitration_id=arb, dlc=dlc, data=data,
-                                    channel=channel, check=False))
-            continue
-        msgs.append(can.Message(
-            timestamp=ts, arbitration_id=arb, is_extended_id=bool(flags & F_EXTENDED),
-            is_remote_frame=bool(flags & F_REMOTE), is_error_frame=bool(flags & F_ERROR),
-            is_fd=bool(flags & F_FD), bitrate_switch=bool(flags & F_BRS),
-            error_state_indicator=bool(flags & F_ESI), dlc=dlc, data=data, channel=channel,
-            is_rx=True, check=False))
-    return sender, msgs
+        records.append((ts, arb, flags, dlc, data))
+    return sender, records
+
+
+def _message(record: tuple, channel: str) -> can.Message:
+    ts, arb, flags, dlc, data = record
+    if flags == F_EXTENDED:  # the common case: fewer keyword arguments
+        return can.Message(timestamp=ts, arbitration_id=arb, dlc=dlc, data=data,
+                           channel=channel, check=False)
+    return can.Message(
+        timestamp=ts, arbitration_id=arb, is_extended_id=bool(flags & F_EXTENDED),
+        is_remote_frame=bool(flags & F_REMOTE), is_error_frame=bool(flags & F_ERROR),
+        is_fd=bool(flags & F_FD), bitrate_switch=bool(flags & F_BRS),
+        error_state_indicator=bool(flags & F_ESI), dlc=dlc, data=data, channel=channel,
+        is_rx=True, check=False)
+
+
+def decode_frame(payload: bytes, channel: str) -> tuple[bytes, list[can.Message]] | None:
+    """(sender, messages) of a payload, or None if it is not ours or is truncated."""
+    decoded = decode_records(payload)
+    if decoded is None:
+        return None
+    sender, records = decoded
+    return sender, [_message(r, channel) for r in records]
 
 
 class ZenohCanBus(BusABC):
@@ -116,10 +154,11 @@ class ZenohCanBus(BusABC):
         self.channel_info = f"zenoh CAN bus {channel}"
         self.receive_own_messages = bool(receive_own_messages)
         self._sender = os.urandom(8)
-        # one queue item per sample (a list of frames), so that a reader that
-        # drains the bus sees a whole batch at once
-        self._rx: queue.SimpleQueue[list[can.Message]] = queue.SimpleQueue()
-        self._batch: collections.deque[can.Message] = collections.deque()
+        # one queue item per sample (a list of frame records), so that a
+        # reader that drains the bus sees a whole batch at once
+        self._rx: queue.SimpleQueue[list[tuple]] = queue.SimpleQueue()
+        self._batch: collections.deque[tuple] = collections.deque()
+        self._receiver = None
         self._can_protocol = CanProtocol.CAN_20
         self._session = zenoh.open(loopback_config(listen, connect))
         key = f"{channel}/frames"
@@ -145,13 +184,23 @@ class ZenohCanBus(BusABC):
         return cls._live
 
     def _on_sample(self, sample) -> None:
-        decoded = decode_frame(sample.payload.to_bytes(), self.channel)
+        decoded = decode_records(sample.payload.to_bytes())
         if decoded is None:
             return
-        sender, msgs = decoded
+        sender, records = decoded
         if sender == self._sender and not self.receive_own_messages:
             return
-        self._rx.put(msgs)
+        receiver = self._receiver
+        if receiver is not None:
+            receiver(records)
+        else:
+            self._rx.put(records)
+
+    def set_receiver(self, fn) -> None:
+        """``fn(records)`` for every sample received from now on, called in
+        the Zenoh thread that received it (keep it short; it may send); the
+        frames then bypass ``recv``. None goes back to queueing."""
+        self._receiver = fn
 
     def peers(self) -> int:
         """The number of Zenoh peers this bus's session is connected to."""
@@ -179,6 +228,31 @@ class ZenohCanBus(BusABC):
         if msgs:
             self._pub.put(encode_frame(self._sender, *msgs))
 
+    def send_frames(self, frames) -> None:
+        """Send extended data frames given as ``(arbitration id, data)`` in one
+        sample (what :meth:`send_many` sends for the same frames)."""
+        if self._is_shutdown:
+            raise can.CanOperationError("zenoh CAN bus is shut down")
+        if frames:
+            self._pub.put(_extended_records(self._sender, frames, time.time()))
+
+    def recv_frames(self, timeout: Optional[float] = None) -> list[tuple] | None:
+        """The records ``(timestamp, arbitration id, flags, dlc, data)`` of the
+        next sample (frames left over by ``recv`` first), or None after
+        ``timeout`` seconds (None: wait for ever). No filtering."""
+        if self._batch:
+            out = list(self._batch)
+            self._batch.clear()
+            return out
+        try:
+            if timeout is None:
+                return self._rx.get()
+            if timeout <= 0:
+                return self._rx.get_nowait()
+            return self._rx.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
     def _recv_internal(self, timeout: Optional[float]) -> tuple[Optional[can.Message], bool]:
         if not self._batch:
             try:
@@ -190,11 +264,12 @@ class ZenohCanBus(BusABC):
                     self._batch.extend(self._rx.get(timeout=timeout))
             except queue.Empty:
                 return None, False
-        return self._batch.popleft(), False
+        return _message(self._batch.popleft(), self.channel), False
 
     def shutdown(self) -> None:
         if self._is_shutdown:
             return
+        self._receiver = None
         super().shutdown()
         with ZenohCanBus._live_lock:
             ZenohCanBus._live -= 1

@@ -169,3 +169,65 @@ def test_v15_io_serve_answers_and_stops_on_interrupt(endpoint):
             proc.kill()
             out, err = proc.communicate()
     assert proc.returncode == 0, err
+
+
+def test_raw_frames_are_the_same_payload_as_messages(pair):
+    """send_frames / recv_frames carry what send_many / recv carry, without
+    python-can Message objects; a reader may mix both."""
+    a, b = pair
+    wait_link(a, b)
+    frames = [(0x0A010000 + i, bytes([i] * 8)) for i in range(3)]
+    b.send_frames(frames)
+    got = a.recv_frames(2.0)
+    assert [(r[1], r[2], r[3], r[4]) for r in got] == [(arb, 1, 8, d) for arb, d in frames]
+    b.send_frames(frames)
+    msgs = recv_all(a, 3)
+    assert [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in msgs] == \
+        [(arb, True, d) for arb, d in frames]
+    b.send_many([can.Message(arbitration_id=arb, data=d) for arb, d in frames])
+    first = a.recv(2.0)
+    rest = a.recv_frames(2.0)          # the rest of the same sample
+    assert first.arbitration_id == frames[0][0]
+    assert [r[1] for r in rest] == [arb for arb, _ in frames[1:]]
+    assert a.recv_frames(0.05) is None
+
+
+def test_a_receiver_gets_every_sample_in_the_zenoh_thread(pair):
+    a, b = pair
+    wait_link(a, b)
+    got = []
+    a.set_receiver(got.append)
+    b.send_frames([(0x0A010001, bytes(8)), (0x0A010002, bytes(8))])
+    deadline = time.monotonic() + 2.0
+    while not got and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert [[r[1] for r in records] for records in got] == [[0x0A010001, 0x0A010002]]
+    assert a.recv(0.05) is None        # not queued as well
+    a.set_receiver(None)
+    b.send_frames([(0x0A010003, bytes(8))])
+    assert a.recv(2.0).arbitration_id == 0x0A010003
+
+
+def test_a_direct_server_answers_a_pipelined_exchange(hw, endpoint):
+    """The server serving in the receiving Zenoh thread (lockstep's hardware
+    process) gives the results of the threaded server, refusals included."""
+    from io_emulator.server import CanRegisterServer
+
+    server_bus = ZenohCanBus(channel="test/direct", listen=[endpoint])
+    client_bus = ZenohCanBus(channel="test/direct", connect=[endpoint], wait_for_peer_s=5)
+    server = CanRegisterServer(hw, server_bus).start(direct=True)
+    client = RegisterClient(CanTransport(client_bus, timeout_s=1.0))
+    try:
+        assert server.direct
+        client.wait_ready(timeout_s=10.0)
+        ops = [("w", A.WATCHDOG_CARD0, 8, 0xFF), ("r", A.STATUS_CARD0, 8),
+               ("r", A.ENCODER[0], 16), ("r", A.STATUS_CARD0, 16)]
+        res = client.transact(ops)
+        assert res[0] is None and isinstance(res[1], int) and isinstance(res[2], int)
+        assert res[3].code == 2            # a refused access, as the emulator refuses it
+        assert server.stats.requests >= 4 and client.stats.timeouts == 0
+    finally:
+        server.stop()
+        client.close()
+        client_bus.shutdown()
+        server_bus.shutdown()

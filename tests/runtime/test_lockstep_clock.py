@@ -80,3 +80,36 @@ def test_ticks_at_due_times_and_inputs_from_earlier_ticks_only(nodes):
     for t, seen in seen_at.items():
         assert seen == [x for x in a_ticks if x < t]
     assert sorted(seen_at) == list(range(0, 100, 10))
+
+
+def test_a_process_is_woken_only_by_its_own_ticks(nodes):
+    """Each process gets the ticks at which it has a task due, on its own key;
+    the recorder's counts come on clock/tick at most once per mark_ms."""
+    from controller.runtime.lockstep_clock import tick_key
+    from controller.runtime.zenoh_layout import decode
+
+    hw, a, b = nodes
+    lay = hw.layout
+    master = ClockMaster(hw.session, lay, advance=lambda n: None, on_time=lambda t: None,
+                         next_own=lambda t: t + 1000, own_counts=dict, event=lambda *a, **k: None,
+                         duration_ms=100, mark_ms=50)
+    got = {"cpu0": [], "cpu1": [], "marks": []}
+    subs = [hw.session.declare_subscriber(tick_key(lay, p), lambda s, p=p: got[p].append(
+        decode(s.payload)["t_ms"])) for p in ("cpu0", "cpu1")]
+    subs.append(hw.session.declare_subscriber(lay.tick, lambda s: got["marks"].append(
+        decode(s.payload)["t_ms"])))
+    ran = {"a": [], "b": []}
+    for node, task in ((a, Task("a", 10, ran["a"].append)),
+                       (b, Task("b", 25, ran["b"].append, phase_ms=5))):
+        node.executor = node.make_executor()
+        node.add_task(task)
+    runners = [threading.Thread(target=n.executor.run, daemon=True) for n in (a, b)]
+    for r in runners:
+        r.start()
+    master.run(threading.Event())
+    master.close()
+    for s in subs:
+        s.undeclare()
+    assert ran["a"] == list(range(0, 100, 10)) and ran["b"] == [5, 30, 55, 80]
+    assert got["cpu0"] == ran["a"] and got["cpu1"] == ran["b"]
+    assert got["marks"] == [0, 50]
