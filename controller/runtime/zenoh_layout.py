@@ -5,7 +5,8 @@ All keys sit under a prefix (default ``v15``)::
 
     <p>/time                    hardware -> all   1 ms time stamp, 8 bytes big-endian uint64 (ms)
     <p>/run/start               hardware -> all   start of the run (also a queryable for late joiners)
-    <p>/clock/tick              hardware -> all   lockstep: tick t, due tasks, announced sequence counts
+    <p>/clock/tick/<proc>       hardware -> proc  lockstep: tick t and that process's due tasks
+    <p>/clock/tick              hardware -> rec   lockstep: announced sequence counts (<= every 100 ms)
     <p>/clock/done              process -> hw     lockstep: a process finished its tasks of tick t
     <p>/clock/register          queryable (hw)    lockstep: add / remove a periodic task
     <p>/clock/finished          hardware -> all   lockstep: the last tick ran (final counts)
