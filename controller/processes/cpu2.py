@@ -10,9 +10,10 @@ by the setpoint buffer from CPU_1's setpoints and returning its state.
   first: a bad value is refused naming it, the running law is untouched);
 - the devices a law reads (the impedance law: CPU_0's force sensor) are
   opened on CPU_0 before the switch to it (OPEN, BIAS if asked, LOOPREAD at
-  the controller period - the requests of CPU_1's
-  :class:`~controller.processes.cpu1.devices.DeviceControl`) and closed after
-  the switch away; the switch starts once the first sample has arrived.
+  the controller period - the requests of
+  :class:`~controller.processes.devices.DeviceControl`, shared with CPU_1)
+  and closed after the switch away; the switch starts once the first
+  sample has arrived.
   In lockstep the requests run inside the tick (virtual time waits: the
   switch is repeatable), in real time in a worker thread while the running
   law keeps the period;
@@ -25,8 +26,10 @@ by the setpoint buffer from CPU_1's setpoints and returning its state.
   finite, beyond a joint limit - is reported and changes nothing); the
   controller never waits for one;
 - controller task: one control cycle per period, stamped with the 1 ms time
-  stamp; its state is published on ``cpu2/state``, new faults and the master
-  task's operator messages as events;
+  stamp; its state is published on ``cpu2/state`` (with ``homed``, one flag
+  per joint: its software encoder is zeroed at the home reference pulse, or
+  the run started homed at a known posture; an encoder jump clears it), new
+  faults and the master task's operator messages as events;
 - the path planner watch: when CPU_1's liveliness token disappears the next
   cycle holds the last setpoint (pending ones dropped) and reports it; the
   state carries ``planner_alive``;
@@ -44,24 +47,16 @@ import threading
 
 import numpy as np
 
-from controller.processes.cpu1.devices import DeviceControl
+from controller.processes.devices import DeviceControl
 from controller.runtime.node import Node
 from controller.runtime.pacing import Task
 from controller.runtime.run_config import RunConfig
 from v15hil.errors import UserError
 
-__all__ = ["Cpu2Process", "LawDevices", "describe_parameters", "main"]
+__all__ = ["Cpu2Process", "describe_parameters", "main"]
 
 MAX_REFUSAL_EVENTS = 20   # a flood of bad setpoints is counted, not all reported
 DATA_WAIT_CYCLES = 100    # a law's devices must deliver a first sample within this
-
-
-class LawDevices(DeviceControl):
-    """CPU_1's device requests (OPEN + LOOPREAD, LOOPREAD off + CLOSE) and
-    BIAS of the force sensor."""
-
-    def bias(self, device: str) -> dict:
-        return self._ask(device, {"request": "BIAS", "zero": False})
 
 
 def describe_parameters(p) -> dict | None:
@@ -90,7 +85,7 @@ class Cpu2Process:
         self.client = RegisterClient(CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True))
         self.force_area = ForceArea()
         self.force_refused = 0
-        self.devices = LawDevices(node.session, lay, cfg.controller_period_ms)
+        self.devices = DeviceControl(node.session, lay, cfg.controller_period_ms)
         self._opened: set[str] = set()                 # devices this process opened on CPU_0
         self._preopened = set(cfg.loopread)            # looped by CPU_0 from the start: left alone
         self._switch_req: dict | None = None
@@ -353,10 +348,11 @@ class Cpu2Process:
             report = getattr(law, "report", None)
             law_state = report() if callable(report) and ran != self._law_cycles else None
             self._law_cycles = ran
+            homed = [bool(h) for h in cycle.angles.homed]
         state = {
             "t_ms": r.t_ms, "cycle": cycle.cycles, "q": r.q, "setpoint": r.setpoint,
             "fresh": r.fresh, "servo_counts": r.servo_counts, "servo_on": r.servo_on,
-            "faults": r.faults, "mode": r.mode.value, "stale": stale,
+            "faults": r.faults, "mode": r.mode.value, "homed": homed, "stale": stale,
             "planner_alive": self.planner_alive, "law": law.name,
         }
         if law_state is not None:
@@ -460,6 +456,7 @@ class Cpu2Process:
         return {"cycles": c.cycles, "stale_setpoints": c.buffer.stale_count,
                 "fresh_setpoints": c.buffer.fresh_count, "overwritten": c.buffer.overwritten,
                 "refused_setpoints": self.refused, "controller_mode": c.mode.value,
+                "homed": [bool(h) for h in c.angles.homed],
                 "lost_transactions": c.lost_transactions,
                 "faults": [f"{r.t_ms} ms: {r.fault.label} ({r.detail})" for r in c.faults.history],
                 "planner_alive": self.planner_alive, "servo_stopped": self.stopped,

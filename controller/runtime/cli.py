@@ -14,16 +14,13 @@ __all__ = ["register"]
 
 
 def _run(args) -> int:
-    from controller.impedance.cli import parse_params, scenario_command
+    from controller.impedance.cli import scenario_command
 
     if args.scenario is not None:
         return scenario_command(args)
     from controller.runtime.run import Run, progress_line, run_with_signals
 
-    cfg = config_from_args(args, supervised=True)
-    if args.impedance_params:
-        # the law's parameters in the four processes (checked before anything starts)
-        cfg = cfg.replace(controller_params=parse_params(args.impedance_params))
+    cfg = config_from_args(args, supervised=True)     # --param checked before anything starts
     run = Run(cfg, record=args.record, overwrite=args.overwrite)
     show = not args.json and not args.quiet and sys.stderr.isatty()
     summary = run_with_signals(run, progress_line if show else None)

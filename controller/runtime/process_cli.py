@@ -6,7 +6,9 @@ The processes of one run must agree on ``--base-port`` (ports N .. N+6, see
 :class:`~controller.runtime.run_config.Ports`), ``--mode``, ``--prefix``,
 ``--robot`` and ``--q-start``. The hardware starts the run when the
 processes of ``--expect`` are ready; in lockstep it also needs
-``--duration``. docs/runtime.md shows whole sessions.
+``--duration``. ``--param NAME=VALUE`` sets CPU_2's law parameters as in
+``v15 run`` (read by the same :func:`config_from_args`). docs/runtime.md
+shows whole sessions.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import os
 from controller.runtime.run_config import PLANNERS, Ports, RunConfig
 from v15hil.errors import UserError
 
-__all__ = ["add_run_options", "config_from_args", "register_process"]
+__all__ = ["add_law_param_option", "add_run_options", "config_from_args", "register_process"]
 
 
 def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -79,7 +81,22 @@ def add_run_options(p: argparse.ArgumentParser, process: bool) -> None:
                         "(sets V15_ZENOH_ROUTER; see docs/runtime.md)")
 
 
+def add_law_param_option(p: argparse.ArgumentParser) -> None:
+    """``--param NAME=VALUE`` of ``v15 process``: the controller law's
+    parameters, the option ``v15 run`` has (with ``--scenario`` there), into
+    the same ``impedance_params`` that :func:`config_from_args` reads."""
+    p.add_argument("--param", dest="impedance_params", action="append", default=[],
+                   metavar="NAME=VALUE", help="cpu2: a parameter of the controller law, e.g. "
+                                              "--param b=130 with --controller impedance, "
+                                              "--param K_P=4000 with pi (docs/impedance.md)")
+
+
 def config_from_args(args, supervised: bool) -> RunConfig:
+    """The RunConfig of ``v15 run`` / ``v15 process`` arguments; ``--param``
+    (``impedance_params``, when the parser has it) gives the law's
+    parameters, checked here (a UserError naming a bad one)."""
+    from controller.impedance.cli import parse_params
+
     if args.zenoh_router:
         from io_emulator.zenoh_config import ROUTER_ENV, check_router_endpoint
 
@@ -94,6 +111,7 @@ def config_from_args(args, supervised: bool) -> RunConfig:
         ports=ports, mode=args.mode, prefix=args.prefix, robot=args.robot,
         q_start=_floats(args.q_start, 3, "--q-start") if args.q_start else None,
         seed=args.seed, duration_s=args.duration, controller=args.controller,
+        controller_params=parse_params(getattr(args, "impedance_params", None) or []),
         controller_period_ms=args.period_ms, homing=args.homing, planner=args.planner,
         planner_params=dict(_param(t) for t in args.params), setpoints=args.setpoints,
         planner_period_ms=args.planner_period_ms, loopread=loop,
@@ -140,6 +158,7 @@ def register_process(sub) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("name", choices=("hardware", "cpu0", "cpu1", "cpu2", "router"))
     add_run_options(p, process=True)
+    add_law_param_option(p)
     p.add_argument("--expect", default="cpu0,cpu1,cpu2",
                    help="hardware: start the run when these processes are ready")
     p.add_argument("--listen", action="append", default=[], metavar="tcp/HOST:PORT",

@@ -1,7 +1,9 @@
 """The operator interface in a real browser (headless Chromium): the page
 loads clean and offline, its values are live, a sinewave amplitude moved on
 the page moves the arm (seen in the run's recording), an invalid gain is
-refused and never reaches CPU_2, and the emergency stop cuts servo power.
+refused and never reaches CPU_2, the controller switches to the impedance law
+(a parameter edited on the page: a bad value refused, a good one applied) and
+back, and the emergency stop cuts servo power.
 
 The tests share one server and one page and run in file order (the last
 stops the server and reads its recording)."""
@@ -112,6 +114,42 @@ def test_an_invalid_gain_is_refused_and_never_sent(browser_page, ui_server):
     assert ui_server.snapshot()["ui"]["sent"]["cpu2"] == sent + 1
 
 
+def test_switch_to_impedance_edit_a_parameter_and_back(browser_page, ui_server):
+    page = browser_page
+    sent = ui_server.snapshot()["ui"]["sent"]["cpu2"]
+    assert page.inner_text("#law-name") == "pi"
+    assert page.input_value("#law-select") == "impedance"
+    page.click("#law-switch")
+    wait_for(lambda: "controller: accepted" in page.inner_text("#law-message"), 30, "the switch")
+    wait_for(lambda: page.inner_text("#law-name") == "impedance", 60, "CPU_2 to run impedance")
+    page.wait_for_selector("#p-impedance", state="visible")
+    wait_for(lambda: page.input_value("#imp-b-z") == "130", 30, "the reported b_z")
+    # a bad value: refused by the server with its reason, nothing sent
+    page.fill("#imp-b-z", "-5")
+    page.click("#imp-apply")
+    wait_for(lambda: "outside" in page.inner_text("#imp-message"), 30, "the refusal")
+    assert "impedance b = [130.0, 130.0, -5.0] is outside [0, 100000]" in \
+        page.inner_text("#imp-message")
+    assert ui_server.snapshot()["ui"]["sent"]["cpu2"] == sent + 1
+    wait_for(lambda: page.input_value("#imp-b-z") == "130", 30, "the reported value back")
+    # a good one reaches CPU_2's law
+    page.fill("#imp-b-z", "500")
+    page.click("#imp-apply")
+    wait_for(lambda: "impedance: accepted" in page.inner_text("#imp-message"), 30, "acceptance")
+    wait_for(lambda: (ui_server.snapshot()["impedance"] or {}).get("b") == [130.0, 130.0, 500.0],
+             30, "CPU_2 to report b_z = 500")
+    shot(page, "05-impedance")
+    # and back to PI
+    assert page.input_value("#law-select") == "pi"
+    page.click("#law-switch")
+    wait_for(lambda: page.inner_text("#law-name") == "pi", 60, "CPU_2 to run PI again")
+    page.wait_for_selector("#p-impedance", state="hidden")
+    snap = ui_server.snapshot()
+    assert snap["ui"]["sent"]["cpu2"] == sent + 3 and snap["impedance"] is None
+    assert snap["plant"]["servo_powered"] and not snap["cpu2"]["faults"]
+    assert page.errors == []
+
+
 def test_the_emergency_stop_cuts_servo_power(browser_page, ui_server):
     page = browser_page
     assert ui_server.snapshot()["plant"]["servo_powered"] is True
@@ -121,7 +159,7 @@ def test_the_emergency_stop_cuts_servo_power(browser_page, ui_server):
         ui_server.snapshot()), 30, "plant truth: no servo power")
     assert snap["plant"]["brake_engaged"] is True
     wait_for(lambda: "emergency stop" in page.inner_text("#status-bits"), 30, "the status bit")
-    shot(page, "05-emergency-stop")
+    shot(page, "06-emergency-stop")
     # acknowledging while the stop is pressed is refused, with the reason
     page.click("#ack")
     wait_for(lambda: "release the emergency stop first" in page.inner_text("#message"), 30,

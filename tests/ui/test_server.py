@@ -38,9 +38,28 @@ class StandInBridge(Bridge):
         return {"ok": True}
 
 
+class StandInImpedanceBridge(StandInBridge):
+    """As StandInBridge, with CPU_2 running the impedance law: its
+    parameters as CPU_2's status reports them (here: the euler integrator)."""
+
+    def __init__(self) -> None:
+        from controller.impedance.parameters import ImpedanceParameters
+
+        super().__init__()
+        self.controller_name = "impedance"
+        p = ImpedanceParameters(integrator="euler").validated()
+        self.cpu2 = {"ok": True, "law": "impedance", "law_parameters": p.as_dict(),
+                     "switching": None}
+
+
 @pytest.fixture
 def operator(tmp_path):
     return Operator(StandInBridge(), tmp_path, tmp_path / "data")
+
+
+@pytest.fixture
+def impedance_operator(tmp_path):
+    return Operator(StandInImpedanceBridge(), tmp_path, tmp_path / "data")
 
 
 def test_bind_loopback_only_unless_remote_is_allowed_with_a_token():
@@ -95,6 +114,78 @@ def test_valid_commands_are_sent_as_the_processes_expect(operator):
     faults = b.sent[-1][1]["faults"]
     assert [f["start_ms"] for f in faults] == [1100, 1897]      # onset 100 ms from now, offsets kept
     assert operator.sent["cpu2"] == 1 and operator.sent["cpu1"] == 1
+
+
+@pytest.mark.parametrize("msg, error", [
+    ({"action": "controller", "name": "fuzzy"}, "name = 'fuzzy': expected a controller law"),
+    ({"action": "controller", "name": "pi"}, "the pi law is running already"),
+    ({"action": "controller", "name": "impedance", "params": {"b": -1}},
+     "impedance b = [-1.0, -1.0, -1.0] is outside [0, 100000]"),
+    ({"action": "controller", "name": "impedance", "params": {"stiffness": 1}},
+     "unknown impedance parameter 'stiffness'"),
+    ({"action": "controller", "name": "impedance", "params": [1]}, "params = [1]: expected"),
+    ({"action": "impedance", "params": {"b_z": 500}}, "switch to the impedance law first"),
+])
+def test_invalid_controller_switches_are_refused_before_anything_is_sent(operator, msg, error):
+    reply = operator.handle(msg)
+    assert reply["ok"] is False and error in reply["error"], reply
+    assert operator.bridge.sent == [] and operator.sent["cpu2"] == 0
+
+
+@pytest.mark.parametrize("params, error", [
+    ({"b_z": -5}, "impedance: impedance b = [130.0, 130.0, -5.0] is outside [0, 100000]"),
+    ({"k": 2e6}, "impedance k = [2000000.0, 2000000.0, 2000000.0] is outside [0, 1e+06]"),
+    ({"m_x": 0}, "impedance m = [0.0, 20.0, 20.0] is outside [0.1, 10000]"),
+    ({"b_z": "soft"}, "b_z = 'soft': expected a number"),
+    ({"b_z": None}, "b_z = None: expected a number"),
+    ({"stiffness": 1}, "unknown impedance parameter 'stiffness'"),
+    ({"threshold_N": 0}, "adaptation threshold_N = 0.0: must be a number in [0.1, 1000]"),
+    ({"adaptation": False, "b_raise": 1}, "adaptation settings given with adaptation = false"),
+    ({"adaptation": "maybe"}, "adaptation = 'maybe': expected true or false"),
+    # the adaptation's b_raise of 3000 kg/s: b dt / m = 1.5 under the running euler integrator
+    ({"adaptation": True}, "integrator 'euler': axis x with m = 20, b = 3000"),
+    # checked on the running parameters: their euler integrator rings with m = 1 kg
+    ({"m_z": 1}, "integrator 'euler': axis z with m = 1, b = 130, k = 200"),
+    ({}, "params: expected an object of impedance parameters"),
+])
+def test_an_invalid_impedance_value_is_refused_and_nothing_sent(impedance_operator, params, error):
+    op = impedance_operator
+    reply = op.handle({"action": "impedance", "params": params})
+    assert reply["ok"] is False and error in reply["error"], reply
+    assert op.bridge.sent == [] and op.sent["cpu2"] == 0 and op.refused == 1
+
+
+def test_valid_impedance_changes_send_the_exact_requests(operator, impedance_operator):
+    op = impedance_operator
+    b = op.bridge
+    assert op.handle({"action": "impedance", "params": {"b_z": 500}})["ok"]
+    assert b.sent[-1] == (b.layout.control("cpu2"),
+                          {"command": "parameters", "law": "impedance", "b_z": 500})
+    assert op.handle({"action": "impedance", "params": {"b": 1000, "k_z": 300}})["ok"]
+    assert b.sent[-1][1] == {"command": "parameters", "law": "impedance", "b": 1000, "k_z": 300}
+    assert op.handle({"action": "controller", "name": "pi"})["ok"]
+    assert b.sent[-1] == (b.layout.control("cpu2"),
+                          {"command": "controller", "name": "pi", "params": {}})
+    assert op.sent["cpu2"] == 3 and op.refused == 0
+    # from PI to impedance, with a parameter of the new law
+    assert operator.handle({"action": "controller", "name": "impedance",
+                            "params": {"b": 1000}})["ok"]
+    pb = operator.bridge
+    assert pb.sent == [(pb.layout.control("cpu2"),
+                        {"command": "controller", "name": "impedance", "params": {"b": 1000}})]
+
+
+def test_ui_starts_its_own_system_with_the_law_parameters_of_v15_run():
+    from controller.runtime.process_cli import config_from_args
+    from v15hil.cli import build_parser
+
+    argv = ["--controller", "impedance", "--param", "b=1000", "--param", "adaptation=true"]
+    ui = config_from_args(build_parser().parse_args(["ui", *argv]), supervised=True)
+    assert ui.controller == "impedance"
+    assert ui.controller_params == {"b": 1000, "adaptation": True}
+    with pytest.raises(UserError, match=r"impedance b = \[-1.0, -1.0, -1.0\] is outside"):
+        config_from_args(build_parser().parse_args(["ui", "--controller", "impedance",
+                                                    "--param", "b=-1"]), supervised=True)
 
 
 def _client(server: UiServer):

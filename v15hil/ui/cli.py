@@ -83,7 +83,7 @@ def _ui(args) -> int:
 
 
 def register(sub) -> None:
-    from controller.runtime.process_cli import add_run_options
+    from controller.runtime.process_cli import add_law_param_option, add_run_options
 
     p = sub.add_parser("ui", help="the operator interface as a local web page",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -112,4 +112,5 @@ def register(sub) -> None:
     p.add_argument("--record", metavar="PATH",
                    help="an own system's recording (default recordings/run-<time>.mcap)")
     add_run_options(p, process=False)
+    add_law_param_option(p)
     p.set_defaults(func=_ui)

@@ -3,6 +3,10 @@ leaves, with the processes' own validation (nothing is re-implemented here):
 
 - PI gains: :meth:`controller.pi_law.PiGains.validated` (ranges of K_P, K_I,
   the output limit, the period), and the run's fixed controller period;
+- the controller law and the impedance parameters:
+  :func:`controller.law.law_parameters` (for the impedance law
+  :func:`controller.impedance.parameters.parameters_with` on the parameters
+  CPU_2 reports running, as CPU_2 itself applies them);
 - planners, their parameters and the planner period: CPU_1's own
   :class:`~controller.processes.cpu1.user_task.UserTask` run dry on a copy
   of the running planner (:func:`~controller.processes.cpu1.process.make_planner`
@@ -31,13 +35,37 @@ import numpy as np
 
 from v15hil.errors import UserError
 
-__all__ = ["Operator", "SETPOINT_SUFFIXES"]
+__all__ = ["Operator", "SETPOINT_SUFFIXES", "running_impedance"]
 
 SETPOINT_SUFFIXES = (".sp", ".txt", ".csv")
 ACK_PULSE_MS = 30           # error acknowledge: a pulse long enough for three latches
 SCENARIO_LEAD_MS = 100      # a triggered scenario's onset: this far after now
 HAND_FULL_SCALE_V = 10.0    # the hand controller's axes: volts / 10
 MAX_COLLECT = 20000
+
+
+def running_impedance(reported, period_s: float):
+    """The impedance parameters CPU_2 reports (``law_parameters`` of its
+    status, :meth:`ImpedanceParameters.as_dict`) as the object its law
+    runs, or None (the defaults) if they are not a report of that form."""
+    from controller.impedance.adaptation import AdaptationParameters
+    from controller.impedance.parameters import ImpedanceParameters
+    from controller.pi_law import PiGains
+
+    if not isinstance(reported, dict):
+        return None
+    try:
+        a = reported["adaptation"]
+        return ImpedanceParameters(
+            m=np.asarray(reported["m"], float), b=np.asarray(reported["b"], float),
+            k=np.asarray(reported["k"], float), period=period_s,
+            pi=PiGains(K_P=np.asarray(reported["K_P"], float),
+                       K_I=np.asarray(reported["K_I"], float), period=period_s),
+            adaptation=None if a is None else AdaptationParameters(**a),
+            command_velocity=reported["command_velocity"],
+            integrator=reported["integrator"]).validated()
+    except (KeyError, TypeError, ValueError, UserError):
+        return None
 
 
 class _DryRunSwitcher:
@@ -72,7 +100,8 @@ class Operator:
     """The commands of one page server on one run (``bridge``: the Zenoh side)."""
 
     ACTIONS = ("gains", "sinewave", "planner", "planner_period", "hold", "hand", "hand_params",
-               "estop", "acknowledge", "input", "force", "collect", "scenario")
+               "estop", "acknowledge", "input", "force", "collect", "scenario", "controller",
+               "impedance")
 
     def __init__(self, bridge, setpoints_dir: Path, data_dir: Path) -> None:
         self.bridge = bridge
@@ -147,6 +176,54 @@ class Operator:
                               f"limit {gains.limit}: applied from the next cycle")
         return {"ok": True, "K_P": gains.K_P.tolist(), "K_I": gains.K_I.tolist(),
                 "limit": gains.limit}
+
+    def _controller(self, msg: dict) -> dict:
+        """Switch CPU_2's law (``name``: pi, impedance), optionally with
+        ``params`` of the new law, checked by the law's own parameter code."""
+        from controller.law import law_names, law_parameters
+
+        b = self.bridge
+        name = msg.get("name")
+        if name not in law_names():
+            raise UserError(f"name = {name!r}: expected a controller law "
+                            f"({', '.join(law_names())})")
+        if name == b.controller_name:
+            raise UserError(f"the {name} law is running already")
+        switching = (b.cpu2 or {}).get("switching")
+        if switching:
+            raise UserError(f"a controller switch to {switching.get('to')!r} is in progress")
+        params = msg.get("params") or {}
+        if not isinstance(params, dict):
+            raise UserError(f"params = {params!r}: expected an object of NAME: value")
+        law_parameters(name, b.controller_period_ms / 1000.0, params)
+        reply = self._ask("cpu2", b.layout.control("cpu2"),
+                          {"command": "controller", "name": name, "params": params})
+        b.note("ui", "controller", f"switching controller {b.controller_name} -> {name}"
+               + (f" with {params}" if params else ""))
+        return {"ok": True, "switching_to": name, "at_ms": reply.get("at_ms"),
+                "parameters": reply.get("parameters")}
+
+    def _impedance(self, msg: dict) -> dict:
+        """New parameters of the running impedance law (``params``: m, b, k,
+        b_z, adaptation, threshold_N, ... - docs/impedance.md), checked on
+        top of the parameters CPU_2 reports, as CPU_2 applies them."""
+        from controller.law import law_parameters
+
+        b = self.bridge
+        params = msg.get("params")
+        if not isinstance(params, dict) or not params:
+            raise UserError("params: expected an object of impedance parameters (m, b, k, b_z, "
+                            "adaptation, threshold_N, ...)")
+        if b.controller_name != "impedance":
+            raise UserError(f"the running controller is {b.controller_name!r}: switch to the "
+                            "impedance law first")
+        period_s = b.controller_period_ms / 1000.0
+        law_parameters("impedance", period_s, params,
+                       base=running_impedance((b.cpu2 or {}).get("law_parameters"), period_s))
+        reply = self._ask("cpu2", b.layout.control("cpu2"),
+                          {"command": "parameters", "law": "impedance", **params})
+        b.note("ui", "controller", f"impedance parameters {params}: applied from the next cycle")
+        return {"ok": True, "parameters": reply.get("parameters")}
 
     # ---- the path planner row ----
 

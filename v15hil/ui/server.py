@@ -65,6 +65,10 @@ def make_info(bridge, operator) -> dict:
     """What the page needs to build its panels (GET /api/info)."""
     from controller.fault_scenarios.scenario import find_scenarios
     from controller.faults import Fault
+    from dataclasses import asdict
+
+    from controller.impedance.adaptation import AdaptationParameters
+    from controller.law import law_names
     from controller.pi_law import PiGains
     from io_emulator.binary_io import INPUT_BITS, OUTPUT_BITS
 
@@ -82,6 +86,8 @@ def make_info(bridge, operator) -> dict:
         "speed_limit": lim.speed, "pi": {
             "K_P_range": PiGains.K_P_RANGE, "K_I_range": PiGains.K_I_RANGE,
             "limit_range": PiGains.LIMIT_RANGE, "period_ms": bridge.controller_period_ms},
+        "laws": list(law_names()),
+        "impedance": {"adaptation_defaults": asdict(AdaptationParameters())},
         "planner_period_range": [1, 1000], "inputs": list(INPUT_BITS),
         "outputs": list(OUTPUT_BITS), "fault_bits": {f.label: int(f) for f in Fault},
         "setpoint_files": operator.setpoint_files(),

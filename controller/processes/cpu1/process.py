@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.processes.cpu1.devices import DeviceControl
 from controller.processes.cpu1.file_planner import FilePlanner
 from controller.processes.cpu1.hand_controller import HandControllerPlanner
 from controller.processes.cpu1.hold import HoldPlanner
@@ -20,6 +19,7 @@ from controller.processes.cpu1.sinewave import SinewavePlanner
 from controller.processes.cpu1.switch_planner import SwitchPathPlanner
 from controller.processes.cpu1.upload import UploadArea
 from controller.processes.cpu1.user_task import UserTask
+from controller.processes.devices import DeviceControl
 from controller.runtime.node import Node
 from controller.runtime.pacing import Task
 from controller.runtime.run_config import PLANNERS, RunConfig

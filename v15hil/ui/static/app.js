@@ -9,10 +9,14 @@ const KEEP = 6000;             // samples kept per stream
 const LIMIT_MARGIN = 0.1;      // rad: the limit warning's margin
 const SW_PARAMS = ["centre", "amplitude", "frequency", "phase"];
 const UNITS = { centre: "rad", amplitude: "rad", frequency: "Hz", phase: "rad" };
+const IMP_AXIS_PARAMS = ["m", "b", "k"];
+const IMP_UNITS = { m: "kg", b: "kg/s", k: "N/m" };
+const IMP_AXES = ["x", "y", "z"];
+const IMP_ADAPT = ["threshold_N", "b_raise", "b_hold", "decay_s", "release_N", "release_s"];
 
 const ui = {
   info: null, last: null, plant: [], state: [], samples: 0, events: 0,
-  editing: new Set(), homed: [null, null, null], lastBeep: 0, audio: null,
+  editing: new Set(), homingJoint: null, impedance: null, lastBeep: 0, audio: null,
   hand: [0, 0, 0, 0, 0, 0], dirtyPlots: true,
 };
 
@@ -151,6 +155,44 @@ function buildSelects() {
   describe();
 }
 
+function buildController() {
+  const sel = $("law-select");
+  for (const name of ui.info.laws) {
+    const o = document.createElement("option"); o.value = name; o.textContent = name; sel.appendChild(o);
+  }
+  const axes = $("imp-axes").querySelector("tbody");
+  for (const p of IMP_AXIS_PARAMS) {
+    const tr = document.createElement("tr");
+    tr.innerHTML = `<th>${p} (${IMP_UNITS[p]})</th>` +
+      IMP_AXES.map(a => `<td><input type="number" id="imp-${p}-${a}"></td>`).join("");
+    axes.appendChild(tr);
+  }
+  const adapt = $("imp-adapt").querySelector("tbody");
+  for (const name of IMP_ADAPT) {
+    const tr = document.createElement("tr");
+    tr.innerHTML = `<th>${name}</th><td><input type="number" id="imp-${name}"></td>`;
+    adapt.appendChild(tr);
+  }
+  for (const el of $("p-impedance").querySelectorAll("input"))
+    el.addEventListener(el.type === "checkbox" ? "change" : "input", () => { el.dataset.dirty = "1"; });
+}
+
+// the impedance parameters the page changed (NAME: value, as CPU_2 takes them)
+function impedanceChanges() {
+  const num = el => el.value === "" ? NaN : Number(el.value);
+  const params = {};
+  for (const p of IMP_AXIS_PARAMS)
+    IMP_AXES.forEach(a => { const el = $(`imp-${p}-${a}`); if (el.dataset.dirty) params[`${p}_${a}`] = num(el); });
+  if ($("imp-adaptation").dataset.dirty) params.adaptation = $("imp-adaptation").checked;
+  for (const name of IMP_ADAPT) { const el = $(`imp-${name}`); if (el.dataset.dirty) params[name] = num(el); }
+  return params;
+}
+
+function clearImpedanceEdits() {
+  for (const el of $("p-impedance").querySelectorAll("input")) delete el.dataset.dirty;
+  refreshImpedance(ui.last ? ui.last.impedance : ui.impedance);
+}
+
 function fillGains(g) {
   for (let j = 1; j <= 3; j++) {
     $(`kp-${j}`).value = g.K_P[j - 1]; $(`ki-${j}`).value = g.K_I[j - 1];
@@ -176,6 +218,12 @@ function wire() {
       action: "gains", K_P: [1, 2, 3].map(j => v(`kp-${j}`)), K_I: [1, 2, 3].map(j => v(`ki-${j}`)),
       limit: v("pi-limit"), period_ms: v("pi-period"),
     }, $("pi-message"));
+  });
+  $("law-switch").addEventListener("click", () =>
+    command({ action: "controller", name: $("law-select").value }, $("law-message")));
+  $("imp-apply").addEventListener("click", async () => {
+    await command({ action: "impedance", params: impedanceChanges() }, $("imp-message"));
+    clearImpedanceEdits();
   });
   $("sw-period").addEventListener("change", () =>
     command({ action: "planner_period", period_ms: Number($("sw-period").value) }, $("sw-message")));
@@ -299,16 +347,17 @@ function addEvent(ev) {
   ui.events++;
 }
 
+// the homing messages name the joint being homed; whether a joint is homed
+// is CPU_2's own flag (state.homed)
 function homingEvent(ev) {
   const m = /joint (\d)/.exec(ev.text);
   if (ev.channel === "homing") {
     $("home-message").textContent = ev.text;
-    if (/all joints homed/.test(ev.text)) ui.homed = [true, true, true];
-    else if (m && /zeroed/.test(ev.text)) ui.homed[Number(m[1]) - 1] = true;
-    else if (m && /interrupted|failed/.test(ev.text)) ui.homed[Number(m[1]) - 1] = false;
+    if (m && !/homed|zeroed|interrupted|failed/.test(ev.text)) ui.homingJoint = Number(m[1]) - 1;
+    else ui.homingJoint = null;
   } else if (/encoder jump|homing failed/.test(ev.text)) {
-    ui.homed = ui.homed.map(() => false);
-    $("home-message").textContent = ev.text + ": home again";
+    ui.homingJoint = null;
+    $("home-message").textContent = ev.text;
   }
 }
 
@@ -321,10 +370,18 @@ function refreshHome(st) {
       body.appendChild(tr);
     }
   }
+  const homed = st && Array.isArray(st.homed) ? st.homed : null;
+  // the joint being homed: the last homing message's, else (a page opened
+  // mid-homing) the first not homed, CPU_2 homing joints 1, 2, 3 in turn
+  let current = ui.homingJoint;
+  if (homed && (current === null || homed[current])) current = homed.indexOf(false);
   for (let j = 0; j < 3; j++) {
-    let h = ui.homed[j];
-    if (h === null && st && (st.mode === "running" || st.mode === "enabling")) h = true;
-    $(`home-${j + 1}`).textContent = h === null ? (st && st.mode === "homing" ? "homing" : "-") : (h ? "homed" : "not homed");
+    let text = "-";
+    if (homed) {
+      if (homed[j]) text = "homed";
+      else text = st.mode === "homing" && current === j ? "homing" : "not homed";
+    }
+    $(`home-${j + 1}`).textContent = text;
     $(`home-q-${j + 1}`).textContent = st && st.q ? fmt(st.q[j]) : "-";
   }
 }
@@ -356,12 +413,43 @@ function refreshStatus(m) {
   for (const name of ui.info.outputs) $("out-" + name).classList.toggle("on", !!outs[name]);
 }
 
+function refreshController(m) {
+  const law = m.controller || "-";
+  $("law-name").textContent = law;
+  const sel = $("law-select");
+  if (document.activeElement !== sel && sel.dataset.law !== law) {
+    const before = sel.dataset.law;
+    sel.dataset.law = law;
+    const other = ui.info.laws.find(n => n !== law);
+    if (other) sel.value = other;
+    if (law === "pi" && before) fillGains(m.gains);        // back to PI: its gains as CPU_2 runs them
+  }
+}
+
 function refreshImpedance(imp) {
-  $("impedance-button").hidden = !imp;
-  if (!imp) { $("p-impedance").hidden = true; return; }
-  const t = $("impedance");
-  t.innerHTML = "";
-  for (const [k, v] of Object.entries(imp)) {
+  const panel = $("p-impedance"), button = $("impedance-button");
+  button.hidden = !imp;
+  if (!imp) {
+    panel.hidden = true; ui.impedance = null;
+    for (const el of panel.querySelectorAll("input")) delete el.dataset.dirty;
+    return;
+  }
+  if (!ui.impedance) { panel.hidden = false; button.classList.remove("off"); }   // the law just started
+  ui.impedance = imp;
+  const fill = (el, v) => {
+    if (el.dataset.dirty || document.activeElement === el) return;
+    if (el.type === "checkbox") el.checked = !!v; else el.value = v === null || v === undefined ? "" : v;
+  };
+  for (const p of IMP_AXIS_PARAMS) IMP_AXES.forEach((a, i) => fill($(`imp-${p}-${a}`), imp[p] ? imp[p][i] : null));
+  const adapt = imp.adaptation || ui.info.impedance.adaptation_defaults;
+  fill($("imp-adaptation"), !!imp.adaptation);
+  for (const name of IMP_ADAPT) fill($(`imp-${name}`), adapt[name]);
+  const rest = Object.entries(imp).filter(([k]) => !IMP_AXIS_PARAMS.includes(k) && k !== "adaptation");
+  if (imp.adaptation) for (const k of ["surface_height", "approach_distance"]) rest.push([k, imp.adaptation[k]]);
+  const t = $("impedance"), key = JSON.stringify(rest);
+  if (t.dataset.key === key) return;
+  t.dataset.key = key; t.innerHTML = "";
+  for (const [k, v] of rest) {
     const tr = document.createElement("tr");
     tr.innerHTML = `<th></th><td></td>`;
     tr.children[0].textContent = k; tr.children[1].textContent = JSON.stringify(v);
@@ -402,6 +490,7 @@ function onTelemetry(m) {
   refreshStatus(m);
   refreshHome(m.state);
   refreshSinewave(false);
+  refreshController(m);
   refreshImpedance(m.impedance);
   if (m.force) showWrench(m.force);
   if (m.hand) $("hand-read").textContent = (m.hand.axes || []).map(v => Number(v).toFixed(2)).join(", ");
@@ -443,7 +532,7 @@ function connect() {
 async function main() {
   const r = await fetch("/api/info", { credentials: "same-origin" });
   ui.info = await r.json();
-  buildSinewave(); buildBits(); buildSelects(); wire();
+  buildSinewave(); buildBits(); buildSelects(); buildController(); wire();
   const snap = await (await fetch("/api/snapshot?cursor=" + Number.MAX_SAFE_INTEGER)).json();
   fillGains(snap.gains);
   if (snap.impedance) refreshImpedance(snap.impedance);

@@ -1,6 +1,7 @@
-"""CPU_1's client of the CPU_0 device servers: open a device for a planner
-(OPEN, then LOOPREAD so its data are published every period) and close it
-again (LOOPREAD off, CLOSE)."""
+"""The client of CPU_0's device servers that CPU_1 and CPU_2 share: open a
+device for a planner or a controller law (OPEN, then LOOPREAD so that its
+data are published every period), bias the force sensor, and close the
+device again (LOOPREAD off, CLOSE)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,10 @@ __all__ = ["DeviceControl"]
 
 
 class DeviceControl:
+    """CPU_0 device requests over ``session``; a refused one raises
+    :class:`~controller.runtime.zenoh_layout.RequestFailed` naming the device
+    and the request."""
+
     def __init__(self, session, layout: Layout, period_ms: int, timeout_s: float = 5.0) -> None:
         self.session = session
         self.layout = layout
@@ -25,6 +30,10 @@ class DeviceControl:
     def open(self, device: str) -> None:
         self._ask(device, {"request": "OPEN"})
         self._ask(device, {"request": "LOOPREAD", "enable": True, "period_ms": self.period_ms})
+
+    def bias(self, device: str) -> dict:
+        """BIAS: the average of 50 readings becomes the zero (the force sensor)."""
+        return self._ask(device, {"request": "BIAS", "zero": False})
 
     def close(self, device: str) -> None:
         self._ask(device, {"request": "LOOPREAD", "enable": False})
