@@ -14,7 +14,11 @@ Protocol (keys of :class:`~controller.runtime.zenoh_layout.Layout`):
    ``clock/tick/<process>`` (a process with nothing due is not woken), and
    waits for one ``clock/done``
    ``{"t_ms", "process", "seq": {...}}`` from every process named in ``due``
-   (a process whose liveliness token disappears is no longer waited for);
+   (a process whose liveliness token disappears is no longer waited for:
+   from then on every tick names it in ``"lost": [process, ...]``, and the
+   participants act on a process's loss at the first tick that names it -
+   never when their own liveliness notice happens to arrive - so the
+   reaction to a dead process falls on the same virtual time in every run);
 3. then it advances the emulator to the next time any task is due (one FMU
    call over the whole interval) and publishes the next tick.
 
@@ -143,6 +147,7 @@ class ClockMaster:
         self._lock = threading.Lock()
         self.seq: dict[str, int] = {}
         self.dead: set[str] = set()
+        self.declared_lost: set[str] = set()   # gone, as announced with every tick
         self._step = threading.RLock()     # the clock's state: one thread moves it at a time
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -190,6 +195,7 @@ class ClockMaster:
         else:
             with self._lock:
                 self.dead.discard(proc)
+                self.declared_lost.discard(proc)
 
     def _on_register(self, query) -> None:
         try:
@@ -225,8 +231,20 @@ class ClockMaster:
             for k, v in (msg.get("seq") or {}).items():
                 if v > self.seq.get(k, 0):
                     self.seq[k] = v
+        gone = sorted({k[0] for k in self.tasks if k[0] in dead})
         for key in [k for k in self.tasks if k[0] in dead]:
             del self.tasks[key]
+        self._declare_lost(gone)
+
+    def _declare_lost(self, procs) -> None:
+        """Processes gone: named ``lost`` in every tick from now on, their
+        tasks no longer waited for."""
+        with self._lock:
+            new = [p for p in procs if p not in self.declared_lost]
+            self.declared_lost.update(new)
+        for proc in new:
+            self.event("lost", f"{proc} is gone: lockstep continues without its tasks "
+                               f"(t = {self.t_ms} ms)", process_lost=proc)
 
     def _merge(self, counts: dict) -> None:
         for k, v in counts.items():
@@ -322,9 +340,7 @@ class ClockMaster:
             return
         with self._lock:
             gone = waiting & self.dead
-        for proc in sorted(gone):
-            self.event("lost", f"{proc} is gone: lockstep continues without its tasks "
-                               f"(t = {t} ms)", process_lost=proc)
+        self._declare_lost(sorted(gone))
         waiting -= gone
         if waiting and time.monotonic() > self._deadline:
             for proc in sorted(waiting):
@@ -348,12 +364,17 @@ class ClockMaster:
 
     def _publish_tick(self, t: int, due: dict[str, list[str]]) -> None:
         seq = self.seq
+        with self._lock:
+            lost = sorted(self.declared_lost)
         for proc, names in due.items():
             pub = self._proc_pubs.get(proc)
             if pub is None:
                 pub = self._proc_pubs[proc] = self.session.declare_publisher(
                     tick_key(self.layout, proc), **qos("realtime"))
-            pub.put(encode({"t_ms": t, "due": {proc: names}, "seq": seq}))
+            msg = {"t_ms": t, "due": {proc: names}, "seq": seq}
+            if lost:
+                msg["lost"] = lost
+            pub.put(encode(msg))
         if t >= self._next_mark:
             self._tick_pub.put(encode({"t_ms": t, "due": due, "seq": seq}))
             self._next_mark = t + self.mark_ms
@@ -376,14 +397,19 @@ class ClockParticipant:
     :param deliver: ``deliver(announced)`` hands the consumed messages this
         tick may see to the process (held back until then: a message sent
         in tick t is seen from the next tick on, never during tick t).
+    :param on_lost: ``on_lost(process)`` at the first tick that names a
+        process as lost, before the tick's tasks run.
     """
 
     def __init__(self, session, layout: Layout, process: str, tracker: SeqTracker,
                  counts: Callable[[], dict], on_time: Callable[[int], None],
                  input_timeout_s: float = 30.0, event: Callable[..., None] | None = None,
-                 deliver: Callable[[dict], None] | None = None) -> None:
+                 deliver: Callable[[dict], None] | None = None,
+                 on_lost: Callable[[str], None] | None = None) -> None:
         self.session = session
         self.deliver = deliver
+        self.on_lost = on_lost
+        self.lost: set[str] = set()
         self.layout = layout
         self.process = process
         self.tracker = tracker
@@ -403,6 +429,13 @@ class ClockParticipant:
 
     def _on_tick(self, sample) -> None:
         self._ticks.put(sample.payload.to_bytes())
+
+    def _note_lost(self, lost) -> None:
+        lost = set(lost)
+        for proc in sorted(lost - self.lost):
+            if self.on_lost is not None:
+                self.on_lost(proc)
+        self.lost = lost          # a process back (a new token) is dropped from the list
 
     def _on_finished(self, sample) -> None:
         self._ticks.put(b"F" + sample.payload.to_bytes())
@@ -473,6 +506,7 @@ class ClockParticipant:
             self.on_time(t)
             if self.deliver is not None:
                 self.deliver(msg.get("seq") or {})
+            self._note_lost(msg.get("lost") or ())
             with self._lock:
                 due = [self.tasks[n] for n in names if n in self.tasks]
             for task in due:

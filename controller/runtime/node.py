@@ -256,8 +256,8 @@ class Node:
                 self._lost.add(proc)
                 self._alive_cond.notify_all()
             self.tracker.forget(proc)
-            for fn in self._on_lost:
-                fn(proc)
+            if not self.config.lockstep:      # lockstep: at the tick that names it (clock)
+                self._lost_callbacks(proc)
             if proc == "supervisor" and self.config.supervised:
                 self.stop()
         else:
@@ -272,8 +272,13 @@ class Node:
                     fn(proc)
 
     def on_lost(self, fn: Callable[[str], None]) -> None:
-        """``fn(process)`` when a process's liveliness token disappears."""
+        """``fn(process)`` when a process's liveliness token disappears (in
+        lockstep: at the first tick the clock master names it lost)."""
         self._on_lost.append(fn)
+
+    def _lost_callbacks(self, proc: str) -> None:
+        for fn in self._on_lost:
+            fn(proc)
 
     def on_back(self, fn: Callable[[str], None]) -> None:
         self._on_back.append(fn)
@@ -435,7 +440,7 @@ class Node:
         if self.config.lockstep:
             ex = ClockParticipant(self.session, self.layout, self.name, self.tracker, self.counts,
                                   self.time.set, self.config.task_timeout_s, self.event,
-                                  deliver=self.deliver)
+                                  deliver=self.deliver, on_lost=self._lost_callbacks)
         else:
             ex = RealtimeScheduler(self.start_message["epoch_local"])
         return ex

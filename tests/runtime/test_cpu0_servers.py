@@ -67,7 +67,9 @@ def test_cpu0_requests_and_data_dump(config, start_run, arm):
     dump = request_all(run.session, lay.dump, {"device": "motor", "n": 20}, timeout_s=10)
     assert [d["index"] for d in dump] == list(range(1, 21))
     t = np.array([d["record"]["t_ms"] for d in dump])
-    assert np.all(np.diff(t) > 0) and np.median(np.diff(t)) == pytest.approx(5, abs=1)
+    # stamped with the hardware's 1 ms counter as received (real time: a late
+    # counter message can give two samples the same stamp, never a smaller one)
+    assert np.all(np.diff(t) >= 0) and np.median(np.diff(t)) == pytest.approx(5, abs=1)
     assert ask("motor", {"request": "LOOPREAD", "enable": False})["looping"] is False
     bad = request_all(run.session, lay.dump, {"device": "camera", "n": 3}, timeout_s=5)
     assert len(bad) == 1 and not bad[0]["ok"]

@@ -15,6 +15,8 @@ from controller.runtime.pacing import Task
 from controller.runtime.run_config import Ports, RunConfig
 from controller.runtime.zenoh_layout import Layout
 
+from .conftest import wait_until
+
 
 def test_seq_tracker_waits_for_announced_counts():
     lay = Layout("v15")
@@ -108,6 +110,8 @@ def test_a_process_is_woken_only_by_its_own_ticks(nodes):
         r.start()
     master.run(threading.Event())
     master.close()
+    # the observer's own subscription may get the last ticks a little later
+    wait_until(lambda: len(got["cpu0"]) >= 10 and len(got["cpu1"]) >= 4, 10.0, "the ticks")
     for s in subs:
         s.undeclare()
     assert ran["a"] == list(range(0, 100, 10)) and ran["b"] == [5, 30, 55, 80]
