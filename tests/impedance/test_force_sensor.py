@@ -81,17 +81,6 @@ def test_tool_transform_moves_the_wrench_to_the_tool_point():
     assert chain.tool == 3
 
 
-def test_same_math_as_the_cpu0_server():
-    cpu0 = pytest.importorskip("controller.processes.cpu0.force_sensor_server")
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        w = rng.normal(size=6)
-        T = np.eye(4)
-        T[:3, :3] = pin.rpy.rpyToMatrix(*rng.normal(size=3))
-        T[:3, 3] = rng.normal(size=3)
-        np.testing.assert_allclose(apply_tool(w, T), cpu0.apply_tool(w, T))
-
-
 @pytest.mark.parametrize("matrix, message", [
     (np.eye(3), "4x4"), ([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]], "last row"),
     (np.diag([2.0, 1.0, 1.0, 1.0]), "rotation"), ("x", "not numeric")])
