@@ -37,7 +37,8 @@ TARGET_SPEED = 10.0
 SINE = {"amplitude": [0.2, 0.1, 0.1], "frequency": [0.25, 0.25, 0.25]}
 
 
-def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0) -> tuple[dict, dict]:
+def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
+         rt_priority: int = 0) -> tuple[dict, dict]:
     """(summary, hardware stats) of one run; the hardware stats get
     ``startup_s`` and ``run_s`` (wall seconds) of this run."""
     from controller.runtime.run import Run
@@ -45,7 +46,7 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0) -> t
     from controller.runtime.zenoh_layout import request
 
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
-                    planner_params=SINE, nice=nice)
+                    planner_params=SINE, nice=nice, rt_priority=rt_priority)
     run = Run(cfg, record=folder / f"{name}.mcap")
     try:
         t0 = time.perf_counter()
@@ -61,8 +62,8 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0) -> t
     return summary, hw
 
 
-def realtime(seconds: float, folder: Path, nice: int = 0) -> dict:
-    s, _ = _run("realtime", seconds, folder, "realtime", nice)
+def realtime(seconds: float, folder: Path, nice: int = 0, rt_priority: int = 0) -> dict:
+    s, _ = _run("realtime", seconds, folder, "realtime", nice, rt_priority)
     tasks = {f"{p}/{n}": {k: t[k] for k in ("period_ms", "cycles", "missed", "p50_ms", "p99_ms",
                                             "max_ms")}
              for p, ts in s["tasks"].items() for n, t in ts.items()}
@@ -128,6 +129,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-lockstep", action="store_true")
     ap.add_argument("--nice", type=int, default=0,
                     help="real time: change the processes' niceness (e.g. -10; needs the privilege)")
+    ap.add_argument("--rt-priority", type=int, default=0,
+                    help="real time: SCHED_FIFO priority of the processes (1..99; needs the privilege)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     import os
@@ -137,7 +140,7 @@ def main(argv=None) -> int:
         # the machine's load says how far the real-time figures can be trusted
         results = {"load_average_start": round(os.getloadavg()[0], 2), "cores": os.cpu_count()}
         if not args.skip_realtime:
-            results["realtime"] = realtime(args.realtime_s, folder, args.nice)
+            results["realtime"] = realtime(args.realtime_s, folder, args.nice, args.rt_priority)
         if not args.skip_lockstep:
             results["lockstep"] = lockstep(args.lockstep_s, args.runs, folder)
         results["load_average_end"] = round(os.getloadavg()[0], 2)
@@ -148,7 +151,7 @@ def main(argv=None) -> int:
           f"the start, {results['load_average_end']} at the end")
     if "realtime" in results:
         r = results["realtime"]
-        print(f"== real time (niceness {args.nice:+d}): {r['duration_s']:g} s, {r['controller_cycles']} controller cycles, "
+        print(f"== real time (niceness {args.nice:+d}, SCHED_FIFO {args.rt_priority or 'off'}): {r['duration_s']:g} s, {r['controller_cycles']} controller cycles, "
               f"{r['missed_cycles']} missed, {r['stale_setpoints']} stale setpoints, "
               f"faults {r['faults'] or 'none'}")
         for name, t in r["tasks"].items():

@@ -58,6 +58,14 @@ def quiet_garbage_collector() -> None:
     gc.freeze()
 
 
+def _threads() -> list[int]:
+    """The thread ids of this process (Linux; just the process elsewhere)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
 class TimeStamp:
     """The run's 1 ms time stamp as this process knows it: the hardware's
     counter (``<p>/time``) in real time, the tick's time in lockstep."""
@@ -380,16 +388,30 @@ class Node:
             self._ready_token = self.session.liveliness().declare_token(self.layout.alive(self.name))
 
     def apply_priority(self) -> None:
-        """Real time: change this process's niceness by ``config.nice`` (a
-        negative value needs the privilege; without it the process runs on
-        at its normal priority, and says so)."""
-        if self.config.lockstep or not self.config.nice:
+        """Real time: change this process's niceness by ``config.nice``, and
+        with ``config.rt_priority`` run it under SCHED_FIFO at that priority
+        (both need the privilege; without it the process runs on at its
+        normal priority, and says so)."""
+        if self.config.lockstep:
             return
+        # Linux keeps priorities per thread: the Zenoh session's threads,
+        # started before this, are changed with the others
+        nice, rt = self.config.nice, self.config.rt_priority
         try:
-            os.nice(self.config.nice)
-        except OSError as exc:
-            print(f"v15 {self.name}: cannot change priority by {self.config.nice} "
-                  f"({exc.strerror}); running at normal priority", file=sys.stderr)
+            for tid in _threads():
+                try:
+                    if nice:
+                        os.setpriority(os.PRIO_PROCESS, tid,
+                                       os.getpriority(os.PRIO_PROCESS, tid) + nice)
+                    if rt:
+                        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(rt))
+                except ProcessLookupError:
+                    continue            # a thread that ended meanwhile
+        except (OSError, AttributeError) as exc:
+            what = f"niceness {nice:+d}" if nice else ""
+            what += (" and " if nice and rt else "") + (f"SCHED_FIFO priority {rt}" if rt else "")
+            print(f"v15 {self.name}: cannot use {what} ({exc}); running at normal priority",
+                  file=sys.stderr)
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():

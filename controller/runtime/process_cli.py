@@ -73,6 +73,9 @@ def add_run_options(p: argparse.ArgumentParser, process: bool) -> None:
     p.add_argument("--nice", type=int, default=0, metavar="N",
                    help="real time: change the processes' niceness by N (e.g. -10 for a "
                         "higher priority; needs the privilege)")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="real time: run the processes under the SCHED_FIFO scheduler at "
+                        "priority N (1..99; needs the privilege; default 0: not)")
     p.add_argument("--base-port", type=int, metavar="N",
                    help="loopback ports N..N+6" + (" (default 7447)" if process else
                                                    " (default: free ports)"))
@@ -115,7 +118,8 @@ def config_from_args(args, supervised: bool) -> RunConfig:
         controller_period_ms=args.period_ms, homing=args.homing, planner=args.planner,
         planner_params=dict(_param(t) for t in args.params), setpoints=args.setpoints,
         planner_period_ms=args.planner_period_ms, loopread=loop,
-        expect=tuple(x for x in expect.split(",") if x), supervised=supervised, nice=args.nice)
+        expect=tuple(x for x in expect.split(",") if x), supervised=supervised, nice=args.nice,
+        rt_priority=args.rt_priority)
 
 
 def _process(args) -> int:

@@ -110,6 +110,7 @@ class RunConfig:
     start_lead_s: float = 0.2
     task_timeout_s: float = 30.0
     nice: int = 0
+    rt_priority: int = 0        # real time: SCHED_FIFO priority 1..99 of every process (0: off)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -120,6 +121,10 @@ class RunConfig:
             raise UserError(f"homing {self.homing!r}: expected 'skip' or 'run'")
         if isinstance(self.nice, bool) or not isinstance(self.nice, int) or not -20 <= self.nice <= 19:
             raise UserError(f"nice {self.nice!r}: an integer in -20..19")
+        if isinstance(self.rt_priority, bool) or not isinstance(self.rt_priority, int) \
+                or not 0 <= self.rt_priority <= 99:
+            raise UserError(f"real-time priority {self.rt_priority!r}: an integer in 0..99 "
+                            "(0: the normal scheduler)")
         for name in ("controller_period_ms", "planner_period_ms", "plant_publish_ms",
                      "loop_period_ms"):
             v = getattr(self, name)
