@@ -6,19 +6,15 @@ its law with them."""
 
 from __future__ import annotations
 
-import signal
 import subprocess
-import time
 
 import pytest
 
 from controller.runtime.process_cli import config_from_args
-from controller.runtime.run_config import Ports
-from io_emulator.zenoh_config import loopback_config
 from v15hil.cli import build_parser
 from v15hil.errors import UserError
 
-from .test_standalone import V15, free_base
+from .test_standalone import V15, free_base, processes_on_their_own
 
 
 def _config(argv: list[str], supervised: bool):
@@ -61,46 +57,14 @@ def test_process_with_a_bad_param_exits_2_before_starting():
 
 
 def test_cpu2_on_its_own_runs_its_law_with_the_params():
-    import zenoh
+    from controller.runtime.zenoh_layout import request
 
-    from controller.runtime.zenoh_layout import Layout, RequestFailed, request
-
-    base = free_base()
-    common = ["--lockstep", "--base-port", str(base), "--duration", "0.5"]
+    common = ["--lockstep", "--base-port", str(free_base()), "--duration", "0.5"]
     argv = {"hardware": ["--expect", "cpu0,cpu2"], "cpu0": [],
             "cpu2": ["--controller", "impedance", "--param", "b=1000", "--param", "k_z=300"]}
-    procs = {name: subprocess.Popen(V15 + ["process", name] + common + extra,
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for name, extra in argv.items()}
-    listen, connect = Ports.from_base(base).session("supervisor")
-    session = zenoh.open(loopback_config(listen, connect))
-    lay = Layout("v15")
-    try:
-        deadline = time.monotonic() + 120
-        status = {}
-        while not status.get("finished"):
-            assert time.monotonic() < deadline, "the run did not finish"
-            dead = {n: p.poll() for n, p in procs.items() if p.poll() is not None}
-            assert not dead, {n: procs[n].stderr.read() for n in dead}
-            try:
-                status = request(session, lay.world, {"command": "status"}, 1.0)
-            except RequestFailed:
-                pass
-            time.sleep(0.1)
+    with processes_on_their_own(argv, common) as (session, lay, _status):
         cpu2 = request(session, lay.control("cpu2"), {"command": "status"})
         assert cpu2["law"] == "impedance" and cpu2["faults"] == []
         assert cpu2["law_parameters"]["b"] == [1000.0] * 3
         assert cpu2["law_parameters"]["k"] == [200.0, 200.0, 300.0]
         assert cpu2["devices_opened"] == ["force"]
-    finally:
-        session.close()
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-    assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0)

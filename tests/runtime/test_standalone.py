@@ -4,6 +4,7 @@ multi-host set-up, here on loopback)."""
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import socket
 import subprocess
@@ -37,16 +38,20 @@ def free_base(n: int = 7) -> int:
     raise RuntimeError("no free port range")
 
 
-def test_each_process_starts_on_its_own():
+@contextlib.contextmanager
+def processes_on_their_own(argv: dict[str, list[str]], common: list[str]):
+    """``v15 process NAME`` for each name (with its own and the common
+    arguments), a session joined to their mesh; yields ``(session, layout,
+    world status)`` once the hardware says the run finished, then stops every
+    process by pid and checks each exited with status 0."""
     import zenoh
 
     from controller.runtime.zenoh_layout import Layout, RequestFailed, request
 
-    base = free_base()
-    common = ["--lockstep", "--base-port", str(base), "--duration", "1"]
-    procs = {name: subprocess.Popen(V15 + ["process", name] + common, stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True)
-             for name in ("cpu1", "hardware", "cpu2", "cpu0")}     # any order
+    base = int(common[common.index("--base-port") + 1])
+    procs = {name: subprocess.Popen(V15 + ["process", name] + common + extra,
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for name, extra in argv.items()}
     listen, connect = Ports.from_base(base).session("supervisor")   # join the mesh
     session = zenoh.open(loopback_config(listen, connect))
     lay = Layout("v15")
@@ -62,23 +67,32 @@ def test_each_process_starts_on_its_own():
             except RequestFailed:
                 pass
             time.sleep(0.1)
-        assert status["t_ms"] == 1000
-        stats = request(session, lay.control("cpu2"), {"command": "stats"})
-        assert stats["tasks"]["cpu2.control"]["cycles"] == 100 and stats["faults"] == []
-        planner = request(session, lay.user, {"command": "status"})
-        assert planner["planner"] == "hold" and planner["period_ms"] == 10
+        yield session, lay, status
     finally:
         session.close()
         for p in procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
-        for name, p in procs.items():
+        for p in procs.values():
             try:
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
     assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0)
+
+
+def test_each_process_starts_on_its_own():
+    from controller.runtime.zenoh_layout import request
+
+    common = ["--lockstep", "--base-port", str(free_base()), "--duration", "1"]
+    argv = {name: [] for name in ("cpu1", "hardware", "cpu2", "cpu0")}     # any order
+    with processes_on_their_own(argv, common) as (session, lay, status):
+        assert status["t_ms"] == 1000
+        stats = request(session, lay.control("cpu2"), {"command": "stats"})
+        assert stats["tasks"]["cpu2.control"]["cycles"] == 100 and stats["faults"] == []
+        planner = request(session, lay.user, {"command": "status"})
+        assert planner["planner"] == "hold" and planner["period_ms"] == 10
 
 
 def test_a_run_through_a_zenoh_router(config, start_run, monkeypatch):
