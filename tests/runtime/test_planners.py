@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controller.processes.cpu1.file_planner import FilePlanner
-from controller.processes.cpu1.hand_controller import HandControllerPlanner, damped_least_squares
+from controller.processes.cpu1.hand_controller import HandControllerPlanner
 from controller.processes.cpu1.hold import HoldPlanner
 from controller.processes.cpu1.planner import PlannerLimits
 from controller.processes.cpu1.sinewave import SinewavePlanner
@@ -83,13 +83,13 @@ def test_file_planner_checks(tmp_path):
     assert rows == list(range(1, 21)) + [20, 20] and f.finished
 
 
-def test_damped_least_squares_stays_bounded_at_a_singular_posture():
+def test_hand_planner_stays_bounded_at_a_singular_posture():
     arm = PinocchioArm("v15")
     q = np.array([0.3, -0.5, 0.0])                    # elbow stretched: singular
     x = arm.tip_position(q) + [0.0, 0.0, 0.05]        # beyond reach along the arm
-    dq = damped_least_squares(arm, q, x) - q
-    assert np.all(np.isfinite(dq)) and np.abs(dq).max() < 1.0
     p = HandControllerPlanner(LIM, lambda: [0.0, 0.0, 1.0, 0, 0, 0], arm=arm)
+    dq = p.ik.solve(x, q) - q
+    assert np.all(np.isfinite(dq)) and np.abs(dq).max() < 1.0
     p.start(0, q)
     prev = q
     for k in range(1, 50):                            # pushing outwards: no jump, no wind-up

@@ -6,8 +6,10 @@ kinematics.
 Each period: the translational axes (x, y, z, each -1..1 after the server's
 scaling, with a dead band) command a tool point velocity ``gain_m_s`` times
 the deflection; the Cartesian setpoint moves by that velocity times the
-period; damped least squares (position only, three joints, robust near
-singular postures) finds joint angles for it from the last joint setpoint.
+period; the arm's position inverse kinematics (controller/impedance's
+PositionIK: damped least squares, position only, three joints, robust near
+singular postures; ``damping`` is its damping at a singular posture) finds
+joint angles for it from the last joint setpoint.
 The joint step is clamped to what the joints can follow and to the joint
 range; where the arm cannot reach the Cartesian setpoint, the setpoint is
 pulled back to where the arm is, so it never winds up. The rotational axes
@@ -31,28 +33,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from controller.impedance.inverse_kinematics import PositionIK
 from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
 from v15hil.errors import UserError
 
-__all__ = ["HandControllerPlanner", "damped_least_squares"]
-
-
-def damped_least_squares(arm, q, x_target, damping: float = 0.01, iterations: int = 4,
-                         tol: float = 1e-7) -> np.ndarray:
-    """Joint angles near q putting the tool point at x_target:
-    dq = J^T (J J^T + damping^2 I)^-1 (x_target - x(q)), a few iterations.
-    The damping keeps dq bounded near singular postures (it trades accuracy
-    for a small step there)."""
-    q = np.asarray(q, float).copy()
-    x_target = np.asarray(x_target, float)
-    lam2 = damping * damping
-    for _ in range(iterations):
-        e = x_target - arm.tip_position(q)
-        if float(e @ e) < tol * tol:
-            break
-        J = arm.tip_jacobian(q)
-        q += J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), e)
-    return q
+__all__ = ["HandControllerPlanner"]
 
 
 class HandControllerPlanner(Planner):
@@ -78,6 +63,8 @@ class HandControllerPlanner(Planner):
         self.gain_m_s = 0.1
         self.deadband = 0.05
         self.damping = 0.01
+        self.ik = PositionIK(arm, limits.joint_min, limits.joint_max, damping_max=self.damping,
+                             iterations=4)
         self._lock = threading.Lock()
         self.set(params or {})
         self.q = None
@@ -94,9 +81,12 @@ class HandControllerPlanner(Planner):
                 raise UserError(f"hand planner {k} = {v!r}: must be a number >= 0")
         if new["deadband"] >= 1:
             raise UserError(f"hand planner deadband {new['deadband']}: must be below 1")
+        if new["damping"] <= 0:
+            raise UserError(f"hand planner damping {new['damping']}: must be above 0")
         with self._lock:
             for k, v in new.items():
                 setattr(self, k, float(v))
+            self.ik.damping_max = self.damping
 
     def parameters(self) -> dict:
         return {k: getattr(self, k) for k in self.PARAMS}
@@ -120,7 +110,7 @@ class HandControllerPlanner(Planner):
             u = self._deflection()
             if np.any(u):
                 self.x = self.x + self.gain_m_s * dt * u
-                q_ik = damped_least_squares(self.arm, self.q, self.x, self.damping)
+                q_ik = self.ik.solve(self.x, self.q)
                 q_new = self.limits.clamp_step(self.q, q_ik)
                 if np.linalg.norm(self.arm.tip_position(q_new) - self.x) > 1e-4:
                     self.x = self.arm.tip_position(q_new)   # unreachable: no wind-up
