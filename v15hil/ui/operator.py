@@ -390,8 +390,10 @@ class Operator:
                 raise UserError(f"period_ms = {period!r}: whole milliseconds in 1..1000")
             out.update(enable=enable, period_ms=period)
         reply = self._ask("cpu0", self.bridge.layout.device("force"), out, 10.0)
-        self.bridge.note("ui", "force", f"force sensor {req}"
-                         + (f" {out.get('tool', '')}" if req == "SELECT" else ""))
+        detail = {"SELECT": lambda: f" tool {out['tool']}",
+                  "LOOPREAD": lambda: (f" on, every {out['period_ms']} ms" if out["enable"]
+                                       else " off")}.get(req, lambda: "")()
+        self.bridge.note("ui", "force", f"force sensor {req}{detail}")
         return dict(reply, ok=True)
 
     def _collect(self, msg: dict) -> dict:

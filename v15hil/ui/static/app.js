@@ -17,7 +17,7 @@ const IMP_ADAPT = ["threshold_N", "b_raise", "b_hold", "decay_s", "release_N", "
 const ui = {
   info: null, last: null, plant: [], state: [], samples: 0, events: 0,
   editing: new Set(), homingJoint: null, impedance: null, lastBeep: 0, audio: null,
-  hand: [0, 0, 0, 0, 0, 0], dirtyPlots: true,
+  hand: [0, 0, 0, 0, 0, 0], dirtyPlots: true, forceKey: null,
 };
 
 // ---------------------------------------------------------------- commands
@@ -233,22 +233,33 @@ function wire() {
     command({ action: "planner", name: "file", setpoints: $("file-select").value }, $("file-status")));
   $("scenario-run").addEventListener("click", () =>
     command({ action: "scenario", name: $("scenario-select").value }, $("scenario-info")));
+  // OPEN resets CPU_0's force chain (bias zero, tool 0): the page sends it
+  // when asked, or for live data only when CPU_0 says the sensor is not open
+  // (it may be open for CPU_2's impedance law, biased)
+  const ftMsg = $("ft-message");
+  const ftOpen = () => command({ action: "force", request: "OPEN" }, ftMsg);
+  $("ft-open").addEventListener("click", ftOpen);
+  $("ft-close").addEventListener("click", async () => {
+    const r = await command({ action: "force", request: "CLOSE" }, ftMsg);
+    if (r.ok) $("ft-live").checked = false;
+  });
   $("ft-live").addEventListener("change", async () => {
     const enable = $("ft-live").checked;
-    if (enable) await command({ action: "force", request: "OPEN" });
-    const r = await command({ action: "force", request: "LOOPREAD", enable, period_ms: 10 });
+    const loop = () => command({ action: "force", request: "LOOPREAD", enable, period_ms: 10 }, ftMsg);
+    let r = await loop();
+    if (!r.ok && enable && /not open/.test(r.error) && (await ftOpen()).ok) r = await loop();
     if (!r.ok) $("ft-live").checked = !enable;
   });
   $("ft-read").addEventListener("click", async () => {
-    const r = await command({ action: "force", request: "FTSREAD" });
+    const r = await command({ action: "force", request: "FTSREAD" }, ftMsg);
     if (r.ok) showWrench(r);
   });
-  $("ft-bias").addEventListener("click", () => command({ action: "force", request: "BIAS" }));
+  $("ft-bias").addEventListener("click", () => command({ action: "force", request: "BIAS" }, ftMsg));
   $("ft-select").addEventListener("click", () =>
-    command({ action: "force", request: "SELECT", tool: Number($("ft-tool").value) }));
+    command({ action: "force", request: "SELECT", tool: Number($("ft-tool").value) }, ftMsg));
   $("ft-collect").addEventListener("click", async () => {
     const r = await command({ action: "collect", n: Number($("ft-collect-n").value),
-                              period_ms: Number($("ft-collect-period").value) });
+                              period_ms: Number($("ft-collect-period").value) }, ftMsg);
     if (r.ok) {
       const li = document.createElement("li");
       li.innerHTML = `<a href="/api/data/${encodeURIComponent(r.file)}">${r.file}</a> (${r.samples} samples)`;
@@ -492,7 +503,15 @@ function onTelemetry(m) {
   refreshSinewave(false);
   refreshController(m);
   refreshImpedance(m.impedance);
-  if (m.force) showWrench(m.force);
+  // a new live sample only: the last one stays in every message after the
+  // loop stops and must not overwrite a later single reading
+  if (m.force) {
+    const key = m.force.seq + "/" + m.force.t_ms;
+    if (key !== ui.forceKey) {
+      ui.forceKey = key;
+      showWrench(m.force);
+    }
+  }
   if (m.hand) $("hand-read").textContent = (m.hand.axes || []).map(v => Number(v).toFixed(2)).join(", ");
   limitWarning(m.state && m.state.q);
 }
