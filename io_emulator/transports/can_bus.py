@@ -102,10 +102,7 @@ class CanTransport:
         self._send_all(frames)
         self.stats.frames_sent += len(ops)
         self._collect(pending, results)
-        for i, addr, _ in pending.values():
-            results[i] = TransactionTimeout(addr)
-            self.stats.timeouts += 1
-        return results
+        return self._timed_out(pending, results)
 
     def _exchange_raw(self, ops: Sequence[tuple]) -> list:
         """:meth:`exchange` over ``send_frames`` / ``recv_frames``."""
@@ -122,53 +119,34 @@ class CanTransport:
         self._tag = tag
         self.bus.send_frames(frames)
         self.stats.frames_sent += len(ops)
-        recv_frames = self.bus.recv_frames
-        accept = self._accept_record
+        accept = self._accept_response
+
+        def accept_records(records, pending, results) -> None:
+            for r in records:        # (timestamp, arbitration id, flags, dlc, data)
+                accept(r[1], r[2] & 5 == 1, r[4], pending, results)   # extended, no error
+
+        self._wait(self.bus.recv_frames, accept_records, pending, results)
+        return self._timed_out(pending, results)
+
+    def _wait(self, receive, accept, pending: dict, results: list) -> None:
+        """Receive (``receive(timeout)``, None when nothing came) and
+        ``accept`` until nothing is pending or the timeout has passed."""
         deadline = time.monotonic() + self.timeout_s
         while pending:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                break
-            records = recv_frames(remaining)
-            if records is None:
-                break
-            for record in records:
-                accept(record, pending, results)
+                return
+            got = receive(remaining)
+            if got is None:
+                return
+            accept(got, pending, results)
+
+    def _timed_out(self, pending: dict, results: list) -> list:
+        """The accesses still pending time out."""
         for i, addr, _ in pending.values():
             results[i] = TransactionTimeout(addr)
             self.stats.timeouts += 1
         return results
-
-    def _accept_record(self, record: tuple, pending: dict, results: list) -> None:
-        """One received record ``(timestamp, arbitration id, flags, dlc, data)``."""
-        arb, flags = record[1], record[2]
-        if arb >> 16 != self._response_hi or flags & 5 != 1:   # extended, not an error frame
-            return
-        tag = arb & P.TAG_MAX
-        entry = pending.get(tag)
-        if entry is None:
-            self.stats.stale += 1
-            return
-        i, addr, kind = entry
-        try:
-            head, r_addr, value, error = P.unpack_frame(record[4])
-            status = head >> 4
-            if status not in (P.STATUS_READ_OK, P.STATUS_WRITE_OK, P.STATUS_ERROR):
-                raise P.MalformedFrame(f"unknown response status {status:#x}")
-        except P.MalformedFrame as exc:
-            self.stats.malformed += 1
-            del pending[tag]
-            results[i] = BusError(addr, f"malformed response ({exc})", BusErrorCode.MALFORMED)
-            return
-        if r_addr != addr:
-            self.stats.stale += 1  # an old transaction's response reusing this tag
-            return
-        del pending[tag]
-        self.stats.responses += 1
-        if status == P.STATUS_READ_OK:
-            results[i] = value
-        elif status == P.STATUS_ERROR:
-            results[i] = BusError.from_code(addr, error)
 
     def _send_all(self, frames: list) -> None:
         send_many = getattr(self.bus, "send_many", None)
@@ -192,19 +170,17 @@ class CanTransport:
                 if not got:
                     return
             return
-        deadline = time.monotonic() + self.timeout_s
-        while pending:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return
-            msg = recv(remaining)
-            if msg is None:
-                return
-            self._accept(msg, pending, results)
+        self._wait(recv, self._accept, pending, results)
 
     def _accept(self, msg: can.Message, pending: dict, results: list) -> bool:
-        arb = msg.arbitration_id
-        if arb >> 16 != self._response_hi or not msg.is_extended_id or msg.is_error_frame:
+        return self._accept_response(msg.arbitration_id,
+                                     msg.is_extended_id and not msg.is_error_frame, msg.data,
+                                     pending, results)
+
+    def _accept_response(self, arb: int, extended: bool, data, pending: dict,
+                         results: list) -> bool:
+        """One received frame; True if it answered a pending access."""
+        if arb >> 16 != self._response_hi or not extended:
             return False  # not a response from our node
         tag = arb & P.TAG_MAX
         entry = pending.get(tag)
@@ -213,7 +189,7 @@ class CanTransport:
             return False
         i, addr, kind = entry
         try:
-            head, r_addr, value, error = P.unpack_frame(msg.data)
+            head, r_addr, value, error = P.unpack_frame(data)
             status = head >> 4
             if status not in (P.STATUS_READ_OK, P.STATUS_WRITE_OK, P.STATUS_ERROR):
                 raise P.MalformedFrame(f"unknown response status {status:#x}")
