@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import cached_property, partial
 from multiprocessing import get_context
 
+from v15hil.child_process import die_with_parent
 from v15hil.errors import UserError
 
 __all__ = [
@@ -104,7 +105,9 @@ def worker_problem(spec):
 
 
 def init_worker(spec=None) -> None:
-    """Process-pool initializer: build the problem once per worker."""
+    """Process-pool initializer: die with the planner (a `v15 plan` killed
+    leaves no worker computing on), and build the problem once per worker."""
+    die_with_parent()
     if spec is not None:
         worker_problem(spec)
 

@@ -28,26 +28,12 @@ from controller.runtime.pacing import RealtimeScheduler, Task
 from controller.runtime.run_config import RunConfig
 from controller.runtime.zenoh_layout import (CountedPublisher, Layout, decode, decode_time, encode,
                                              qos, reply)
+from v15hil.child_process import die_with_parent
 from v15hil.errors import UserError
 
-__all__ = ["Node", "TimeStamp", "die_with_parent"]
+__all__ = ["Node", "TimeStamp"]
 
 TEARDOWN_S = 4.0     # within the supervisor's 5 s grace before SIGKILL
-
-
-def die_with_parent() -> None:
-    """Linux: SIGTERM this process when its parent dies (no orphans, even if
-    the supervisor is killed with SIGKILL)."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except OSError:
-        pass
 
 
 def quiet_garbage_collector() -> None:

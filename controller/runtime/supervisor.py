@@ -31,7 +31,7 @@ def child_main(name: str, config: RunConfig) -> None:
     parent = spawner.pid if spawner is not None else os.getppid()
     if config.supervised:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        from controller.runtime.node import die_with_parent
+        from v15hil.child_process import die_with_parent
 
         die_with_parent()           # from the first moment: start-up can take a while
         if os.getppid() != parent:  # the parent died before that

@@ -1,5 +1,11 @@
 """Executors: the process pool and a Dask cluster (loopback) give exactly the
-results of evaluation in this process; bad executor options are refused."""
+results of evaluation in this process; bad executor options are refused; the
+pool dies with a killed planner."""
+
+import os
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -71,3 +77,44 @@ def test_bad_executor_options_name_what_is_wrong(kwargs, message):
     with pytest.raises(ExecutorError, match=message):
         with open_executor(**kwargs):
             pass
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    rest = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if rest[0] != "Z" and int(rest[1]) == pid:
+                out.add(int(d))
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
+def test_the_worker_pool_dies_with_a_killed_planner():
+    p = subprocess.Popen([sys.executable, "-m", "v15hil.cli", "plan", "three-link", "--method",
+                          "mdp-time", "--workers", "2", "--executor", "local", "--quiet"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        workers: set[int] = set()
+        while len(workers) < 2:        # the pool's two workers (and the resource tracker)
+            assert time.monotonic() < deadline and p.poll() is None, "no worker pool came up"
+            workers = {c for c in _children(p.pid)
+                       if b"resource_tracker" not in open(f"/proc/{c}/cmdline", "rb").read()}
+            time.sleep(0.1)
+        time.sleep(1.0)                # the pool is at work (not broken at start-up)
+        assert p.poll() is None and workers <= _children(p.pid)
+        p.kill()                       # SIGKILL: the planner cleans nothing up itself
+        p.wait()
+        deadline = time.monotonic() + 20
+        while any(os.path.exists(f"/proc/{w}") and _children(1) & {w} for w in workers):
+            assert time.monotonic() < deadline, f"workers {sorted(workers)} outlived the planner"
+            time.sleep(0.1)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
