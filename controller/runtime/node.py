@@ -26,8 +26,8 @@ from typing import Callable
 from controller.runtime.lockstep_clock import ClockParticipant, SeqTracker
 from controller.runtime.pacing import RealtimeScheduler, Task
 from controller.runtime.run_config import RunConfig
-from controller.runtime.zenoh_layout import (CountedPublisher, Layout, decode, decode_time, encode,
-                                             qos, reply)
+from controller.runtime.zenoh_layout import (CountedPublisher, Layout, close_session, decode,
+                                             decode_time, encode, qos, reply)
 from v15hil.child_process import die_with_parent
 from v15hil.errors import UserError
 
@@ -552,20 +552,7 @@ class Node:
         ex = self.executor
         if isinstance(ex, ClockParticipant):
             ex.close()
-        if self._ready_token is not None:
-            try:
-                self._ready_token.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
-        for p in self._counted:
-            p.undeclare()
-        try:
-            self.session.close()
-        except Exception:  # noqa: BLE001
-            pass
+        tokens = [] if self._ready_token is None else [self._ready_token]
+        close_session(self.session, tokens + self._entities + list(self._counted))
+        self._entities.clear()
         self._exit_timer.cancel()

@@ -34,7 +34,8 @@ from pathlib import Path
 
 from controller.runtime.run_config import RunConfig
 from controller.runtime.supervisor import Supervisor
-from controller.runtime.zenoh_layout import PROCESSES, Layout, RequestFailed, decode, request
+from controller.runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
+                                             decode, request)
 from v15hil.errors import UserError
 
 __all__ = ["Run", "START_ORDER", "STOP_ORDER", "default_recording_path", "prepare"]
@@ -396,18 +397,8 @@ class Run:
                 self.recorder.close()
             except Exception:  # noqa: BLE001
                 pass
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
-        self._entities.clear()
-        if self.session is not None:
-            try:
-                self.session.close()
-            except Exception:  # noqa: BLE001
-                pass
-            self.session = None
+        close_session(self.session, self._entities)
+        self.session = None
         if self.writer is not None and not self.writer.closed:
             self.writer.close()
 

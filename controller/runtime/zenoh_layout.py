@@ -57,6 +57,7 @@ __all__ = [
     "PROCESSES",
     "RequestFailed",
     "as_vector",
+    "close_session",
     "decode",
     "decode_time",
     "encode",
@@ -290,6 +291,23 @@ def reply(query, key: str, message: dict) -> None:
     import zenoh
 
     query.reply(key, encode(message), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
+def close_session(session, entities: list) -> None:
+    """Teardown: undeclare the entities (publishers, subscribers,
+    queryables, tokens) and empty the list, then close the session (any of
+    them may be gone already: teardown goes on). ``session`` may be None."""
+    for e in entities:
+        try:
+            e.undeclare()
+        except Exception:  # noqa: BLE001
+            pass
+    entities.clear()
+    if session is not None:
+        try:
+            session.close()
+        except Exception:  # noqa: BLE001
+            pass
 
 
 def as_vector(value, n: int, name: str) -> list[float]:

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.runtime.zenoh_layout import PROCESSES, Layout, RequestFailed, decode, request
+from controller.runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
+                                             decode, request)
 from v15hil.errors import UserError
 
 __all__ = ["Bridge", "probe"]
@@ -347,21 +348,12 @@ class Bridge:
         """Stop polling; an own run is stopped in order (servo power off
         first) and its processes ended by pid."""
         self._stop.set()
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:  # noqa: BLE001 - the session may be closed already
-                pass
-        self._entities.clear()
+        # an own run's session is the run's: the run closes it after its stop
+        close_session(None if self.own else self.session, self._entities)
         if self.own:
             if self.system == "running":
                 self._finish()
             self.run.close()
-        elif self.session is not None:
-            try:
-                self.session.close()
-            except Exception:  # noqa: BLE001
-                pass
         self.session = None
         for t in self._threads:
             if t is not threading.current_thread():
