@@ -2,7 +2,6 @@
 results of evaluation in this process; bad executor options are refused; the
 pool dies with a killed planner."""
 
-import os
 import subprocess
 import sys
 import time
@@ -14,6 +13,7 @@ from planner.mdp_phase import MdpPhase
 from planner.mdp_time import MdpTime
 from planner.parallel import ExecutorError, SerialExecutor, evaluate_all, open_executor
 from planner.problem import load_problem
+from tests.runtime.conftest import alive, descendants
 
 
 def fingerprint(result):
@@ -79,20 +79,6 @@ def test_bad_executor_options_name_what_is_wrong(kwargs, message):
             pass
 
 
-def _children(pid: int) -> set[int]:
-    out = set()
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as fh:
-                    rest = fh.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if rest[0] != "Z" and int(rest[1]) == pid:
-                out.add(int(d))
-    return out
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 def test_the_worker_pool_dies_with_a_killed_planner():
     p = subprocess.Popen([sys.executable, "-m", "v15hil.cli", "plan", "three-link", "--method",
@@ -101,17 +87,16 @@ def test_the_worker_pool_dies_with_a_killed_planner():
     try:
         deadline = time.monotonic() + 120
         workers: set[int] = set()
-        while len(workers) < 2:        # the pool's two workers (and the resource tracker)
+        while len(workers) < 2:        # the pool's two workers
             assert time.monotonic() < deadline and p.poll() is None, "no worker pool came up"
-            workers = {c for c in _children(p.pid)
-                       if b"resource_tracker" not in open(f"/proc/{c}/cmdline", "rb").read()}
+            workers = descendants(p.pid)
             time.sleep(0.1)
         time.sleep(1.0)                # the pool is at work (not broken at start-up)
-        assert p.poll() is None and workers <= _children(p.pid)
+        assert p.poll() is None and workers <= descendants(p.pid)
         p.kill()                       # SIGKILL: the planner cleans nothing up itself
         p.wait()
         deadline = time.monotonic() + 20
-        while any(os.path.exists(f"/proc/{w}") and _children(1) & {w} for w in workers):
+        while any(alive(w) for w in workers):
             assert time.monotonic() < deadline, f"workers {sorted(workers)} outlived the planner"
             time.sleep(0.1)
     finally:

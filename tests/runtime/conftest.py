@@ -37,6 +37,11 @@ def _children() -> dict[int, int]:
     return out
 
 
+def alive(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    return pid in _children()
+
+
 def _cmdline(pid: int) -> str:
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as fh:

@@ -6,7 +6,6 @@ playwright) on it. Screenshots go to build/test-artifacts/ui/."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -17,6 +16,8 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+
+from tests.runtime.conftest import alive, descendants  # noqa: F401 - for the tests
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "test-artifacts" / "ui"
@@ -140,32 +141,3 @@ def browser_page(ui_server):
 def shot(page, name: str) -> None:
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
 
-
-def children(pid: int) -> set[int]:
-    """Live descendants of ``pid``."""
-    procs = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as fh:
-                    rest = fh.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if rest[0] != "Z":
-                procs[int(d)] = int(rest[1])
-    found, todo = set(), [pid]
-    while todo:
-        p = todo.pop()
-        for c, pp in procs.items():
-            if pp == p and c not in found:
-                found.add(c)
-                todo.append(c)
-    return found
-
-
-def alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False

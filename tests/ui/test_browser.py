@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from .conftest import (AMPLITUDE_START, CHROMIUM, FREQUENCY, alive, children, shot, wait_for)
+from .conftest import AMPLITUDE_START, CHROMIUM, FREQUENCY, alive, descendants, shot, wait_for
 
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(),
                                 reason="Debian's chromium is not installed (/usr/bin/chromium); "
@@ -428,7 +428,7 @@ def test_the_recording_holds_the_change_and_nothing_is_left_running(ui_server):
     from controller.recording.mcap_reader import read_recording
 
     assert "t_ms" in changed, "the amplitude test did not run"
-    kids = children(ui_server.proc.pid)
+    kids = descendants(ui_server.proc.pid)
     assert len(kids) >= 4                      # hardware, cpu0, cpu1, cpu2
     assert ui_server.stop() == 0
     wait_for(lambda: not any(alive(p) for p in kids), 20, "the system's processes to end")
