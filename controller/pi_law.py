@@ -73,6 +73,12 @@ class PiGains:
     PERIOD_RANGE = (0.001, 0.1)
     LIMIT_RANGE = (0, 2047)
 
+    def as_dict(self) -> dict:
+        """Plain values (for JSON and the recording)."""
+        return {"K_P": np.asarray(self.K_P, float).tolist(),
+                "K_I": np.asarray(self.K_I, float).tolist(),
+                "limit": int(self.limit), "period": float(self.period), "integral": self.integral}
+
     def validated(self) -> "PiGains":
         """A checked copy (K_P, K_I as float arrays of 3); raises UserError."""
         kp = np.asarray(self.K_P, dtype=float).reshape(-1)

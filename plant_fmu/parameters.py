@@ -32,9 +32,11 @@ __all__ = [
     "ROBOTS_TOML",
     "Robot",
     "SingleLinkArm",
+    "derived_robot",
     "load_robot",
     "robot_names",
     "robot_section",
+    "robot_table",
 ]
 
 ROBOTS_TOML = Path(__file__).with_name("robots.toml")
@@ -228,13 +230,30 @@ def _merged(name: str, seen: tuple[str, ...] = ()) -> dict:
     base_name = own.pop("base", None)
     if base_name is None:
         return own
-    merged = _merged(base_name, seen + (name,))
+    return _overlay(_merged(base_name, seen + (name,)), own)
+
+
+def _overlay(base: dict, own: dict) -> dict:
+    """robots.toml's ``base``: ``own``'s tables update ``base``'s key by key,
+    other values replace them."""
     for key, value in own.items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key].update(value)
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            base[key].update(value)
         else:
-            merged[key] = value
-    return merged
+            base[key] = value
+    return base
+
+
+def robot_table(name: str) -> dict:
+    """The named robot's table with its ``base`` merged in (a copy)."""
+    return _merged(name)
+
+
+def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
+    """A three-joint robot called ``name``: robot ``base``'s table with
+    ``overrides`` laid over it as robots.toml's own ``base`` does (a truth
+    plant of planner/validation); ParameterError names what is wrong."""
+    return _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
 
 
 def _build_robot(name: str, t: dict) -> Robot:

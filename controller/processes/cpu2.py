@@ -47,6 +47,7 @@ import threading
 
 import numpy as np
 
+from controller.law import law_devices
 from controller.processes.devices import DeviceControl
 from controller.runtime.node import Node
 from controller.runtime.pacing import Task
@@ -61,12 +62,7 @@ DATA_WAIT_CYCLES = 100    # a law's devices must deliver a first sample within t
 
 def describe_parameters(p) -> dict | None:
     """A law's parameters in plain numbers (replies, status)."""
-    if p is None:
-        return None
-    if hasattr(p, "as_dict"):
-        return p.as_dict()
-    return {"K_P": np.asarray(p.K_P, float).tolist(), "K_I": np.asarray(p.K_I, float).tolist(),
-            "limit": int(p.limit), "period": float(p.period), "integral": p.integral}
+    return None if p is None else p.as_dict()
 
 
 class Cpu2Process:
@@ -94,7 +90,8 @@ class Cpu2Process:
         self._law_cycles = -1
         try:
             self.client.wait_ready(timeout_s=60.0)
-            self._warm_up()
+            if not cfg.lockstep:          # lockstep: virtual time waits for a switch
+                self._warm_up()
             law = self._build_law(cfg.controller, cfg.controller_params)
             self._open_devices_at_start(law)
             self.cycle = ControlCycle(
@@ -140,29 +137,23 @@ class Cpu2Process:
         from controller.law import law_parameters, make_law
 
         law = make_law(name, self.config.robot, law_parameters(name, self.period_s, settings))
-        if "force" in self._law_devices(law):
+        if "force" in law_devices(law):
             law.connect_force(self.force_area)
         return law
 
     def _warm_up(self) -> None:
-        """Build every registered law once before the start: its imports
-        (the impedance law's pinocchio model: about 0.35 s) would otherwise
-        come with the first switch request, and a thread importing holds the
-        interpreter long enough to starve the control cycle (the watchdog
-        cuts after 20 ms)."""
+        """Real time: build every registered law once before the start: its
+        imports (the impedance law's pinocchio model: about 0.35 s) would
+        otherwise come with the first switch request, and a thread importing
+        holds the interpreter long enough to starve the control cycle (the
+        watchdog cuts after 20 ms). In lockstep virtual time waits for them."""
         from controller.law import law_names, law_parameters, make_law
 
         for name in law_names():
             make_law(name, self.config.robot, law_parameters(name, self.period_s))
 
-    @staticmethod
-    def _law_devices(law) -> tuple[str, ...]:
-        from controller.law import law_devices
-
-        return law_devices(law)
-
     def _open_devices_at_start(self, law) -> None:
-        wanted = [d for d in self._law_devices(law) if d not in self._preopened]
+        wanted = [d for d in law_devices(law) if d not in self._preopened]
         if not wanted:
             return
         missing = self.node.wait_alive(["cpu0"], 60.0)
@@ -210,13 +201,13 @@ class Cpu2Process:
         return job
 
     def _has_data(self, law) -> bool:
-        return "force" not in self._law_devices(law) or self.force_area.samples > 0
+        return "force" not in law_devices(law) or self.force_area.samples > 0
 
     def _refuse_switch(self, req: dict, reason: str) -> None:
         self._switch_req = None
         self.node.event("refused", f"switch to controller {req['law'].name} failed: {reason}; "
                                    f"{self.cycle.law.name} goes on", controller=req["law"].name)
-        unneeded = [d for d in req["opened"] if d not in self._law_devices(self.cycle.law)]
+        unneeded = [d for d in req["opened"] if d not in law_devices(self.cycle.law)]
         if unneeded:
             self._job(self._close_devices, unneeded)
 
@@ -229,7 +220,7 @@ class Cpu2Process:
             if now < req["at_ms"]:
                 return
             law = req["law"]
-            needed = self._law_devices(law)
+            needed = law_devices(law)
             req["opened"] = [d for d in needed
                              if d not in self._opened and d not in self._preopened]
             req["job"] = self._job(self._open_devices, needed, req["bias"])
@@ -252,7 +243,7 @@ class Cpu2Process:
             if not self._has_data(law):
                 req["waited"] += 1
                 if req["waited"] > DATA_WAIT_CYCLES:
-                    self._refuse_switch(req, f"no data from {', '.join(self._law_devices(law))} "
+                    self._refuse_switch(req, f"no data from {', '.join(law_devices(law))} "
                                              f"within {DATA_WAIT_CYCLES} cycles")
                 return
             try:
@@ -274,7 +265,7 @@ class Cpu2Process:
             self._switch_req = None
         self.node.event("controller", f"controller switched {old.name} -> {law.name}",
                         controller=law.name, stage="running")
-        unneeded = [d for d in self._law_devices(old) if d not in self._law_devices(law)]
+        unneeded = [d for d in law_devices(old) if d not in law_devices(law)]
         if unneeded:
             self._job(self._close_devices, unneeded)
 
@@ -340,7 +331,7 @@ class Cpu2Process:
                 self.node.event("planner_lost", "cpu1 (path planner) lost: holding the last "
                                 f"setpoint {np.round(last, 6).tolist()} rad", setpoint=last)
             self._advance_switch(now)
-            r = cycle.step(self.node.time.now_ms())
+            r = cycle.step(now)
             self._after_cycle()
             stale = cycle.buffer.stale_count
             law = cycle.law

@@ -31,7 +31,6 @@ from the nominal ones (``overrides``, for the hardware process).
 
 from __future__ import annotations
 
-import copy
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -122,23 +121,15 @@ def _from_file(path: Path) -> Truth:
     if not isinstance(base_name, str):
         raise UserError(f"truth file {path}: base: expected a robot name, got {base_name!r}")
     try:
-        merged = P._merged(base_name)          # robots.toml's own table merge
+        merged = P.robot_table(base_name)
     except P.ParameterError as exc:
         raise UserError(f"truth file {path}: base: {exc}") from None
     if getattr(P.load_robot(base_name), "n_joints", 0) != 3:
         raise UserError(f"truth file {path}: base {base_name!r} is not a three-joint arm")
     _check_table(str(path), doc, merged)
-    table = copy.deepcopy(merged)
-    for key, value in doc.items():
-        if key == "base":
-            continue
-        if isinstance(value, dict):
-            table.setdefault(key, {}).update(value)
-        else:
-            table[key] = value
     name = f"file:{path.name}"
     try:
-        robot = P._build_robot(name, table)
+        robot = P.derived_robot(name, base_name, {k: v for k, v in doc.items() if k != "base"})
     except P.ParameterError as exc:
         raise UserError(f"truth file {path}: {exc}") from None
     return Truth(name, robot, _fmu_differences(robot), str(path))
