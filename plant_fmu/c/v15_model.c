@@ -183,37 +183,32 @@ static void gravity_vec(const ModelData *m, double g[3]) {
 
 /* joint-space mass matrix from the links' Jacobians in the base frame:
  * M = sum_k m_k Jv_k^T Jv_k + Jw_k^T (R_k I_k R_k^T) Jw_k
- * (cheaper than one RNEA per column; checked against pinocchio's CRBA) */
+ * (cheaper than one RNEA per column; checked against pinocchio's CRBA).
+ * The rotational part is taken in the link's own frame: with u_a = R_k^T z_a,
+ * z_a^T R_k I_k R_k^T z_b = u_a^T I_k u_b. */
 static void mass_matrix(const ModelData *m, const Kin *k, double M[3][3]) {
     double z[NJ][3];
     for (int j = 0; j < NJ; j++)
         for (int i = 0; i < 3; i++) z[j][i] = k->Rb[j][i][2];
     memset(M, 0, 9 * sizeof(double));
     for (int l = 0; l < NJ; l++) {
-        double pc[3], Jv[NJ][3], I[3][3], RI[3][3], Iw[3][3];
+        double pc[3], Jv[NJ][3], I[3][3], u[NJ][3], Iu[NJ][3];
         mat_vec(k->Rb[l], &m->r[VR_link_com_1_1 + 3 * l], pc);
         for (int i = 0; i < 3; i++) pc[i] += k->ob[l][i];
-        for (int j = 0; j < NJ; j++) {
-            if (j > l) { Jv[j][0] = Jv[j][1] = Jv[j][2] = 0.0; continue; }
+        link_inertia(m, l, I);
+        for (int j = 0; j <= l; j++) {
             double r[3] = {pc[0] - k->ob[j][0], pc[1] - k->ob[j][1], pc[2] - k->ob[j][2]};
             cross(z[j], r, Jv[j]);
+            mat_t_vec(k->Rb[l], z[j], u[j]);
+            mat_vec(I, u[j], Iu[j]);
         }
-        link_inertia(m, l, I);
-        mat_mul(k->Rb[l], I, RI);
-        for (int a = 0; a < 3; a++)          /* Iw = R I R^T */
-            for (int b = 0; b < 3; b++)
-                Iw[a][b] = RI[a][0] * k->Rb[l][b][0] + RI[a][1] * k->Rb[l][b][1]
-                         + RI[a][2] * k->Rb[l][b][2];
         double mass = m->r[VR_link_mass_1 + l];
-        for (int a = 0; a <= l; a++) {
-            double Iza[3];
-            mat_vec(Iw, z[a], Iza);
+        for (int a = 0; a <= l; a++)
             for (int b = a; b <= l; b++) {
-                double v = mass * dot(Jv[a], Jv[b]) + dot(z[b], Iza);
+                double v = mass * dot(Jv[a], Jv[b]) + dot(u[b], Iu[a]);
                 M[a][b] += v;
                 if (b != a) M[b][a] += v;
             }
-        }
     }
 }
 
@@ -253,6 +248,14 @@ static void contact_force(const ModelData *m, const double tip[3], const double 
 /* total force on the tool point (base frame) and tau_ext = J_tip^T F */
 static void tool_forces(const ModelData *m, const Kin *k, const double qd[3], double tau[3],
                         double F[3], double Fc[3], double *power) {
+    double mh = m->hanging_attached ? R(hanging_mass) : 0.0;
+    if (!m->b[VRB_surface_enabled] && mh == 0.0 && R(force_ext_1) == 0.0
+        && R(force_ext_2) == 0.0 && R(force_ext_3) == 0.0) {
+        /* nothing acts on the tool point: no torque, no power */
+        for (int i = 0; i < 3; i++) tau[i] = F[i] = Fc[i] = 0.0;
+        *power = 0.0;
+        return;
+    }
     double tip[3], Jc[NJ][3], v[3] = {0, 0, 0};
     tip_point(m, k, tip);
     for (int j = 0; j < NJ; j++) {
@@ -264,7 +267,6 @@ static void tool_forces(const ModelData *m, const Kin *k, const double qd[3], do
     contact_force(m, tip, v, Fc);
     double g[3];
     gravity_vec(m, g);
-    double mh = m->hanging_attached ? R(hanging_mass) : 0.0;
     F[0] = R(force_ext_1) + Fc[0] + mh * g[0];
     F[1] = R(force_ext_2) + Fc[1] + mh * g[1];
     F[2] = R(force_ext_3) + Fc[2] + mh * g[2];
@@ -391,8 +393,49 @@ static int constraint_rows(const ModelData *m, double A[6][3], int owner[6]) {
     return n;
 }
 
+/* the same system when the only constraints are stuck motors (no brake
+ * holding): a stuck motor's acceleration is 0, the free motors solve their
+ * block of Mm (symmetric positive definite: no pivoting needed), and a
+ * stuck motor's lambda is what its row of Mm a leaves of its torque */
+static void stuck_motor_accel(ModelData *m, const Dyn *d, double acc[3]) {
+    int f[NJ], nf = 0;
+    for (int j = 0; j < NJ; j++) {
+        acc[j] = 0.0;
+        m->lambda[j] = 0.0;
+        if (m->mode[j] != MODE_STUCK) f[nf++] = j;
+    }
+    double K[NJ][NJ], b[NJ];
+    for (int r = 0; r < nf; r++) {
+        for (int c = 0; c < nf; c++) K[r][c] = d->Mm[f[r]][f[c]];
+        b[r] = d->tau[f[r]];
+    }
+    for (int c = 0; c < nf; c++)
+        for (int r = c + 1; r < nf; r++) {
+            double g = K[r][c] / K[c][c];
+            for (int k = c + 1; k < nf; k++) K[r][k] -= g * K[c][k];
+            b[r] -= g * b[c];
+        }
+    for (int c = nf - 1; c >= 0; c--) {
+        double s = b[c];
+        for (int k = c + 1; k < nf; k++) s -= K[c][k] * b[k];
+        b[c] = s / K[c][c];
+        acc[f[c]] = b[c];
+    }
+    for (int j = 0; j < NJ; j++)
+        if (m->mode[j] == MODE_STUCK)
+            m->lambda[j] = d->tau[j] - (d->Mm[j][0] * acc[0] + d->Mm[j][1] * acc[1]
+                                        + d->Mm[j][2] * acc[2]);
+}
+
+static int brake_rows(const ModelData *m) {
+    if (!m->brake) return 0;
+    for (int j = 0; j < NJ; j++) if (m->b[VRB_braked_joint_1 + j]) return 1;
+    return 0;
+}
+
 /* solve Mm a = tau - A^T lam, A a = 0; writes lambda of stuck motors to m */
 static void constrained_accel(ModelData *m, const Dyn *d, double acc[3]) {
+    if (!brake_rows(m)) { stuck_motor_accel(m, d, acc); return; }
     double A[6][3];
     int owner[6];
     int nc = constraint_rows(m, A, owner);
@@ -418,24 +461,23 @@ static void constrained_accel(ModelData *m, const Dyn *d, double acc[3]) {
 }
 
 /* state layout: theta[3], omega[3], energy[3], dissipated, net, quiescent */
-static void derivatives_from(ModelData *m, const double *x, const Dyn *dp, const double *acc,
+static void derivatives_from(ModelData *m, const double *x, const Dyn *d, const double *acc,
                              double *dx) {
-    const Dyn d = *dp;
     double diss = 0.0, net = 0.0;
     for (int j = 0; j < NJ; j++) {
-        double w = x[3 + j], i = d.i[j];
+        double w = x[3 + j], i = d->i[j];
         double Rt = m->r[VR_R_a_1 + j] + m->r[VR_R_Tr_1 + j];
         double p = (Rt * i + m->r[VR_K_m_1 + j] * w) * i;
         dx[j] = w;
         dx[3 + j] = acc[j];
         dx[6 + j] = p > 0.0 ? p : 0.0;
-        diss += i * i * Rt + d.fric[j] * w;
+        diss += i * i * Rt + d->fric[j] * w;
         net += p;
     }
     dx[9] = diss;
     dx[10] = net;
     dx[11] = powered(m) ? 3.0 * R(V_cc) * R(I_quiescent) : 0.0;
-    dx[12] = d.p_ext;
+    dx[12] = d->p_ext;
 }
 
 static void derivatives_at(ModelData *m, const double *x, double *dx) {
