@@ -86,7 +86,6 @@ typedef struct {
 } Kin;
 
 static void kinematics(const ModelData *m, const double q[3], Kin *k) {
-    double Rb[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, ob[3] = {0, 0, 0};
     for (int j = 0; j < NJ; j++) {
         double c = cos(q[j]), s = sin(q[j]);
         /* Rp = R0 Rz(q): only the first two columns change */
@@ -97,12 +96,15 @@ static void kinematics(const ModelData *m, const double q[3], Kin *k) {
             k->Rp[j][i][2] = A[i][2];
         }
         memcpy(k->p[j], m->p0[j], sizeof k->p[j]);
+        if (j == 0) {               /* the base frame is the identity */
+            memcpy(k->Rb[0], k->Rp[0], sizeof k->Rb[0]);
+            memcpy(k->ob[0], m->p0[0], sizeof k->ob[0]);
+            continue;
+        }
         double d[3];
-        mat_vec(Rb, m->p0[j], d);
-        for (int i = 0; i < 3; i++) ob[i] += d[i];
-        mat_mul(Rb, k->Rp[j], Rb);
-        memcpy(k->Rb[j], Rb, sizeof Rb);
-        memcpy(k->ob[j], ob, sizeof ob);
+        mat_vec(k->Rb[j - 1], m->p0[j], d);
+        for (int i = 0; i < 3; i++) k->ob[j][i] = k->ob[j - 1][i] + d[i];
+        mat_mul(k->Rb[j - 1], k->Rp[j], k->Rb[j]);
     }
 }
 
@@ -118,21 +120,25 @@ static void link_inertia(const ModelData *m, int j, double I[3][3]) {
 static void rnea(const ModelData *m, const Kin *k, const double qd[3], const double qdd[3],
                  const double grav[3], double tau[3]) {
     double w[NJ][3], dw[NJ][3], a[NJ][3], F[NJ][3], N[NJ][3];
-    double wp[3] = {0, 0, 0}, dwp[3] = {0, 0, 0};
+    double wp[3], dwp[3];
     double ap[3] = {-grav[0], -grav[1], -grav[2]};
     for (int j = 0; j < NJ; j++) {
         const double *c = &m->r[VR_link_com_1_1 + 3 * j];
         double mass = m->r[VR_link_mass_1 + j];
-        double t1[3], t2[3];
-        /* origin acceleration in the parent frame, then into body j */
-        cross(dwp, k->p[j], t1);
-        cross(wp, k->p[j], t2);
-        cross(wp, t2, t2);
-        double ao[3] = {ap[0] + t1[0] + t2[0], ap[1] + t1[1] + t2[1], ap[2] + t1[2] + t2[2]};
-        mat_t_vec(k->Rp[j], ao, a[j]);
-        double wpj[3], dwpj[3];
-        mat_t_vec(k->Rp[j], wp, wpj);
-        mat_t_vec(k->Rp[j], dwp, dwpj);
+        double t1[3], t2[3], wpj[3] = {0, 0, 0}, dwpj[3] = {0, 0, 0};
+        /* origin acceleration in the parent frame, then into body j (the
+         * base does not move: body 1's parent terms vanish) */
+        if (j == 0) {
+            mat_t_vec(k->Rp[j], ap, a[j]);
+        } else {
+            cross(dwp, k->p[j], t1);
+            cross(wp, k->p[j], t2);
+            cross(wp, t2, t2);
+            double ao[3] = {ap[0] + t1[0] + t2[0], ap[1] + t1[1] + t2[1], ap[2] + t1[2] + t2[2]};
+            mat_t_vec(k->Rp[j], ao, a[j]);
+            mat_t_vec(k->Rp[j], wp, wpj);
+            mat_t_vec(k->Rp[j], dwp, dwpj);
+        }
         w[j][0] = wpj[0]; w[j][1] = wpj[1]; w[j][2] = wpj[2] + qd[j];
         /* dw = R^T dw_p + qdd z + (R^T w_p) x (qd z) */
         dw[j][0] = dwpj[0] + wpj[1] * qd[j];
