@@ -87,7 +87,9 @@ class ClosedLoopModel:
     def cycle_setpoints(self, trajectory) -> np.ndarray:
         """Setpoint rows, one per cycle: the trajectory at t_0 .. t_N-1, then
         the final setpoint for ``settle_s``."""
-        sp = trajectory.setpoints(self.period).q
+        return self._rows(trajectory.setpoints(self.period).q)
+
+    def _rows(self, sp: np.ndarray) -> np.ndarray:
         n_settle = int(round(self.settle_s / self.period))
         return np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
 
@@ -101,12 +103,13 @@ class ClosedLoopModel:
         return direct_closed_loop(rows, plant, self.law, self.period_ms, self.quantise)
 
     def evaluate(self, trajectory) -> EnergyResult:
-        rows = self.cycle_setpoints(trajectory)
+        sp = trajectory.setpoints(self.period).q
+        rows = self._rows(sp)
         run = self.run_setpoints(rows)
         o = self.plant.outputs()
         current = np.vstack([run.current, o.current])
         q = np.vstack([run.q_true, o.q])
-        setpoint = np.vstack([rows, trajectory.setpoints(self.period).q[-1:]])
+        setpoint = np.vstack([rows, sp[-1:]])
         peak = float(np.abs(current).max())
         over = bool(run.overcurrent or o.overcurrent)
         admissible = not over and peak < self.limit

@@ -143,6 +143,7 @@ class Plant:
             self._slices[base] = (lo, i + 1)
             i += 1
         self._closed = False
+        self._values_key = self._values = None
         self.reset(q_start=q_start, qd_start=qd_start, overrides=overrides)
 
     def _vr_array(self, names: list[str]):
@@ -159,7 +160,12 @@ class Plant:
 
     def reset(self, q_start=None, qd_start=None, overrides=None) -> None:
         """Start again from rest (or the given state), time 0."""
-        values = parameter_values(self.robot, q_start, qd_start)
+        key = (None if q_start is None else tuple(float(x) for x in q_start),
+               None if qd_start is None else tuple(float(x) for x in qd_start))
+        if self._values_key != key:        # the planner resets from one start, run after run
+            self._values = parameter_values(self.robot, q_start, qd_start)
+            self._values_key = key
+        values = dict(self._values)
         values.update(overrides or {})
         self._fmu.reset()
         self._fmu.setupExperiment(startTime=0.0)
