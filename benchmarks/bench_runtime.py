@@ -4,6 +4,9 @@
    sinewave planner; per periodic task the jitter p50 / p99 / max (lateness
    of the task starts against their absolute deadlines) and the missed
    cycles. Target: p99 <= 1 ms and no missed cycles on an idle machine.
+   Baseline, run alongside: a bare 1 kHz task in a process of its own (the
+   same scheduler and priority as the hardware clock, no Zenoh, no work),
+   whose misses are the machine's own.
 2. Lockstep: ``--lockstep-s`` seconds (default 20) of sinewave motion, as
    fast as the processes go: the speed (virtual over wall time of the run
    only: from the start message to the last tick's recording, timed here),
@@ -37,10 +40,33 @@ TARGET_SPEED = 10.0
 SINE = {"amplitude": [0.2, 0.1, 0.1], "frequency": [0.25, 0.25, 0.25]}
 
 
+def probe(seconds: float, nice: int, rt_priority: int, out) -> None:
+    """The baseline of the real-time figures: a bare 1 kHz task (no Zenoh, no
+    work) paced by the same scheduler at the same priority as the hardware
+    clock, in a process of its own; what it misses, the machine missed."""
+    import threading
+
+    from controller.runtime.pacing import RealtimeScheduler, Task, set_priority
+    from v15hil.child_process import die_with_parent
+
+    die_with_parent()
+    set_priority(nice, rt_priority)
+    sched = RealtimeScheduler(time.monotonic())
+    task = Task("probe.1kHz", 1, lambda t_ms: None)
+    sched.add(task)
+    timer = threading.Timer(seconds, sched.stop)
+    timer.start()
+    sched.run()
+    out.put(task.stats())
+
+
 def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
-         rt_priority: int = 0) -> tuple[dict, dict]:
+         rt_priority: int = 0, with_probe: bool = False) -> tuple[dict, dict]:
     """(summary, hardware stats) of one run; the hardware stats get
-    ``startup_s`` and ``run_s`` (wall seconds) of this run."""
+    ``startup_s`` and ``run_s`` (wall seconds) of this run, and with
+    ``with_probe`` the bare 1 kHz probe's stats (``probe``), run alongside."""
+    import multiprocessing
+
     from controller.runtime.run import Run
     from controller.runtime.run_config import Ports, RunConfig
     from controller.runtime.zenoh_layout import request
@@ -48,22 +74,34 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
                     planner_params=SINE, nice=nice, rt_priority=rt_priority)
     run = Run(cfg, record=folder / f"{name}.mcap")
+    ctx = multiprocessing.get_context("spawn")
+    out = ctx.Queue()
+    prober = None
     try:
         t0 = time.perf_counter()
         run.start()
         t1 = time.perf_counter()
+        if with_probe:
+            prober = ctx.Process(target=probe, args=(seconds, nice, rt_priority, out), daemon=True)
+            prober.start()
         run.wait()
         t2 = time.perf_counter()
         hw = request(run.session, run.layout.control("hardware"), {"command": "stats"})
         summary = run.stop()
+        if prober is not None:
+            hw["probe"] = out.get(timeout=seconds + 30)
     finally:
+        if prober is not None:
+            prober.join(timeout=5)
+            if prober.is_alive():
+                prober.kill()
         run.close()
     hw = dict(hw, startup_s=t1 - t0, run_s=t2 - t1)
     return summary, hw
 
 
 def realtime(seconds: float, folder: Path, nice: int = 0, rt_priority: int = 0) -> dict:
-    s, _ = _run("realtime", seconds, folder, "realtime", nice, rt_priority)
+    s, hw = _run("realtime", seconds, folder, "realtime", nice, rt_priority, with_probe=True)
     tasks = {f"{p}/{n}": {k: t[k] for k in ("period_ms", "cycles", "missed", "p50_ms", "p99_ms",
                                             "max_ms")}
              for p, ts in s["tasks"].items() for n, t in ts.items()}
@@ -71,6 +109,8 @@ def realtime(seconds: float, folder: Path, nice: int = 0, rt_priority: int = 0) 
     return {"duration_s": s["duration_s"], "controller_cycles": s["cycles"],
             "missed_cycles": s["missed_cycles"], "stale_setpoints": s["stale_setpoints"],
             "jitter_ms": s["jitter_ms"], "tasks": tasks, "faults": s["faults"],
+            "probe": {k: hw["probe"][k] for k in ("period_ms", "cycles", "missed", "p50_ms",
+                                                  "p99_ms", "max_ms")},
             "target_p99_met": worst_p99 <= TARGET_P99_MS and s["missed_cycles"] == 0}
 
 
@@ -158,6 +198,10 @@ def main(argv=None) -> int:
             print(f"  {name:<24} {t['period_ms']:>3} ms  cycles {t['cycles']:>6}  missed "
                   f"{t['missed']:>4}  jitter p50 {t['p50_ms']:.3f}  p99 {t['p99_ms']:.3f}  "
                   f"max {t['max_ms']:.3f} ms")
+        t = r["probe"]
+        print(f"  {'baseline: bare 1 kHz probe':<24} {t['period_ms']:>3} ms  cycles {t['cycles']:>6}  "
+              f"missed {t['missed']:>4}  jitter p50 {t['p50_ms']:.3f}  p99 {t['p99_ms']:.3f}  "
+              f"max {t['max_ms']:.3f} ms (no Zenoh, no work: what it misses, the machine missed)")
         print(f"  target p99 <= {TARGET_P99_MS} ms and no missed cycle: "
               f"{'met' if r['target_p99_met'] else 'not met'}")
     lk = results.get("lockstep")

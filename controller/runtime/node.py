@@ -24,7 +24,7 @@ import time
 from typing import Callable
 
 from controller.runtime.lockstep_clock import ClockParticipant, SeqTracker
-from controller.runtime.pacing import RealtimeScheduler, Task
+from controller.runtime.pacing import RealtimeScheduler, Task, set_priority
 from controller.runtime.run_config import RunConfig
 from controller.runtime.zenoh_layout import (CountedPublisher, Layout, close_session, decode,
                                              decode_time, encode, qos, reply)
@@ -42,14 +42,6 @@ def quiet_garbage_collector() -> None:
     generation, so a full collection no longer walks it (tens of ms)."""
     gc.collect()
     gc.freeze()
-
-
-def _threads() -> list[int]:
-    """The thread ids of this process (Linux; just the process elsewhere)."""
-    try:
-        return [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        return [0]
 
 
 class TimeStamp:
@@ -380,24 +372,10 @@ class Node:
         normal priority, and says so)."""
         if self.config.lockstep:
             return
-        # Linux keeps priorities per thread: the Zenoh session's threads,
-        # started before this, are changed with the others
-        nice, rt = self.config.nice, self.config.rt_priority
-        try:
-            for tid in _threads():
-                try:
-                    if nice:
-                        os.setpriority(os.PRIO_PROCESS, tid,
-                                       os.getpriority(os.PRIO_PROCESS, tid) + nice)
-                    if rt:
-                        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(rt))
-                except ProcessLookupError:
-                    continue            # a thread that ended meanwhile
-        except (OSError, AttributeError) as exc:
-            what = f"niceness {nice:+d}" if nice else ""
-            what += (" and " if nice and rt else "") + (f"SCHED_FIFO priority {rt}" if rt else "")
-            print(f"v15 {self.name}: cannot use {what} ({exc}); running at normal priority",
-                  file=sys.stderr)
+        # the Zenoh session's threads, started before this, are changed too
+        failed = set_priority(self.config.nice, self.config.rt_priority)
+        if failed:
+            print(f"v15 {self.name}: {failed}; running at normal priority", file=sys.stderr)
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():

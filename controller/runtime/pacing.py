@@ -24,12 +24,13 @@ missed: the task runs once, late, and then keeps its grid.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-__all__ = ["JitterStats", "RealtimeScheduler", "Task"]
+__all__ = ["JitterStats", "RealtimeScheduler", "Task", "set_priority"]
 
 _BIN_S = 10e-6          # histogram resolution of the jitter percentiles
 _BINS = 10_000          # 0 .. 100 ms; later goes to the last bin (max kept exactly)
@@ -239,3 +240,35 @@ class RealtimeScheduler:
                     return False
             else:
                 time.sleep(remaining)
+
+
+def _threads() -> list[int]:
+    """The thread ids of this process (Linux; just the process elsewhere)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def set_priority(nice: int = 0, rt_priority: int = 0) -> str | None:
+    """Change every thread of this process by ``nice`` and, with
+    ``rt_priority``, put it under SCHED_FIFO at that priority (Linux keeps
+    priorities per thread). Both need the privilege: returns what could not
+    be done, or None."""
+    if not nice and not rt_priority:
+        return None
+    try:
+        for tid in _threads():
+            try:
+                if nice:
+                    os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + nice)
+                if rt_priority:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(rt_priority))
+            except ProcessLookupError:
+                continue            # a thread that ended meanwhile
+    except (OSError, AttributeError) as exc:
+        what = f"niceness {nice:+d}" if nice else ""
+        what += (" and " if nice and rt_priority else "") + (
+            f"SCHED_FIFO priority {rt_priority}" if rt_priority else "")
+        return f"cannot use {what} ({exc})"
+    return None

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from controller.runtime.pacing import JitterStats, RealtimeScheduler, Task
+from controller.runtime.pacing import JitterStats, RealtimeScheduler, Task, set_priority
 
 
 def test_jitter_percentiles_from_the_histogram():
@@ -102,3 +102,36 @@ def test_an_exception_is_counted_not_raised():
     sched.add(task)
     _run_for(sched, 0.1)
     assert task.errors >= 5 and "boom" in task.last_error
+
+
+_NICENESS_CHILD = """
+import json, os, threading
+from controller.runtime.pacing import set_priority
+ready, done = threading.Event(), threading.Event()
+threading.Thread(target=lambda: (ready.set(), done.wait()), daemon=True).start()
+ready.wait()
+tids = [int(x) for x in os.listdir("/proc/self/task")]
+before = [os.getpriority(os.PRIO_PROCESS, t) for t in tids]
+failed = set_priority(nice=2)
+after = [os.getpriority(os.PRIO_PROCESS, t) for t in tids]
+done.set()
+print(json.dumps([before, after, failed]))
+"""
+
+
+def test_set_priority_changes_every_thread_of_the_process():
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("per-thread priorities are Linux's")
+    assert set_priority() is None                      # nothing asked, nothing done
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", _NICENESS_CHILD], cwd=root, capture_output=True,
+                         text=True, timeout=60, check=True)
+    before, after, failed = json.loads(out.stdout)
+    assert failed is None
+    assert len(before) >= 2                            # the main thread and the second one
+    assert after == [min(n + 2, 19) for n in before]
