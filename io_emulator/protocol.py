@@ -44,11 +44,12 @@ __all__ = [
     "encode_response",
     "is_ours",
     "pack_frame",
-    "unpack_frame",
     "parse_request",
     "request_id",
     "response_id",
+    "send_messages",
     "split_id",
+    "unpack_frame",
 ]
 
 PROTOCOL = 0x0A
@@ -187,3 +188,14 @@ def decode_response(arbitration_id: int, data: bytes) -> Response:
         raise MalformedFrame(f"unknown response status {status:#x}", addr, wcode)
     return Response(arbitration_id & TAG_MAX, status, addr, CODE_WIDTH.get(wcode, 0), value, error)
 
+
+def send_messages(bus, messages: list) -> None:
+    """Put several CAN messages on ``bus`` in one go where the bus can
+    (``send_many``: the Zenoh bus publishes them as one sample), else one by
+    one."""
+    send_many = getattr(bus, "send_many", None)
+    if send_many is not None and len(messages) > 1:
+        send_many(messages)
+    else:
+        for m in messages:
+            bus.send(m)

@@ -176,14 +176,9 @@ class CanRegisterServer:
         if send_frames is not None:
             send_frames(frames)
         else:
-            msgs = [can.Message(arbitration_id=arb, is_extended_id=True, data=data, check=False)
-                    for arb, data in frames]
-            send_many = getattr(self.bus, "send_many", None)
-            if send_many is not None and len(msgs) > 1:
-                send_many(msgs)
-            else:
-                for m in msgs:
-                    self.bus.send(m)
+            P.send_messages(self.bus, [can.Message(arbitration_id=arb, is_extended_id=True,
+                                                   data=data, check=False)
+                                       for arb, data in frames])
         self.stats.responses += len(frames)
 
     def release_due(self) -> int:

@@ -99,7 +99,7 @@ class CanTransport:
             pending[tag] = (i, addr, kind)
             frames.append(can.Message(arbitration_id=arb, is_extended_id=True, data=data,
                                       check=False))
-        self._send_all(frames)
+        P.send_messages(self.bus, frames)
         self.stats.frames_sent += len(ops)
         self._collect(pending, results)
         return self._timed_out(pending, results)
@@ -147,14 +147,6 @@ class CanTransport:
             results[i] = TransactionTimeout(addr)
             self.stats.timeouts += 1
         return results
-
-    def _send_all(self, frames: list) -> None:
-        send_many = getattr(self.bus, "send_many", None)
-        if send_many is not None and len(frames) > 1:
-            send_many(frames)
-        else:
-            for f in frames:
-                self.bus.send(f)
 
     def _collect(self, pending: dict, results: list) -> None:
         recv = self.bus.recv
