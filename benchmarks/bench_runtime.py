@@ -74,14 +74,14 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
                     planner_params=SINE, nice=nice, rt_priority=rt_priority)
     run = Run(cfg, record=folder / f"{name}.mcap")
-    ctx = multiprocessing.get_context("spawn")
-    out = ctx.Queue()
-    prober = None
+    prober = out = None
     try:
         t0 = time.perf_counter()
         run.start()
         t1 = time.perf_counter()
         if with_probe:
+            ctx = multiprocessing.get_context("spawn")
+            out = ctx.Queue()
             prober = ctx.Process(target=probe, args=(seconds, nice, rt_priority, out), daemon=True)
             prober.start()
         run.wait()
