@@ -91,7 +91,7 @@ class Cpu2Process:
         try:
             self.client.wait_ready(timeout_s=60.0)
             if not cfg.lockstep:          # lockstep: virtual time waits for a switch
-                self._warm_up()
+                self._warm_up(but=cfg.controller)
             law = self._build_law(cfg.controller, cfg.controller_params)
             self._open_devices_at_start(law)
             self.cycle = ControlCycle(
@@ -141,16 +141,17 @@ class Cpu2Process:
             law.connect_force(self.force_area)
         return law
 
-    def _warm_up(self) -> None:
-        """Real time: build every registered law once before the start: its
-        imports (the impedance law's pinocchio model: about 0.35 s) would
+    def _warm_up(self, but: str) -> None:
+        """Real time: build every registered law but the configured one (built
+        next) once before the start: its imports (the impedance law's pinocchio model: about 0.35 s) would
         otherwise come with the first switch request, and a thread importing
         holds the interpreter long enough to starve the control cycle (the
         watchdog cuts after 20 ms). In lockstep virtual time waits for them."""
         from controller.law import law_names, law_parameters, make_law
 
         for name in law_names():
-            make_law(name, self.config.robot, law_parameters(name, self.period_s))
+            if name != but:
+                make_law(name, self.config.robot, law_parameters(name, self.period_s))
 
     def _open_devices_at_start(self, law) -> None:
         wanted = [d for d in law_devices(law) if d not in self._preopened]
@@ -207,9 +208,7 @@ class Cpu2Process:
         self._switch_req = None
         self.node.event("refused", f"switch to controller {req['law'].name} failed: {reason}; "
                                    f"{self.cycle.law.name} goes on", controller=req["law"].name)
-        unneeded = [d for d in req["opened"] if d not in law_devices(self.cycle.law)]
-        if unneeded:
-            self._job(self._close_devices, unneeded)
+        self._close_unused(req["opened"], self.cycle.law)
 
     def _advance_switch(self, now: int) -> None:
         """The stages of a requested switch, one look per cycle (under the lock)."""
@@ -265,7 +264,11 @@ class Cpu2Process:
             self._switch_req = None
         self.node.event("controller", f"controller switched {old.name} -> {law.name}",
                         controller=law.name, stage="running")
-        unneeded = [d for d in law_devices(old) if d not in law_devices(law)]
+        self._close_unused(law_devices(old), law)
+
+    def _close_unused(self, devices, law) -> None:
+        """Close those of ``devices`` the running ``law`` does not use."""
+        unneeded = [d for d in devices if d not in law_devices(law)]
         if unneeded:
             self._job(self._close_devices, unneeded)
 

@@ -63,49 +63,26 @@ class CanTransport:
         self._tag = 0
         self._response_hi = P.response_id(node, 0) >> 16
         self._request_base = P.request_id(node, 0)
-        self._data: dict[tuple, bytes] = {}     # op -> request data bytes (tag-free)
+        self._data: dict[tuple, bytes] = {}     # read op -> request data bytes (tag-free)
         raw = pump is None and hasattr(bus, "send_frames") and hasattr(bus, "recv_frames")
         self._raw = raw
 
     def _request_data(self, op: tuple) -> bytes:
+        """The request's data bytes (they do not depend on the tag); a read's
+        are kept, as the same reads come every cycle (a write's value changes)."""
+        kind, addr, width = op[0], op[1], op[2]
+        if kind != "r":
+            return P.encode_request(self.node, 0, P.OP_WRITE, addr, width,
+                                    op[3] & ((1 << width) - 1))[1]
         data = self._data.get(op)
         if data is None:
-            kind, addr, width = op[0], op[1], op[2]
-            if kind == "r":
-                data = P.encode_request(self.node, 0, P.OP_READ, addr, width)[1]
-            else:
-                data = P.encode_request(self.node, 0, P.OP_WRITE, addr, width,
-                                        op[3] & ((1 << width) - 1))[1]
+            data = P.encode_request(self.node, 0, P.OP_READ, addr, width)[1]
             if len(self._data) >= 4096:
                 self._data.clear()
             self._data[op] = data
         return data
 
     def exchange(self, ops: Sequence[tuple]) -> list:
-        if self._raw:
-            return self._exchange_raw(ops)
-        results: list = [None] * len(ops)
-        pending: dict[int, tuple[int, int, str]] = {}
-        frames = []
-        for i, op in enumerate(ops):
-            tag = self._tag
-            self._tag = (tag + 1) & P.TAG_MAX
-            kind, addr, width = op[0], op[1], op[2]
-            if kind == "r":
-                arb, data = P.encode_request(self.node, tag, P.OP_READ, addr, width)
-            else:
-                arb, data = P.encode_request(self.node, tag, P.OP_WRITE, addr, width,
-                                             op[3] & ((1 << width) - 1))
-            pending[tag] = (i, addr, kind)
-            frames.append(can.Message(arbitration_id=arb, is_extended_id=True, data=data,
-                                      check=False))
-        P.send_messages(self.bus, frames)
-        self.stats.frames_sent += len(ops)
-        self._collect(pending, results)
-        return self._timed_out(pending, results)
-
-    def _exchange_raw(self, ops: Sequence[tuple]) -> list:
-        """:meth:`exchange` over ``send_frames`` / ``recv_frames``."""
         results: list = [None] * len(ops)
         pending: dict[int, tuple[int, int, str]] = {}
         frames = []
@@ -117,16 +94,20 @@ class CanTransport:
             frames.append((base | tag, data_of(op)))
             tag = (tag + 1) & P.TAG_MAX
         self._tag = tag
-        self.bus.send_frames(frames)
         self.stats.frames_sent += len(ops)
-        accept = self._accept_response
-
-        def accept_records(records, pending, results) -> None:
-            for r in records:        # (timestamp, arbitration id, flags, dlc, data)
-                accept(r[1], r[2] & 5 == 1, r[4], pending, results)   # extended, no error
-
-        self._wait(self.bus.recv_frames, accept_records, pending, results)
+        if self._raw:         # (arbitration id, data) pairs, no python-can objects
+            self.bus.send_frames(frames)
+            self._wait(self.bus.recv_frames, self._accept_records, pending, results)
+        else:
+            P.send_messages(self.bus, [can.Message(arbitration_id=arb, is_extended_id=True,
+                                                   data=data, check=False)
+                                       for arb, data in frames])
+            self._collect(pending, results)
         return self._timed_out(pending, results)
+
+    def _accept_records(self, records, pending: dict, results: list) -> None:
+        for r in records:        # (timestamp, arbitration id, flags, dlc, data)
+            self._accept_response(r[1], r[2] & 5 == 1, r[4], pending, results)  # extended, no error
 
     def _wait(self, receive, accept, pending: dict, results: list) -> None:
         """Receive (``receive(timeout)``, None when nothing came) and
