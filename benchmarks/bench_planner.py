@@ -36,7 +36,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from common import median_time as _median_time  # noqa: E402
 from controller import direct_loop  # noqa: E402
-from controller.timing import direct_closed_loop  # noqa: E402
 from planner.optimizer import Powell  # noqa: E402
 from planner.problem import load_problem, parse_problem  # noqa: E402
 
@@ -86,10 +85,7 @@ def bench_closed_loop(runs: int) -> dict:
         plant.outputs()
 
     def python_loop():
-        plant.reset(q_start=rows[0], overrides=model.plant_overrides)
-        model.law.reset()
-        return direct_closed_loop(rows, plant, model.law, model.period_ms, model.quantise,
-                                  compiled=False)
+        return model.run_setpoints(rows, compiled=False)
 
     t = median_time(lambda: problem.evaluate(traj), runs)
     base = median_time(bare_fmu, runs)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 import threading
@@ -89,18 +88,14 @@ _error: str | None = None
 _warned = False
 
 
-def _fmi_headers() -> Path:
-    import fmpy
-
-    return Path(fmpy.__file__).parent / "c-code"
-
-
 def _build() -> Path:
-    from plant_fmu.build import build_dir
+    from plant_fmu.build import BuildError, build_dir, c_compiler, fmi_headers
 
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise CompiledLoopError("no C compiler found (set CC or install gcc)")
+    try:
+        cc = c_compiler()
+        headers = fmi_headers()
+    except BuildError as exc:
+        raise CompiledLoopError(str(exc)) from None
     if not SOURCE.exists():
         raise CompiledLoopError(f"{SOURCE} is missing")
     h = hashlib.sha256(SOURCE.read_bytes())
@@ -113,7 +108,7 @@ def _build() -> Path:
     fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=".direct_loop-", suffix=".so")
     os.close(fd)
     try:
-        cmd = [cc, *CFLAGS, "-I", str(_fmi_headers()), "-o", tmp, str(SOURCE), "-lm"]
+        cmd = [cc, *CFLAGS, "-I", str(headers), "-o", tmp, str(SOURCE), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise CompiledLoopError(f"C build failed:\n{' '.join(cmd)}\n{proc.stderr}")

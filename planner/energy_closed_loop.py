@@ -93,14 +93,15 @@ class ClosedLoopModel:
         n_settle = int(round(self.settle_s / self.period))
         return np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
 
-    def run_setpoints(self, rows: np.ndarray):
+    def run_setpoints(self, rows: np.ndarray, compiled: bool | None = None):
         """The loop over setpoint rows from rest at rows[0]:
-        controller.timing.DirectResult."""
+        controller.timing.DirectResult (``compiled``: as direct_closed_loop's)."""
         rows = np.asarray(rows, float)
         plant = self.plant
         plant.reset(q_start=rows[0], overrides=self.plant_overrides)
         self.law.reset()
-        return direct_closed_loop(rows, plant, self.law, self.period_ms, self.quantise)
+        return direct_closed_loop(rows, plant, self.law, self.period_ms, self.quantise,
+                                  compiled=compiled)
 
     def evaluate(self, trajectory) -> EnergyResult:
         sp = trajectory.setpoints(self.period).q

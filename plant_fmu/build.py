@@ -24,7 +24,7 @@ import fmpy
 from plant_fmu import generate
 from plant_fmu.parameters import ROBOTS_TOML
 
-__all__ = ["BuildError", "build_dir", "build_fmu", "fmu_path"]
+__all__ = ["BuildError", "build_dir", "build_fmu", "c_compiler", "fmi_headers", "fmu_path"]
 
 C_DIR = Path(__file__).with_name("c")
 C_SOURCES = ("fmi2_interface.c", "v15_model.c")
@@ -72,7 +72,16 @@ def _source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def _fmi_headers() -> Path:
+def c_compiler() -> str:
+    """The C compiler: $CC, else cc or gcc on the PATH (BuildError if none)."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise BuildError("no C compiler found (set CC or install gcc)")
+    return cc
+
+
+def fmi_headers() -> Path:
+    """fmpy's copy of the FMI 2.0 C headers."""
     d = Path(fmpy.__file__).parent / "c-code"
     if not (d / "fmi2Functions.h").exists():
         raise BuildError(f"FMI 2.0 headers not found in {d}")
@@ -87,9 +96,7 @@ def build_fmu(force: bool = False) -> Path:
     stamp = out_dir / f"{generate.MODEL_IDENTIFIER}.fmu.hash"
     if not force and fmu.exists() and stamp.exists() and stamp.read_text().strip() == digest:
         return fmu.resolve()
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise BuildError("no C compiler found (set CC or install gcc)")
+    cc = c_compiler()
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out_dir, prefix="fmu-build-") as tmp:
         tmp = Path(tmp)
@@ -99,7 +106,7 @@ def build_fmu(force: bool = False) -> Path:
             shutil.copy(C_DIR / f, src / f)
         (src / "model_variables.h").write_text(generate.model_header())
         for f in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
-            shutil.copy(_fmi_headers() / f, src / f)
+            shutil.copy(fmi_headers() / f, src / f)
         (tmp / "modelDescription.xml").write_text(generate.model_description(digest))
         plat = _platform_folder()
         bin_dir = tmp / "binaries" / plat

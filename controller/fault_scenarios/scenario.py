@@ -85,7 +85,7 @@ class Scenario:
         return p if p.is_absolute() else self.folder / p
 
 
-def _run_table(src: str, t: _Table) -> dict:
+def _run_table(src: str, t: Fields) -> dict:
     run = {"duration_s": t.number("duration_s", minimum=0.05, maximum=120.0),
            "planner": t.string("planner", "hold", PLANNERS),
            "mode": t.string("mode", "lockstep", ("lockstep", "realtime")),
@@ -94,23 +94,23 @@ def _run_table(src: str, t: _Table) -> dict:
     if not isinstance(params, dict):
         t.fail("planner_params", "expected a table")
     run["planner_params"] = params
-    if "move" in t.t:
+    if t.has("move"):
         m = _table(src, "[run.move]", t.get("move"))
         run["move"] = {"dq": m.numbers("dq", 3), "seconds": m.number("seconds", minimum=0.01),
                        "hold_s": m.number("hold_s", 0.5, minimum=0.0)}
         m.done()
-    if "setpoints" in t.t:
+    if t.has("setpoints"):
         run["setpoints"] = t.string("setpoints")
     if run["planner"] == "file" and "move" not in run and "setpoints" not in run:
         t.fail("planner", "the file planner needs [run.move] or run.setpoints")
     if "move" in run and "setpoints" in run:
         t.fail("move", "give [run.move] or setpoints, not both")
     for key in ("controller_phase_ms", "can_timeout_ms", "loop_period_ms"):
-        if key in t.t:
+        if t.has(key):
             run[key] = t.integer(key, minimum=0 if key == "controller_phase_ms" else 1)
-    if "task_timeout_s" in t.t:
+    if t.has("task_timeout_s"):
         run["task_timeout_s"] = t.number("task_timeout_s", minimum=0.1)
-    if "loopread" in t.t:
+    if t.has("loopread"):
         lr = t.get("loopread")
         if not isinstance(lr, list) or not all(x in ("rti600", "motor", "hand", "force")
                                                for x in lr):
@@ -138,7 +138,7 @@ def _injection(src: str, k: int, raw) -> Injection:
         else:
             snippet = {"kind": "binary_input", "name": t.string("name"),
                        "value": t.get("value", 1)}
-            if "duration_ms" in t.t:
+            if t.has("duration_ms"):
                 snippet["duration_ms"] = t.integer("duration_ms", minimum=1)
         if "start_ms" in snippet:
             t.fail("fault", "start_ms comes from at_ms")
@@ -160,7 +160,7 @@ def _injection(src: str, k: int, raw) -> Injection:
     spec = {"name": t.string("planner", choices=PLANNERS), "params": t.get("params", {})}
     if not isinstance(spec["params"], dict):
         t.fail("params", "expected a table")
-    if "setpoints" in t.t:
+    if t.has("setpoints"):
         spec["setpoints"] = t.string("setpoints")
     t.done()
     return Injection(at, action, planner=spec)

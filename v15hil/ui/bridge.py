@@ -40,12 +40,6 @@ MAX_ROWS = 4000     # samples of each kind in one telemetry message
 POLL_S = 0.5
 
 
-def _connect_endpoints(ports) -> list[str]:
-    from io_emulator.zenoh_config import loopback_endpoint
-
-    return [loopback_endpoint(getattr(ports, p)) for p in PROCESSES]
-
-
 def probe(ports, prefix: str, timeout_s: float = 1.5):
     """An open session on a running system at ``ports`` (its hardware
     answered), or None (the session closed)."""
@@ -53,7 +47,7 @@ def probe(ports, prefix: str, timeout_s: float = 1.5):
 
     from io_emulator.zenoh_config import loopback_config
 
-    session = zenoh.open(loopback_config([], _connect_endpoints(ports)))
+    session = zenoh.open(loopback_config([], ports.session("supervisor")[1]))
     deadline = time.monotonic() + timeout_s
     while True:
         try:

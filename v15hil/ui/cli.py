@@ -40,9 +40,6 @@ def _bridge(args):
     cfg = config_from_args(args, supervised=True)
     if args.base_port is None:
         cfg = cfg.replace(ports=Ports.free())
-    from controller.runtime.run import prepare
-
-    prepare(cfg)       # bad input is refused before the server starts
     record = Path(args.record) if args.record else None
     return Bridge.own(cfg, record=record)
 
