@@ -228,3 +228,16 @@ def test_every_served_file_is_local():
     for p in static.iterdir():
         text = p.read_text()
         assert "http://" not in text and "https://" not in text, p.name
+
+
+def test_the_file_planner_takes_exactly_the_offered_setpoint_files(operator, tmp_path):
+    (tmp_path / "moves").mkdir()
+    for name in ("a.sp", "moves/b.csv", "notes.md"):
+        (tmp_path / name).write_text("x\n")
+    offered = operator.setpoint_files()
+    assert offered == ["a.sp", "moves/b.csv"]
+    for choice in offered:
+        assert operator.offers(choice)
+    for choice in ("notes.md", "missing.sp", "./a.sp", "moves/../a.sp", str(tmp_path / "a.sp"),
+                   "moves", "", None, 3):
+        assert not operator.offers(choice), choice

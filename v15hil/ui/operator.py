@@ -282,12 +282,24 @@ class Operator:
         return sorted(str(p.relative_to(d)) for p in d.rglob("*")
                       if p.is_file() and p.suffix in SETPOINT_SUFFIXES and len(p.parts) < 64)
 
+    def offers(self, choice) -> bool:
+        """True if ``choice`` is one of :meth:`setpoint_files` (checked on the
+        one path, without walking the folder)."""
+        if not isinstance(choice, str) or not choice:
+            return False
+        rel = Path(choice)
+        if rel.is_absolute() or ".." in rel.parts or len(rel.parts) >= 64:
+            return False
+        if rel.suffix not in SETPOINT_SUFFIXES or str(rel) != choice:
+            return False
+        return (self.setpoints_dir / rel).is_file()
+
     def _planner(self, msg: dict) -> dict:
         name = msg.get("name")
         request = {"command": "planner", "name": name, "params": msg.get("params") or {}}
         if name == "file":
             choice = msg.get("setpoints")
-            if choice not in self.setpoint_files():
+            if not self.offers(choice):
                 raise UserError(f"setpoint file {choice!r}: choose one of the files under "
                                 f"{self.setpoints_dir} ({len(self.setpoint_files())} found)")
             request["setpoints"] = str((self.setpoints_dir / choice).resolve())
