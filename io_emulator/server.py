@@ -29,6 +29,7 @@ import can
 
 from io_emulator import protocol as P
 from io_emulator.registers import BusError, BusErrorCode
+from io_emulator.transports.zenoh_can import F_ERROR, F_EXTENDED, F_REMOTE, frame_flags
 
 __all__ = ["CanRegisterServer", "ServerStats", "main", "serve"]
 
@@ -90,16 +91,14 @@ class CanRegisterServer:
         return served
 
     def _serve(self, msg: can.Message, out: list) -> bool:
-        flags = ((1 if msg.is_extended_id else 0) | (2 if msg.is_remote_frame else 0)
-                 | (4 if msg.is_error_frame else 0))
-        return self._serve_record(msg.arbitration_id, flags, msg.data, out)
+        return self._serve_record(msg.arbitration_id, frame_flags(msg), msg.data, out)
 
     def _serve_record(self, arb: int, flags: int, data, out: list) -> bool:
         """Execute one frame (arbitration id, flags of the Zenoh payload: 1
         extended, 2 remote, 4 error frame; data); its response (unless
         dropped or held) goes to ``out`` as (arbitration id, data)."""
         # one compare: our protocol, a request (bit 23 clear), this node
-        if arb >> 16 != self._request_hi or flags & 5 != 1:
+        if arb >> 16 != self._request_hi or flags & (F_EXTENDED | F_ERROR) != F_EXTENDED:
             self.stats.ignored += 1
             return False
         tag = arb & P.TAG_MAX
@@ -112,7 +111,7 @@ class CanRegisterServer:
                 stats.dropped += 1
                 return True
             try:
-                if flags & 2:
+                if flags & F_REMOTE:
                     raise P.MalformedFrame("remote frame")
                 op, addr, width, value = P.parse_request(data)
             except P.MalformedFrame as exc:

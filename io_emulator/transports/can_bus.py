@@ -28,6 +28,7 @@ import can
 from io_emulator import protocol as P
 from io_emulator.client import TransactionTimeout
 from io_emulator.registers import BusError, BusErrorCode
+from io_emulator.transports.zenoh_can import F_ERROR, F_EXTENDED
 
 __all__ = ["CanTransport", "CanTransportStats"]
 
@@ -107,7 +108,8 @@ class CanTransport:
 
     def _accept_records(self, records, pending: dict, results: list) -> None:
         for r in records:        # (timestamp, arbitration id, flags, dlc, data)
-            self._accept_response(r[1], r[2] & 5 == 1, r[4], pending, results)  # extended, no error
+            self._accept_response(r[1], r[2] & (F_EXTENDED | F_ERROR) == F_EXTENDED, r[4],
+                                  pending, results)
 
     def _wait(self, receive, accept, pending: dict, results: list) -> None:
         """Receive (``receive(timeout)``, None when nothing came) and

@@ -52,10 +52,15 @@ MAGIC_VERSION = 1
 F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS, F_ESI = 1, 2, 4, 8, 16, 32
 
 
+def frame_flags(msg: can.Message) -> int:
+    """The flags byte of a message's record (F_EXTENDED, F_REMOTE, ...)."""
+    return ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
+            | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
+            | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0))
+
+
 def _record(sender: bytes, msg: can.Message) -> bytes:
-    flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
-             | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
-             | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0))
+    flags = frame_flags(msg)
     data = bytes(msg.data or b"")
     return _HEAD.pack(sender, msg.timestamp or time.time(), msg.arbitration_id, flags, msg.dlc,
                       len(data)) + data
