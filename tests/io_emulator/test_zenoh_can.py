@@ -152,8 +152,11 @@ def test_v15_io_serve_answers_and_stops_on_interrupt(endpoint):
     from pathlib import Path
 
     exe = Path(sys.executable).with_name("v15")
+    # the child gets Ctrl-C's default action even where this run ignores
+    # SIGINT (a job started in the background by a shell without job control)
     proc = subprocess.Popen([str(exe), "io", "serve", "--channel", "test/serve", "--listen", endpoint],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         first = json.loads(proc.stdout.readline())
         assert first == {"serving": "test/serve", "listen": [endpoint], "connect": []}
