@@ -7,7 +7,8 @@
   [--out SETPOINTS] [--plot DIR] [--json]``: optimise and optionally write
   the setpoint file and figures; a progress line goes to stderr every few
   seconds. METHOD: powell, mdp-time, mdp-phase, mdp-time+phase, mdp+powell,
-  dp, annealing, genetic, dual-annealing (:mod:`planner.methods`);
+  dp, annealing, genetic, dual-annealing, collocation (:mod:`planner.methods`;
+  collocation takes ``--warm-start SETPOINTS``);
 - ``v15 study random-starts PROBLEM [--n 100] [--methods powell,mdp-time,mdp+powell]
   [--json] [--plot DIR]``: planner.md's random-start study.
 
@@ -132,7 +133,9 @@ def _plan(args) -> int:
                          terminal_spacing=args.terminal_spacing,
                          phase_points=args.phase_points, phase_spacing=args.phase_spacing,
                          tessellation=args.tessellation, axis_device=args.axis_device,
-                         seed=args.seed)
+                         seed=args.seed, warm_start=getattr(args, "warm_start", None))
+    if getattr(args, "warm_start", None) is not None and args.method != "collocation":
+        raise UserError(f"--warm-start applies to --method collocation only, not {args.method}")
     problem = _problem(args)
     rep = args.representation or (problem.representation if args.method == "powell" else None)
     parallel = args.method in PARALLEL_METHODS
@@ -268,6 +271,8 @@ def register(sub) -> None:
                     help="how phase-space curves meet the thetadot = 0 axis: curved "
                          "(finite acceleration, default) or flat (planner.md's device)")
     pl.add_argument("--seed", type=int, default=0, help="seed of the stochastic baselines")
+    pl.add_argument("--warm-start", metavar="SETPOINTS", default=None,
+                    help="collocation: start from this setpoint file (any method's result)")
     _add_executor_options(pl)
     pl.add_argument("--plot", metavar="DIR", default=None, help="write PNG figures here")
     pl.add_argument("--quiet", action="store_true", help="no progress line on stderr")

@@ -8,10 +8,11 @@ count).
   result (control vertices derived automatically, :mod:`planner.phase_start`);
 - ``mdp+powell``: time-domain MDP, then Powell on the same knots (no further
   refinement: planner.md's "about 1000 more evaluations");
-- ``dp``, ``annealing``, ``genetic``, ``dual-annealing``: the baselines.
+- ``dp``, ``annealing``, ``genetic``, ``dual-annealing``: the baselines;
+- ``collocation``: direct collocation by IPOPT (:mod:`planner.collocation`).
 
 >>> sorted(METHOD_NAMES)[:3]
-['annealing', 'dp', 'dual-annealing']
+['annealing', 'collocation', 'dp']
 >>> make_method("mdp+powell").name
 'mdp+powell'
 """
@@ -26,7 +27,7 @@ from planner.optimizer import KnotRefinementOptimizer, MethodError, Optimizer, P
 __all__ = ["METHOD_NAMES", "PARALLEL_METHODS", "Chain", "make_method"]
 
 METHOD_NAMES = ("powell", "mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp",
-                "annealing", "genetic", "dual-annealing")
+                "annealing", "genetic", "dual-annealing", "collocation")
 # methods whose evaluations come in independent batches (worth a process pool)
 PARALLEL_METHODS = ("mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp", "genetic")
 
@@ -82,7 +83,7 @@ def make_method(name: str, *, max_evaluations: int | None = None, stages=None, p
                 spacing: float | None = None, terminal_points: int | None = None,
                 terminal_spacing: float | None = None, phase_points: int | None = None,
                 phase_spacing: float | None = None, tessellation: str = "1d",
-                axis_device: str = "curved", seed: int = 0) -> Optimizer:
+                axis_device: str = "curved", seed: int = 0, warm_start=None) -> Optimizer:
     """The method of that name with the command line's options (None: the
     method's default, planner.md's reference values)."""
     if name not in METHOD_NAMES:
@@ -113,6 +114,10 @@ def make_method(name: str, *, max_evaluations: int | None = None, stages=None, p
 
         if name == "powell":
             return Powell(max_evaluations=max_evaluations)
+        if name == "collocation":
+            from planner.collocation import Collocation
+
+            return Collocation(warm_start=warm_start, max_evaluations=max_evaluations)
         if name == "mdp-time":
             return MdpTime(**time_kw)
         if name == "mdp-phase":

@@ -1,0 +1,410 @@
+"""Direct collocation to the energy optimum of a problem's own model
+(``v15 plan PROBLEM --method collocation``), solved by IPOPT through CasADi.
+
+Transcription (Hermite-Simpson, docs/planner.md "Collocation"): a uniform
+mesh of N intervals over the motion time T (a variable when the problem's
+time is free); the states are the joint angles and speeds at the N + 1 mesh
+nodes; on each interval the joint angle is the cubic Hermite polynomial
+through the two nodes' angles and speeds, so the control, the joint
+acceleration, is linear on the interval and the double-integrator dynamics
+hold exactly. The energy integral is Simpson's rule on each interval (its
+two ends, with that interval's own acceleration, and its midpoint); the
+result is a C1 cubic spline (:func:`planner.splines.c1_cubic`) whose knots
+are the mesh nodes, i.e. exactly the curve the NLP optimised, which every
+energy model then evaluates as it evaluates any other method's result.
+
+The model at each quadrature point is the problem's: joint torques from the
+symbolic RNEA (:mod:`planner.collocation_dynamics`), plant.md's drives (rotor
+inertia, coupling, friction, current, amplifier), and the supply power's
+positive part, written exactly with epigraph variables (s >= 0, s >= each
+piece of the power, minimise the integral of s). The friction's sign is the
+smooth ``w / sqrt(w^2 + eps^2)``; ``eps`` is continued over a few solves
+(``eps_schedule``, motor rad/s) toward the exact model, which then judges the
+result. Limits: the problem's limited quantity (motor torque or armature
+current) at every quadrature point, a ``margin`` inside the limit; joint
+ranges; joint speed limits ([limits].joint_speed). Penalty E3 is an
+epigraph term as well.
+
+Mesh refinement: N doubles (the previous solution warm-starts the next
+mesh) until the NLP's energy changes by less than ``rel_tol`` (0.1 %).
+
+Closed-loop problems (the V15): the NLP uses the same robot's open-loop
+(inverse-dynamics) model; its optimum is then polished in the closed-loop
+evaluator by Powell over a C2 spline fitted to it (``polish``).
+
+A solver failure ends in one line on the log and the best admissible
+trajectory met (the start at worst), never a traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.evaluation import Evaluator
+from planner.optimizer import MethodError, Optimizer, Result
+from planner.splines import c1_cubic, c2_cubic
+from planner.trajectory import TimeDomainTrajectory
+
+__all__ = ["Collocation", "CollocationResult", "snap_dwells", "warm_start_trajectory"]
+
+log = logging.getLogger(__name__)
+
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass
+class CollocationResult(Result):
+    """A collocation run: Result plus the NLP's own figures."""
+
+    open_loop_energy_J: float | None = None
+    solver: dict | None = None
+    refinements: list | None = None
+
+    def summary(self) -> dict:
+        out = super().summary()
+        out["open_loop_energy_J"] = self.open_loop_energy_J
+        out["solver"] = dict(self.solver or {})
+        out["refinements"] = list(self.refinements or [])
+        return out
+
+
+def warm_start_trajectory(path, problem) -> TimeDomainTrajectory:
+    """A setpoint file (any method's result) as a C1 cubic through its
+    samples, checked against the problem's robot and end states."""
+    from planner.setpoint_file import read_setpoints
+
+    sp = read_setpoints(path, problem.robot_name)
+    if sp.q.shape[1] != problem.n_joints:
+        raise MethodError(f"{path}: --warm-start has {sp.q.shape[1]} joints, the problem "
+                          f"{problem.n_joints}")
+    t = sp.t - sp.t[0]
+    T = float(t[-1])
+    if T <= 0:
+        raise MethodError(f"{path}: --warm-start spans no time")
+    qd = sp.qd if sp.qd is not None else np.gradient(sp.q, t, axis=0)
+    return TimeDomainTrajectory(c1_cubic(t / T, sp.q, qd * T), T)
+
+
+def snap_dwells(Q: np.ndarray, V: np.ndarray, tolerance, q_start, q_end):
+    """Runs of two or more mesh nodes whose joint speed is within tolerance
+    made exact rests: speed 0 and one angle (the end state's where the run
+    touches an end, else the run's mean). The smoothed friction of the NLP
+    costs almost nothing below eps, the exact model charges full friction
+    to any motion however slow and nothing to a joint at rest, so a joint the
+    NLP lets creep is, in the exact model, a joint that waits.
+    Returns (Q, V, number of runs)."""
+    Q, V = Q.copy(), V.copy()
+    tol = np.broadcast_to(np.asarray(tolerance, float), (Q.shape[0],))
+    runs = 0
+    for j in range(Q.shape[0]):
+        slow = np.abs(V[j]) <= tol[j]
+        k = 0
+        n = slow.size
+        while k < n:
+            if not slow[k]:
+                k += 1
+                continue
+            m = k
+            while m + 1 < n and slow[m + 1]:
+                m += 1
+            if m > k:
+                if k == 0:
+                    value = q_start[j]
+                elif m == n - 1:
+                    value = q_end[j]
+                else:
+                    value = Q[j, k:m + 1].mean()
+                Q[j, k:m + 1] = value
+                V[j, k:m + 1] = 0.0
+                runs += 1
+            k = m + 1
+    return Q, V, runs
+
+
+class _Model:
+    """The problem's per-point model as CasADi functions."""
+
+    def __init__(self, problem, eps: float) -> None:
+        import casadi as ca
+
+        from plant_fmu.parameters import SingleLinkArm
+
+        robot = problem.robot
+        J = problem.n_joints
+        q, qd, qdd = ca.SX.sym("q", J), ca.SX.sym("qd", J), ca.SX.sym("qdd", J)
+        self.single = isinstance(robot, SingleLinkArm)
+        if self.single:
+            tau = robot.inertia * qdd
+            limited = tau
+            pieces = [tau * qd] if problem.energy.actuator == "B2" else []
+        else:
+            from planner.collocation_dynamics import SymbolicDrives, rnea_symbolic
+
+            drives = SymbolicDrives(robot)
+            tau_j = rnea_symbolic(robot, q, qd, qdd)
+            omega, tau_m, i = drives.motor(qd, qdd, tau_j, eps)
+            limited = tau_m if problem.quantity == "torque" else i
+            pieces = drives.power_pieces(omega, i)
+        self.n_pieces = len(pieces)
+        self.f = ca.Function("point", [q, qd, qdd], [limited] + pieces)
+
+
+class Collocation(Optimizer):
+    """Direct collocation with mesh refinement and friction continuation.
+
+    :param mesh: intervals of the first mesh.
+    :param max_mesh: largest mesh; refinement stops there.
+    :param rel_tol: refinement stops when the energy changes by less.
+    :param eps_schedule: smoothing of the friction sign, motor rad/s, one
+        solve each on the first mesh (the last one on the finer meshes).
+    :param margin: relative margin inside the limit of the limited quantity.
+    :param max_iter: IPOPT iterations per solve.
+    :param warm_start: a setpoint file to start from (else the problem's
+        initial trajectory).
+    :param polish: closed-loop problems: Powell evaluations over a C2 spline
+        fitted to the open-loop optimum (0: none).
+    :param polish_knots: interior knots of that spline.
+    """
+
+    name = "collocation"
+
+    def __init__(self, mesh: int = 16, max_mesh: int = 64, rel_tol: float = 1e-3,
+                 eps_schedule=(1.0, 0.3, 0.1), margin: float = 0.003, max_iter: int = 600,
+                 warm_start=None, polish: int = 600, polish_knots: int = 7,
+                 max_evaluations: int | None = None) -> None:
+        if mesh < 2 or max_mesh < mesh:
+            raise MethodError(f"collocation: mesh {mesh} .. {max_mesh} intervals is not a range")
+        self.mesh = int(mesh)
+        self.max_mesh = int(max_mesh)
+        self.rel_tol = float(rel_tol)
+        self.eps_schedule = tuple(float(e) for e in eps_schedule)
+        if not self.eps_schedule or any(e <= 0 for e in self.eps_schedule):
+            raise MethodError("collocation: the friction smoothing must be positive")
+        self.margin = float(margin)
+        self.max_iter = int(max_iter)
+        self.warm_start = warm_start
+        self.polish = int(polish)
+        self.polish_knots = int(polish_knots)
+        self.max_evaluations = max_evaluations
+
+    # ---------------------------------------------------------------- NLP
+
+    def _solve(self, problem, N: int, eps: float, guess: TimeDomainTrajectory):
+        """One NLP on N intervals from the guess: (trajectory, figures)."""
+        import casadi as ca
+
+        J = problem.n_joints
+        model = _Model(problem, eps)
+        opti = ca.Opti()
+        Q = opti.variable(J, N + 1)
+        V = opti.variable(J, N + 1)
+        free = problem.free_time
+        T = opti.variable() if free else problem.time_initial
+        h = T / N
+        opti.subject_to(Q[:, 0] == problem.q_start)
+        opti.subject_to(V[:, 0] == problem.qd_start)
+        opti.subject_to(Q[:, N] == problem.q_end)
+        opti.subject_to(V[:, N] == problem.qd_end)
+        A = opti.variable(J, N)
+        y0, y1, v0, v1 = Q[:, :-1], Q[:, 1:], V[:, :-1], V[:, 1:]
+        # trapezoidal collocation of q' = qd, qd' = a with a constant on each
+        # interval: exact for the double integrator (q is the quadratic)
+        opti.subject_to(ca.vec(v1 - v0 - h * A) == 0)
+        opti.subject_to(ca.vec(y1 - y0 - 0.5 * h * (v0 + v1)) == 0)
+        qm = y0 + 0.5 * h * v0 + 0.125 * h * h * A
+        vm = v0 + 0.5 * h * A
+        qs = ca.horzcat(y0, qm, y1)
+        vs = ca.horzcat(v0, vm, v1)
+        accs = ca.horzcat(A, A, A)
+        fm = model.f.map(3 * N)
+        outs = fm(qs, vs, accs)
+        limited, pieces = outs[0], outs[1:]
+        lim = problem.limit * (1.0 - self.margin)
+        opti.subject_to(opti.bounded(-lim, ca.vec(limited), lim))
+        if problem.joint_range is not None:
+            lo, hi = problem.joint_range
+            for j in range(J):
+                opti.subject_to(opti.bounded(lo[j], qs[j, :], hi[j]))
+        speed = getattr(problem, "joint_speed", None)
+        if speed is not None:
+            for j in range(J):
+                opti.subject_to(opti.bounded(-speed[j], vs[j, :], speed[j]))
+        objective = 0
+        energy = 0
+        S = None
+        if model.n_pieces:
+            S = opti.variable(J, 3 * N)
+            opti.subject_to(ca.vec(S) >= 0)
+            for p in pieces:
+                opti.subject_to(ca.vec(S - p) >= 0)
+            w = ca.DM(np.concatenate([np.ones(N), 4 * np.ones(N), np.ones(N)]) / 6.0)
+            energy = h * ca.sum1(ca.mtimes(S, w))
+        if problem.energy.include_quiescent and not model.single:
+            d = problem.robot.drives
+            energy = energy + float(d.V_cc * d.I_quiescent) * J * T
+        objective = T if problem.objective == "time" else energy
+        pe = problem.penalties
+        if free:
+            opti.subject_to(T >= 1e-3 * problem.time_initial)
+            opti.subject_to(T <= 10.0 * problem.time_initial)
+            if pe.late_arrival and pe.t_p is not None and pe.K3 > 0:
+                late = opti.variable()
+                opti.subject_to(late >= 0)
+                opti.subject_to(late >= T - pe.t_p)
+                opti.set_initial(late, max(0.0, guess.duration - pe.t_p))
+                objective = objective + pe.K3 * late
+        opti.minimize(objective)
+        # the guess
+        T0 = float(guess.duration)
+        t0 = np.linspace(0.0, T0, N + 1)
+        g = guess.sample(t0)
+        opti.set_initial(Q, g.q.T)
+        opti.set_initial(V, g.qd.T)
+        opti.set_initial(A, np.diff(g.qd, axis=0).T / (T0 / N))
+        if free:
+            opti.set_initial(T, T0)
+        if S is not None:
+            gq = np.hstack([g.q.T[:, :-1], guess.sample(t0[:-1] + 0.5 * T0 / N).q.T, g.q.T[:, 1:]])
+            opti.set_initial(S, 0.0 * gq + 1.0)
+        opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "expand": True},
+                    {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": 1e-8,
+                     "acceptable_tol": 1e-6, "mu_strategy": "adaptive"})
+        t_start = time.perf_counter()
+        try:
+            sol = opti.solve()
+            stats = sol.stats()
+            val = sol.value
+        except RuntimeError as exc:  # casadi raises on evaluation errors
+            log.debug("collocation: IPOPT stopped on %d intervals: %s", N, exc)
+            stats = opti.stats()
+            val = opti.debug.value
+        solve_s = time.perf_counter() - t_start
+        Tv = float(val(T)) if free else float(T)
+        Qv, Vv = np.asarray(val(Q)).reshape(J, N + 1), np.asarray(val(V)).reshape(J, N + 1)
+        e = float(val(energy)) if model.n_pieces or problem.energy.include_quiescent else None
+        traj = TimeDomainTrajectory(c1_cubic(np.linspace(0.0, 1.0, N + 1), Qv.T, Tv * Vv.T), Tv)
+        dwell = self._dwell_tolerance(problem, eps)
+        snapped = None
+        if dwell is not None:
+            Qs, Vs, n_snapped = snap_dwells(Qv, Vv, dwell, problem.q_start, problem.q_end)
+            if n_snapped:
+                snapped = TimeDomainTrajectory(
+                    c1_cubic(np.linspace(0.0, 1.0, N + 1), Qs.T, Tv * Vs.T), Tv)
+        status = str(stats.get("return_status", "unknown"))
+        return traj, snapped, {"mesh_points": N + 1, "intervals": N, "eps": eps,
+                      "energy_J": e, "duration_s": Tv, "status": status,
+                      "iterations": int(stats.get("iter_count", 0)), "solve_s": solve_s,
+                      "success": status in SUCCESS and bool(stats.get("success", True))}
+
+    # ---------------------------------------------------------------- run
+
+    def run(self, problem, *, representation=None, evaluator=None, initial=None) -> Result:
+        if problem.energy.measure != "supply":
+            raise MethodError(f"collocation: energy measure {problem.energy.measure!r} is not "
+                              "supported (only 'supply')")
+        ev = evaluator or Evaluator(problem)
+        t_run = time.perf_counter()
+        start_evals = ev.evaluations
+        if initial is None:
+            initial = (warm_start_trajectory(self.warm_start, problem)
+                       if self.warm_start is not None else problem.initial_time_domain())
+        init_eval = ev.evaluate(initial)
+        best = (init_eval, initial)
+        refinements = []
+        guess = initial
+        previous = None
+        N = self.mesh
+        open_loop = None
+        failure = None
+        closed = problem.energy.model == "closed-loop"
+        while True:
+            schedule = self.eps_schedule if previous is None else self.eps_schedule[-1:]
+            for eps in schedule:
+                raw, snapped, fig = self._solve(problem, N, eps, guess)
+                traj, evaluation = raw, ev.evaluate(raw)
+                if snapped is not None:
+                    e_snap = ev.evaluate(snapped)
+                    fig["dwell_snapped"] = e_snap.cost < evaluation.cost
+                    if e_snap.cost < evaluation.cost:
+                        traj, evaluation = snapped, e_snap
+                fig["evaluated_energy_J"] = evaluation.result.energy_J
+                fig["admissible"] = evaluation.admissible
+                refinements.append(fig)
+                if not fig["success"]:
+                    failure = (f"IPOPT ended with {fig['status']} on {N} intervals "
+                               f"(eps {eps:g})")
+                    log.warning("collocation: %s", failure)
+                if fig["success"] or evaluation.admissible:
+                    guess = traj
+                if evaluation.admissible and (evaluation.cost < best[0].cost or closed):
+                    if fig["success"]:
+                        best = (evaluation, traj)
+                        open_loop = fig["energy_J"]
+            current = refinements[-1]
+            if not current["success"]:
+                break
+            value = current["duration_s"] if problem.objective == "time" else current["energy_J"]
+            if previous is not None and abs(value - previous) <= self.rel_tol * abs(previous):
+                break
+            if 2 * N > self.max_mesh:
+                break
+            previous = value
+            N *= 2
+        trajectory = best[1]
+        evaluation = best[0]
+        stopped = failure or f"energy changed by < {100 * self.rel_tol:g} % on refinement"
+        if refinements[-1]["success"] and refinements[-1]["mesh_points"] - 1 >= self.max_mesh \
+                and len(refinements) > 1 and failure is None:
+            prev = [r for r in refinements if r["intervals"] == self.max_mesh // 2]
+            if prev:
+                stopped = f"mesh limit {self.max_mesh} intervals reached"
+        if closed and self.polish > 0 and trajectory is not initial:
+            trajectory, evaluation = self._polish(problem, ev, trajectory)
+        solver = {"status": refinements[-1]["status"],
+                  "iterations": sum(r["iterations"] for r in refinements),
+                  "mesh_points": refinements[-1]["mesh_points"],
+                  "solve_s": sum(r["solve_s"] for r in refinements)}
+        if not evaluation.admissible or evaluation.cost > init_eval.cost:
+            if init_eval.cost <= evaluation.cost:
+                trajectory, evaluation = initial, init_eval
+        return CollocationResult(
+            self.name, getattr(trajectory, "kind", "c1"), problem.name, init_eval, evaluation,
+            trajectory, ev.evaluations - start_evals, ev.calls, ev.cache_hits,
+            time.perf_counter() - t_run, [], stopped, [], [], initial,
+            open_loop_energy_J=open_loop, solver=solver, refinements=refinements)
+
+    @staticmethod
+    def _dwell_tolerance(problem, eps: float):
+        """Joint speed below which a run of mesh nodes is a dwell: eps (motor
+        rad/s) through each joint's own gear ratio; None for the single link."""
+        from plant_fmu.parameters import SingleLinkArm
+
+        robot = problem.robot
+        if isinstance(robot, SingleLinkArm):
+            return None
+        return eps * np.abs(np.diag(np.asarray(robot.drives.motor_to_joint, float)))
+
+    def _polish(self, problem, ev, trajectory):
+        """Powell over a C2 spline fitted to the open-loop optimum, in the
+        problem's own (closed-loop) model."""
+        from planner.optimizer import Powell
+
+        n = self.polish_knots + 2
+        tau = np.linspace(0.0, 1.0, n)
+        T = trajectory.duration
+        q = trajectory.sample(tau * T).q
+        fit = TimeDomainTrajectory(c2_cubic(tau, q, T * problem.qd_start, T * problem.qd_end), T)
+        candidates = [(ev.evaluate(trajectory), trajectory), (ev.evaluate(fit), fit)]
+        budget = self.polish if self.max_evaluations is None else min(
+            self.polish, max(0, self.max_evaluations - ev.evaluations))
+        if budget > 0:
+            r = Powell(max_evaluations=budget, refine=False).run(
+                problem, representation="c2", evaluator=ev, initial=fit)
+            candidates.append((r.best, r.trajectory))
+        ok = [c for c in candidates if c[0].admissible] or candidates
+        return min(ok, key=lambda c: c[0].cost)[::-1]
