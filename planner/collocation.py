@@ -191,10 +191,12 @@ class Collocation(Optimizer):
         self.polish = int(polish)
         self.polish_knots = int(polish_knots)
         self.max_evaluations = max_evaluations
+        self._scale = None
 
     # ---------------------------------------------------------------- NLP
 
-    def _solve(self, problem, N: int, eps: float, guess: TimeDomainTrajectory):
+    def _solve(self, problem, N: int, eps: float, guess: TimeDomainTrajectory,
+               rests: bool = False, warm: bool = True):
         """One NLP on N intervals from the guess: (trajectory, figures)."""
         import casadi as ca
 
@@ -222,7 +224,7 @@ class Collocation(Optimizer):
         vs = ca.horzcat(v0, vm, v1)
         accs = ca.horzcat(A, A, A)
         fm = model.f.map(3 * N)
-        outs = fm(qs, vs, accs)
+        outs = fm.call([qs, vs, accs])
         limited, pieces = outs[0], outs[1:]
         lim = problem.limit * (1.0 - self.margin)
         opti.subject_to(opti.bounded(-lim, ca.vec(limited), lim))
@@ -233,12 +235,17 @@ class Collocation(Optimizer):
         speed = getattr(problem, "joint_speed", None)
         if speed is not None:
             for j in range(J):
-                opti.subject_to(opti.bounded(-speed[j], vs[j, :], speed[j]))
+                top = speed[j] * (1.0 - self.margin)
+                opti.subject_to(opti.bounded(-top, vs[j, :], top))
         objective = 0
         energy = 0
         S = None
+        # scales: the energy of the guess, and its mean power per joint
+        e_scale = max(abs(self._scale or 1.0), 1e-6)
+        p_scale = e_scale / max(float(guess.duration), 1e-6) / J
         if model.n_pieces:
-            S = opti.variable(J, 3 * N)
+            S_var = opti.variable(J, 3 * N)
+            S = p_scale * S_var
             opti.subject_to(ca.vec(S) >= 0)
             for p in pieces:
                 opti.subject_to(ca.vec(S - p) >= 0)
@@ -258,11 +265,19 @@ class Collocation(Optimizer):
                 opti.subject_to(late >= T - pe.t_p)
                 opti.set_initial(late, max(0.0, guess.duration - pe.t_p))
                 objective = objective + pe.K3 * late
-        opti.minimize(objective)
+        opti.minimize(objective / (problem.time_initial if problem.objective == "time"
+                                   else e_scale))
         # the guess
         T0 = float(guess.duration)
         t0 = np.linspace(0.0, T0, N + 1)
         g = guess.sample(t0)
+        if rests:
+            # the guess's exact rests (dwells made exact by snap_dwells) stay
+            # rests: there the smoothed friction is exactly the model's 0
+            rest = (g.qd.T == 0.0) & (guess.sample(t0 - 0.5 * T0 / N).qd.T == 0.0)
+            rest |= (g.qd.T == 0.0) & (guess.sample(t0 + 0.5 * T0 / N).qd.T == 0.0)
+            for j, k in zip(*np.nonzero(rest[:, 1:-1])):
+                opti.subject_to(V[j, k + 1] == 0)
         opti.set_initial(Q, g.q.T)
         opti.set_initial(V, g.qd.T)
         opti.set_initial(A, np.diff(g.qd, axis=0).T / (T0 / N))
@@ -270,10 +285,14 @@ class Collocation(Optimizer):
             opti.set_initial(T, T0)
         if S is not None:
             gq = np.hstack([g.q.T[:, :-1], guess.sample(t0[:-1] + 0.5 * T0 / N).q.T, g.q.T[:, 1:]])
-            opti.set_initial(S, 0.0 * gq + 1.0)
+            opti.set_initial(S_var, 0.0 * gq + 1.0)
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": 1e-7,
+                 "acceptable_tol": 1e-5, "mu_strategy": "adaptive"}
+        if rests and warm:
+            # warm start near the previous optimum: a small barrier keeps it there
+            ipopt.update({"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6})
         opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "expand": True},
-                    {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": 1e-8,
-                     "acceptable_tol": 1e-6, "mu_strategy": "adaptive"})
+                    ipopt)
         t_start = time.perf_counter()
         try:
             sol = opti.solve()
@@ -314,6 +333,7 @@ class Collocation(Optimizer):
             initial = (warm_start_trajectory(self.warm_start, problem)
                        if self.warm_start is not None else problem.initial_time_domain())
         init_eval = ev.evaluate(initial)
+        self._scale = init_eval.result.energy_J
         best = (init_eval, initial)
         refinements = []
         guess = initial
@@ -322,10 +342,22 @@ class Collocation(Optimizer):
         open_loop = None
         failure = None
         closed = problem.energy.model == "closed-loop"
+        single = problem.energy.model == "single-link"
         while True:
             schedule = self.eps_schedule if previous is None else self.eps_schedule[-1:]
+            if single:   # no friction to smooth
+                schedule = self.eps_schedule[-1:]
             for eps in schedule:
-                raw, snapped, fig = self._solve(problem, N, eps, guess)
+                raw, snapped, fig = self._solve(problem, N, eps, guess, rests=bool(refinements))
+                if not fig["success"] and refinements:
+                    # the small barrier of a warm start can stall: once more, cold
+                    log.info("collocation: %s on %d intervals, solving again from a "
+                             "full barrier", fig["status"], N)
+                    first = fig
+                    raw, snapped, fig = self._solve(problem, N, eps, guess, rests=True,
+                                                    warm=False)
+                    fig["iterations"] += first["iterations"]
+                    fig["solve_s"] += first["solve_s"]
                 traj, evaluation = raw, ev.evaluate(raw)
                 if snapped is not None:
                     e_snap = ev.evaluate(snapped)

@@ -161,6 +161,7 @@ class Problem:
     axis_fraction: float = 0.5
     points_per_segment: int = 64
     joint_range: tuple[np.ndarray, np.ndarray] | None = None
+    joint_speed: np.ndarray | None = None
     _models: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -219,7 +220,8 @@ class Problem:
         the penalties' inadmissible cost."""
         omega = float(trajectory.duration)
         problems = trajectory.problems() if hasattr(trajectory, "problems") else []
-        if not problems and self.joint_range is not None and omega > 0:
+        if not problems and (self.joint_range is not None or self.joint_speed is not None) \
+                and omega > 0:
             problems = self._range_problems(trajectory)
         if omega <= 0 or not math.isfinite(omega) or problems:
             reason = problems[0] if problems else f"motion time {omega} s is not positive"
@@ -238,9 +240,18 @@ class Problem:
         return Evaluation(cost, objective, result, terms, admissible, reason)
 
     def _range_problems(self, trajectory, samples: int = 201) -> list[str]:
-        lo, hi = self.joint_range
-        q = trajectory.sample(np.linspace(0.0, trajectory.duration, samples)).q
+        s = trajectory.sample(np.linspace(0.0, trajectory.duration, samples))
+        q = s.q
         out = []
+        if self.joint_speed is not None:
+            for j in range(q.shape[1]):
+                peak = float(np.abs(s.qd[:, j]).max())
+                if peak > self.joint_speed[j]:
+                    out.append(f"joint {j + 1} exceeds its speed limit {self.joint_speed[j]:g} "
+                               f"rad/s (reaches {peak:.4g})")
+        if self.joint_range is None:
+            return out
+        lo, hi = self.joint_range
         for j in range(q.shape[1]):
             if q[:, j].min() < lo[j] or q[:, j].max() > hi[j]:
                 out.append(f"joint {j + 1} leaves its range [{lo[j]:g}, {hi[j]:g}] rad "
@@ -377,6 +388,9 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
             lt.fail("joint_range", f"robot {robot_name!r} has no joint_min/joint_max")
         joint_range = (np.asarray(postures["joint_min"], float),
                        np.asarray(postures["joint_max"], float))
+    joint_speed = lt.array("joint_speed", (J,), None)
+    if joint_speed is not None and np.any(joint_speed <= 0):
+        lt.fail("joint_speed", "speed limits must be positive")
     lt.done()
 
     pe = top.table("penalties")
@@ -456,4 +470,5 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
         tolerances=tolerances, representation=representation, knots=knots,
         knot_values=values, knot_slopes=slopes, phase_vertices=phase,
         axis_fraction=axis_fraction, points_per_segment=pps, joint_range=joint_range,
+        joint_speed=joint_speed,
     )

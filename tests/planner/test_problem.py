@@ -33,7 +33,8 @@ values = [[0.0, 0.0, 0.0], [0.8, 0.8, -0.8]]
 
 def test_builtin_problems():
     assert builtin_problems() == ["single-link-min-energy", "single-link-min-time",
-                                  "three-link", "v15-pick-place"]
+                                  "three-link", "three-link-same-sense", "v15-pick-place",
+                                  "v15-pick-place-improved-friction"]
     for name in builtin_problems():
         load_problem(name)
 

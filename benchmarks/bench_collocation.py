@@ -1,0 +1,139 @@
+"""Benchmark of the collocation method (docs/planner.md, "Collocation"):
+
+- three-link (default reading) and three-link-same-sense: energy of the
+  result in the inverse-dynamics evaluator, the NLP's own figure and their
+  ratio, motion time, wall; baseline Powell C2 from the plain cubic, run in
+  the same process (energy and wall ratios);
+- v15-pick-place: closed-loop model energy, admissibility, peak current and
+  wall (2 cores), against the phase-space MDP's 567 J of docs/planner.md;
+- v15-pick-place-improved-friction: the same, against the MDP (mdp-time with
+  3 stages and 5 points, then mdp-phase) run here on the same model
+  (``--mdp`` only: it takes minutes).
+
+Medians of ``--runs`` (default 3). Usage:
+
+    .venv/bin/python benchmarks/bench_collocation.py [--runs 3] [--skip-v15] [--mdp]
+        [--skip-powell] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from planner.collocation import Collocation  # noqa: E402
+from planner.evaluation import Evaluator  # noqa: E402
+from planner.problem import load_problem  # noqa: E402
+
+
+def _collocation(name: str, runs: int) -> dict:
+    rows = []
+    for _ in range(runs):
+        problem = load_problem(name)
+        try:
+            t0 = time.perf_counter()
+            r = Collocation().run(problem, evaluator=Evaluator(problem))
+            wall = time.perf_counter() - t0
+            # the existing evaluator, fresh: the problem's own model
+            check = load_problem(name).evaluate(r.trajectory)
+        finally:
+            problem.close()
+        rows.append({"energy_J": check.result.energy_J, "admissible": check.admissible,
+                     "peak": check.result.peak, "limit": check.result.limit,
+                     "open_loop_energy_J": r.open_loop_energy_J,
+                     "duration_s": r.trajectory.duration, "wall_s": wall,
+                     "mesh_points": r.solver["mesh_points"],
+                     "iterations": r.solver["iterations"], "stopped": r.stopped,
+                     "refinements": [(f["intervals"], f["eps"], f["energy_J"],
+                                      f["evaluated_energy_J"], f["status"])
+                                     for f in r.refinements]})
+        print(f"  {name}: {rows[-1]['energy_J']:.2f} J (NLP {r.open_loop_energy_J}), "
+              f"T {r.trajectory.duration:.2f} s, {wall:.1f} s wall, {r.stopped}",
+              file=sys.stderr, flush=True)
+    med = {k: statistics.median(row[k] for row in rows)
+           for k in ("energy_J", "wall_s", "duration_s", "peak")}
+    ratios = [row["energy_J"] / row["open_loop_energy_J"] for row in rows
+              if row["open_loop_energy_J"]]
+    med["evaluator_over_nlp"] = statistics.median(ratios) if ratios else None
+    med["all_admissible"] = all(row["admissible"] for row in rows)
+    return {"median": med, "runs": rows}
+
+
+def _powell(name: str) -> dict:
+    from planner.optimizer import Powell
+
+    problem = load_problem(name)
+    try:
+        t0 = time.perf_counter()
+        r = Powell().run(problem, representation="c2")
+        return {"energy_J": r.best.result.energy_J, "evaluations": r.evaluations,
+                "wall_s": time.perf_counter() - t0}
+    finally:
+        problem.close()
+
+
+def _mdp(name: str) -> dict:
+    from planner.methods import make_method
+    from planner.parallel import open_executor
+
+    problem = load_problem(name)
+    try:
+        t0 = time.perf_counter()
+        with open_executor("local", 2, None, problem) as executor:
+            ev = Evaluator(problem, executor=executor)
+            r = make_method("mdp-time+phase", stages="3", points="5").run(problem, evaluator=ev)
+        return {"energy_J": r.best.result.energy_J, "admissible": r.best.admissible,
+                "evaluations": r.evaluations, "wall_s": time.perf_counter() - t0}
+    finally:
+        problem.close()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--skip-v15", action="store_true")
+    ap.add_argument("--skip-powell", action="store_true")
+    ap.add_argument("--mdp", action="store_true",
+                    help="also run the MDP on the improved-friction model (minutes)")
+    ap.add_argument("--json", metavar="FILE")
+    args = ap.parse_args(argv)
+    out = {"runs": args.runs}
+    for name, target in (("three-link", 125.0), ("three-link-same-sense", 105.0)):
+        res = _collocation(name, args.runs)
+        res["target_J"] = target
+        res["met"] = (res["median"]["energy_J"] <= target and res["median"]["wall_s"] <= 20.0
+                      and abs(res["median"]["evaluator_over_nlp"] - 1.0) <= 0.01)
+        if not args.skip_powell:
+            res["baseline_powell_c2"] = p = _powell(name)
+            res["energy_ratio_to_powell"] = res["median"]["energy_J"] / p["energy_J"]
+            res["wall_ratio_to_powell"] = res["median"]["wall_s"] / p["wall_s"]
+        out[name] = res
+    if not args.skip_v15:
+        res = _collocation("v15-pick-place", args.runs)
+        res["baseline_mdp_phase_J"] = 567.0
+        res["energy_ratio_to_baseline"] = res["median"]["energy_J"] / 567.0
+        res["met"] = (res["median"]["energy_J"] <= 520.0 and res["median"]["wall_s"] <= 60.0
+                      and res["median"]["all_admissible"])
+        out["v15-pick-place"] = res
+        name = "v15-pick-place-improved-friction"
+        res = _collocation(name, args.runs)
+        if args.mdp:
+            res["baseline_mdp"] = m = _mdp(name)
+            res["energy_ratio_to_mdp"] = res["median"]["energy_J"] / m["energy_J"]
+            res["met"] = res["median"]["energy_J"] < m["energy_J"]
+        out[name] = res
+    text = json.dumps(out, indent=2)
+    if args.json:
+        Path(args.json).write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

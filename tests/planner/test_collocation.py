@@ -1,0 +1,198 @@
+"""Direct collocation (planner/collocation.py) and the symbolic model it
+solves (planner/collocation_dynamics.py): the dynamics against pinocchio,
+the drives against the numeric drive model, the single-link arm against its
+bang-bang optima, the three-link arm against the inverse-dynamics evaluator,
+and the command line. Coarse meshes keep it fast; the full targets are in
+benchmarks/bench_collocation.py."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from plant_fmu.parameters import load_robot
+from plant_fmu.pinocchio_model import PinocchioArm
+from planner.collocation import Collocation, _Model, snap_dwells
+from planner.collocation_dynamics import SymbolicDrives, rnea_function, rpy_rotation
+from planner.drive_model import DriveModel
+from planner.problem import load_problem
+
+
+@pytest.mark.parametrize("name", ["three-link", "three-link-same-sense", "v15",
+                                  "v15-mismatch"])
+def test_symbolic_rnea_matches_pinocchio(name):
+    robot = load_robot(name)
+    f = rnea_function(robot)
+    arm = PinocchioArm(robot)
+    rng = np.random.default_rng(15)
+    for _ in range(40):
+        q, qd, qdd = rng.uniform(-3.0, 3.0, (3, 3))
+        tau = np.asarray(f(q, qd, qdd)).ravel()
+        np.testing.assert_allclose(tau, arm.rnea(q, qd, qdd), rtol=0, atol=1e-9)
+
+
+def test_rpy_rotation_is_pinocchios():
+    import pinocchio as pin
+
+    rng = np.random.default_rng(3)
+    for rpy in rng.uniform(-3, 3, (10, 3)):
+        np.testing.assert_allclose(rpy_rotation(rpy), pin.rpy.rpyToMatrix(*rpy), atol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["three-link", "v15", "v15-improved-friction"])
+def test_symbolic_drives_match_the_drive_model(name):
+    """With eps = 0 (the exact sign) the symbolic drives give the numeric
+    drive model's motor torque, current and positive supply power."""
+    import casadi as ca
+
+    robot = load_robot(name)
+    sd, dm = SymbolicDrives(robot), DriveModel(robot)
+    rng = np.random.default_rng(7)
+    qd, qdd, tau = rng.uniform(-1, 1, (3, 20, 3))
+    qd[3] = 0.0  # a sample at rest: sgn(0) = 0 in both
+    x, y, z = ca.SX.sym("x", 3), ca.SX.sym("y", 3), ca.SX.sym("z", 3)
+    omega, tau_m, i = sd.motor(x, y, z, 0.0)
+    power = ca.fmax(0, ca.fmax(*sd.power_pieces(omega, i))) if len(
+        sd.power_pieces(omega, i)) == 2 else ca.fmax(0, sd.power_pieces(omega, i)[0])
+    f = ca.Function("f", [x, y, z], [tau_m, i, power])
+    run = dm.run(np.linspace(0, 1, 20), qd, qdd, tau)
+    for k in range(20):
+        tm, ik, pk = (np.asarray(v).ravel() for v in f(qd[k], qdd[k], tau[k]))
+        np.testing.assert_allclose(tm, run.torque[k], atol=1e-12)
+        np.testing.assert_allclose(ik, run.current[k], atol=1e-12)
+        np.testing.assert_allclose(pk, np.maximum(0.0, run.power[k]), atol=1e-9)
+
+
+def test_snap_dwells_makes_slow_runs_rests():
+    Q = np.array([[0.0, 0.001, 0.0015, 0.3, 0.8, 0.8]])
+    V = np.array([[0.0, 1e-4, -1e-4, 0.5, 1e-5, 0.0]])
+    Qs, Vs, runs = snap_dwells(Q, V, 1e-3, [0.0], [0.8])
+    assert runs == 2
+    np.testing.assert_array_equal(Vs[0], [0.0, 0.0, 0.0, 0.5, 0.0, 0.0])
+    np.testing.assert_array_equal(Qs[0], [0.0, 0.0, 0.0, 0.3, 0.8, 0.8])
+    # a single slow node is not a dwell
+    _, _, runs = snap_dwells(np.array([[0.0, 0.5, 1.0]]), np.array([[0.0, 0.0, 0.0]]) + [[1, 0, 1]],
+                             1e-3, [0.0], [1.0])
+    assert runs == 0
+
+
+def test_single_link_min_energy_reaches_the_bang_coast_bang_bound():
+    """B2 energy = the peak kinetic energy; with 30 N m and t_p = 1 s the
+    optimum accelerates at the limit, coasts, brakes at the limit:
+    v - v^2/30 = 1.57, E = v^2/2 = 1.381 J. A piecewise-constant acceleration
+    on 16 intervals comes within a few per cent, never below."""
+    p = load_problem("single-link-min-energy")
+    v = (30.0 - math.sqrt(900.0 - 4 * 30 * 1.57 / 1.0 * 1.0)) / 2.0
+    bound = 0.5 * v * v
+    r = Collocation(mesh=16, max_mesh=16).run(p)
+    assert r.best.admissible
+    assert bound * (1 - 1e-6) <= r.best.result.energy_J <= bound * 1.03
+    assert r.trajectory.duration == pytest.approx(1.0, abs=0.02)
+    # the NLP's own figure is the evaluator's (the power is smooth in each interval)
+    assert r.open_loop_energy_J == pytest.approx(r.best.result.energy_J, rel=0.02)
+
+
+def test_single_link_min_time_is_bang_bang():
+    """Minimum time under 30 N m: 2 sqrt(1.57 / 30) = 0.4575 s, representable
+    exactly by a piecewise-constant acceleration on an even mesh."""
+    p = load_problem("single-link-min-time")
+    r = Collocation(mesh=8, max_mesh=8).run(p)
+    assert r.best.admissible
+    assert r.trajectory.duration == pytest.approx(2 * math.sqrt(1.57 / 30.0), rel=5e-3)
+
+
+def test_three_link_coarse_mesh_beats_powell_and_agrees_with_the_evaluator():
+    """16 intervals: well below Powell's 146 J (docs/planner.md), and the
+    existing inverse-dynamics evaluator re-evaluates the trajectory close to
+    the NLP's own figure (same model, exact friction sign)."""
+    p = load_problem("three-link")
+    r = Collocation(mesh=16, max_mesh=16, eps_schedule=(1.0, 0.3)).run(p)
+    assert r.best.admissible and r.best.result.peak <= 5.0
+    assert r.best.result.energy_J < 125.0
+    assert r.open_loop_energy_J == pytest.approx(r.best.result.energy_J, rel=0.02)
+    s = r.summary()
+    assert s["solver"]["mesh_points"] == 17 and s["solver"]["iterations"] > 0
+    assert [f["eps"] for f in s["refinements"]] == [1.0, 0.3]
+
+
+def test_solver_failure_keeps_the_best_admissible_trajectory(caplog):
+    p = load_problem("three-link")
+    r = Collocation(mesh=8, max_mesh=8, eps_schedule=(1.0,), max_iter=2).run(p)
+    assert r.best.admissible
+    assert r.best.cost <= r.initial.cost
+    assert "IPOPT ended with" in r.stopped and "\n" not in r.stopped
+    assert r.summary()["solver"]["status"] != "Solve_Succeeded"
+
+
+def test_model_refuses_other_energy_measures():
+    from planner.optimizer import MethodError
+    from planner.problem import parse_problem
+
+    text = load_problem("three-link").text.replace('model = "inverse"',
+                                                   'model = "inverse"\nmeasure = "net"')
+    with pytest.raises(MethodError, match="measure"):
+        Collocation().run(parse_problem(text, "net.toml"))
+
+
+def test_point_model_of_the_three_link_limits_torque():
+    m = _Model(load_problem("three-link"), 0.1)
+    assert m.n_pieces == 2 and not m.single
+
+
+def test_cli_plan_collocation_json_setpoints_and_warm_start(tmp_path, capsys):
+    from v15hil.cli import main
+
+    out = tmp_path / "slme.sp"
+    rc = main(["plan", "single-link-min-energy", "--method", "collocation", "--json",
+               "--quiet", "--out", str(out)])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["method"] == "collocation" and d["admissible"]
+    assert set(d["solver"]) == {"status", "iterations", "mesh_points", "solve_s"}
+    assert d["open_loop_energy_J"] > 0 and d["refinements"]
+    assert out.exists()
+    rc = main(["plan", "single-link-min-energy", "--method", "collocation", "--json",
+               "--quiet", "--warm-start", str(out)])
+    assert rc == 0
+    d2 = json.loads(capsys.readouterr().out)
+    assert d2["energy_J"] <= d["energy_J"] * 1.01
+    # the warm start's own energy is the run's start
+    assert d2["initial_energy_J"] == pytest.approx(d["energy_J"], rel=0.02)
+
+
+def test_cli_warm_start_errors(tmp_path, capsys):
+    from v15hil.cli import main
+
+    rc = main(["plan", "three-link", "--method", "powell", "--warm-start", "x.sp"])
+    assert rc == 2
+    assert "--warm-start" in capsys.readouterr().err
+    rc = main(["plan", "three-link", "--method", "collocation", "--quiet",
+               "--warm-start", str(tmp_path / "missing.sp")])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert "missing.sp" in err and len(err.splitlines()) == 1
+
+
+def test_single_link_speed_limit_is_held():
+    """With [limits].joint_speed = 1.6 rad/s (below the free optimum's 1.662)
+    the optimum coasts at the limit: E = 1.6^2 / 2 = 1.28 J, and it arrives
+    late, (1.57 + 1.6^2/30) / 1.6 = 1.0346 s."""
+    from planner.problem import parse_problem
+
+    text = load_problem("single-link-min-energy").text.replace(
+        "[penalties]", "[limits]\njoint_speed = [1.6]\n\n[penalties]")
+    p = parse_problem(text, "slme-speed.toml")
+    r = Collocation(mesh=16, max_mesh=16).run(p)
+    assert r.best.admissible
+    qd = r.trajectory.sample(np.linspace(0, r.trajectory.duration, 2001)).qd
+    assert np.abs(qd).max() <= 1.6
+    assert r.best.result.energy_J == pytest.approx(1.28, rel=0.01)
+    assert r.trajectory.duration == pytest.approx(1.0346, rel=0.02)
+    # a faster trajectory is inadmissible for every method
+    fast = load_problem("single-link-min-energy").initial_time_domain()
+    ev = parse_problem(text.replace("initial = 1.0", "initial = 0.5"), "x.toml").evaluate(
+        type(fast)(fast.spline, 0.5))
+    assert not ev.admissible and "speed limit" in ev.reason
