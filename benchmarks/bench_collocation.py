@@ -13,7 +13,7 @@
 Medians of ``--runs`` (default 3). Usage:
 
     .venv/bin/python benchmarks/bench_collocation.py [--runs 3] [--skip-v15] [--mdp]
-        [--skip-powell] [--json FILE]
+        [--skip-powell] [--convergence] [--json FILE]
 """
 
 from __future__ import annotations
@@ -65,6 +65,21 @@ def _collocation(name: str, runs: int) -> dict:
     return {"median": med, "runs": rows}
 
 
+def _convergence(name: str, mesh: int = 8, max_mesh: int = 128) -> list:
+    """One refinement chain without the 0.1 % stop: the optimum against mesh size."""
+    problem = load_problem(name)
+    try:
+        t0 = time.perf_counter()
+        r = Collocation(mesh=mesh, max_mesh=max_mesh, rel_tol=0.0).run(problem)
+        rows = [{k: f[k] for k in ("intervals", "eps", "energy_J", "evaluated_energy_J",
+                                   "duration_s", "status", "iterations", "solve_s")}
+                for f in r.refinements]
+        print(f"  convergence {name}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        return rows
+    finally:
+        problem.close()
+
+
 def _powell(name: str) -> dict:
     from planner.optimizer import Powell
 
@@ -101,6 +116,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-powell", action="store_true")
     ap.add_argument("--mdp", action="store_true",
                     help="also run the MDP on the improved-friction model (minutes)")
+    ap.add_argument("--convergence", action="store_true",
+                    help="also the three-link convergence study (8 .. 128 intervals)")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     out = {"runs": args.runs}
@@ -113,6 +130,8 @@ def main(argv=None) -> int:
             res["baseline_powell_c2"] = p = _powell(name)
             res["energy_ratio_to_powell"] = res["median"]["energy_J"] / p["energy_J"]
             res["wall_ratio_to_powell"] = res["median"]["wall_s"] / p["wall_s"]
+        if args.convergence:
+            res["convergence"] = _convergence(name)
         out[name] = res
     if not args.skip_v15:
         res = _collocation("v15-pick-place", args.runs)

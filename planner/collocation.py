@@ -169,14 +169,16 @@ class Collocation(Optimizer):
     :param polish: closed-loop problems: Powell evaluations over a C2 spline
         fitted to the open-loop optimum (0: none).
     :param polish_knots: interior knots of that spline.
+    :param closed_loop_mesh: mesh limit of closed-loop problems (each of
+        their evaluations is a 20 s closed-loop run).
     """
 
     name = "collocation"
 
     def __init__(self, mesh: int = 16, max_mesh: int = 64, rel_tol: float = 1e-3,
                  eps_schedule=(1.0, 0.3, 0.1), margin: float = 0.003, max_iter: int = 600,
-                 warm_start=None, polish: int = 600, polish_knots: int = 7,
-                 max_evaluations: int | None = None) -> None:
+                 warm_start=None, polish: int = 300, polish_knots: int = 7,
+                 closed_loop_mesh: int = 32, max_evaluations: int | None = None) -> None:
         if mesh < 2 or max_mesh < mesh:
             raise MethodError(f"collocation: mesh {mesh} .. {max_mesh} intervals is not a range")
         self.mesh = int(mesh)
@@ -190,6 +192,7 @@ class Collocation(Optimizer):
         self.warm_start = warm_start
         self.polish = int(polish)
         self.polish_knots = int(polish_knots)
+        self.closed_loop_mesh = int(closed_loop_mesh)
         self.max_evaluations = max_evaluations
         self._scale = None
 
@@ -327,6 +330,8 @@ class Collocation(Optimizer):
             raise MethodError(f"collocation: energy measure {problem.energy.measure!r} is not "
                               "supported (only 'supply')")
         ev = evaluator or Evaluator(problem)
+        closed = problem.energy.model == "closed-loop"
+        single = problem.energy.model == "single-link"
         t_run = time.perf_counter()
         start_evals = ev.evaluations
         if initial is None:
@@ -339,10 +344,9 @@ class Collocation(Optimizer):
         guess = initial
         previous = None
         N = self.mesh
+        max_mesh = self.max_mesh if not closed else min(self.max_mesh, self.closed_loop_mesh)
         open_loop = None
         failure = None
-        closed = problem.energy.model == "closed-loop"
-        single = problem.energy.model == "single-link"
         while True:
             schedule = self.eps_schedule if previous is None else self.eps_schedule[-1:]
             if single:   # no friction to smooth
@@ -383,18 +387,19 @@ class Collocation(Optimizer):
             value = current["duration_s"] if problem.objective == "time" else current["energy_J"]
             if previous is not None and abs(value - previous) <= self.rel_tol * abs(previous):
                 break
-            if 2 * N > self.max_mesh:
+            if 2 * N > max_mesh:
                 break
             previous = value
             N *= 2
         trajectory = best[1]
         evaluation = best[0]
         stopped = failure or f"energy changed by < {100 * self.rel_tol:g} % on refinement"
-        if refinements[-1]["success"] and refinements[-1]["mesh_points"] - 1 >= self.max_mesh \
-                and len(refinements) > 1 and failure is None:
-            prev = [r for r in refinements if r["intervals"] == self.max_mesh // 2]
-            if prev:
-                stopped = f"mesh limit {self.max_mesh} intervals reached"
+        if failure is None and refinements[-1]["intervals"] * 2 > max_mesh:
+            last = [r for r in refinements if r["intervals"] == refinements[-1]["intervals"]][-1]
+            before = [r for r in refinements if r["intervals"] * 2 == last["intervals"]]
+            key = "duration_s" if problem.objective == "time" else "energy_J"
+            if not before or abs(last[key] - before[-1][key]) > self.rel_tol * abs(before[-1][key]):
+                stopped = f"mesh limit {max_mesh} intervals reached"
         if closed and self.polish > 0 and trajectory is not initial:
             trajectory, evaluation = self._polish(problem, ev, trajectory)
         solver = {"status": refinements[-1]["status"],

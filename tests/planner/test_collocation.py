@@ -105,16 +105,16 @@ def test_single_link_min_time_is_bang_bang():
 
 
 def test_three_link_coarse_mesh_beats_powell_and_agrees_with_the_evaluator():
-    """16 intervals: well below Powell's 146 J (docs/planner.md), and the
+    """12 intervals: well below Powell's 146 J (docs/planner.md), and the
     existing inverse-dynamics evaluator re-evaluates the trajectory close to
     the NLP's own figure (same model, exact friction sign)."""
     p = load_problem("three-link")
-    r = Collocation(mesh=16, max_mesh=16, eps_schedule=(1.0, 0.3)).run(p)
+    r = Collocation(mesh=12, max_mesh=12, eps_schedule=(1.0, 0.3)).run(p)
     assert r.best.admissible and r.best.result.peak <= 5.0
     assert r.best.result.energy_J < 125.0
     assert r.open_loop_energy_J == pytest.approx(r.best.result.energy_J, rel=0.02)
     s = r.summary()
-    assert s["solver"]["mesh_points"] == 17 and s["solver"]["iterations"] > 0
+    assert s["solver"]["mesh_points"] == 13 and s["solver"]["iterations"] > 0
     assert [f["eps"] for f in s["refinements"]] == [1.0, 0.3]
 
 
