@@ -13,7 +13,7 @@
 Medians of ``--runs`` (default 3). Usage:
 
     .venv/bin/python benchmarks/bench_collocation.py [--runs 3] [--skip-v15] [--mdp]
-        [--skip-powell] [--convergence] [--json FILE]
+        [--skip-three-link] [--skip-powell] [--convergence] [--json FILE]
 """
 
 from __future__ import annotations
@@ -113,6 +113,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--skip-v15", action="store_true")
+    ap.add_argument("--skip-three-link", action="store_true")
     ap.add_argument("--skip-powell", action="store_true")
     ap.add_argument("--mdp", action="store_true",
                     help="also run the MDP on the improved-friction model (minutes)")
@@ -121,7 +122,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     out = {"runs": args.runs}
-    for name, target in (("three-link", 125.0), ("three-link-same-sense", 105.0)):
+    arms = () if args.skip_three_link else (("three-link", 125.0),
+                                            ("three-link-same-sense", 105.0))
+    for name, target in arms:
         res = _collocation(name, args.runs)
         res["target_J"] = target
         res["met"] = (res["median"]["energy_J"] <= target and res["median"]["wall_s"] <= 20.0

@@ -347,10 +347,14 @@ class Collocation(Optimizer):
         max_mesh = self.max_mesh if not closed else min(self.max_mesh, self.closed_loop_mesh)
         open_loop = None
         failure = None
+        eps_final = None
+        converged = False
+        failures = []
         while True:
-            schedule = self.eps_schedule if previous is None else self.eps_schedule[-1:]
+            schedule = self.eps_schedule if eps_final is None else (eps_final,)
             if single:   # no friction to smooth
                 schedule = self.eps_schedule[-1:]
+            done_here = None
             for eps in schedule:
                 raw, snapped, fig = self._solve(problem, N, eps, guess, rests=bool(refinements))
                 if not fig["success"] and refinements:
@@ -372,20 +376,20 @@ class Collocation(Optimizer):
                 fig["admissible"] = evaluation.admissible
                 refinements.append(fig)
                 if not fig["success"]:
-                    failure = (f"IPOPT ended with {fig['status']} on {N} intervals "
-                               f"(eps {eps:g})")
-                    log.warning("collocation: %s", failure)
-                if fig["success"] or evaluation.admissible:
-                    guess = traj
-                if evaluation.admissible and (evaluation.cost < best[0].cost or closed):
-                    if fig["success"]:
-                        best = (evaluation, traj)
-                        open_loop = fig["energy_J"]
-            current = refinements[-1]
-            if not current["success"]:
+                    failures.append(f"IPOPT ended with {fig['status']} on {N} intervals "
+                                    f"(eps {eps:g})")
+                    log.warning("collocation: %s", failures[-1])
+                    break   # the rest of the schedule would start from a failed solve
+                guess, eps_final, done_here = traj, eps, fig
+                if evaluation.admissible and evaluation.cost < best[0].cost:
+                    best = (evaluation, traj)
+                    open_loop = fig["energy_J"]
+            if done_here is None:
                 break
-            value = current["duration_s"] if problem.objective == "time" else current["energy_J"]
+            value = (done_here["duration_s"] if problem.objective == "time"
+                     else done_here["energy_J"])
             if previous is not None and abs(value - previous) <= self.rel_tol * abs(previous):
+                converged = True
                 break
             if 2 * N > max_mesh:
                 break
@@ -393,13 +397,14 @@ class Collocation(Optimizer):
             N *= 2
         trajectory = best[1]
         evaluation = best[0]
-        stopped = failure or f"energy changed by < {100 * self.rel_tol:g} % on refinement"
-        if failure is None and refinements[-1]["intervals"] * 2 > max_mesh:
-            last = [r for r in refinements if r["intervals"] == refinements[-1]["intervals"]][-1]
-            before = [r for r in refinements if r["intervals"] * 2 == last["intervals"]]
-            key = "duration_s" if problem.objective == "time" else "energy_J"
-            if not before or abs(last[key] - before[-1][key]) > self.rel_tol * abs(before[-1][key]):
-                stopped = f"mesh limit {max_mesh} intervals reached"
+        if not refinements[-1]["success"]:
+            stopped = failures[-1]
+        elif converged:
+            stopped = f"energy changed by < {100 * self.rel_tol:g} % on refinement"
+        else:
+            stopped = f"mesh limit {max_mesh} intervals reached"
+        if failures and refinements[-1]["success"]:
+            stopped += "; " + "; ".join(failures)
         if closed and self.polish > 0 and trajectory is not initial:
             trajectory, evaluation = self._polish(problem, ev, trajectory)
         solver = {"status": refinements[-1]["status"],
