@@ -157,7 +157,8 @@ class _Model:
 class Collocation(Optimizer):
     """Direct collocation with mesh refinement and friction continuation.
 
-    :param mesh: intervals of the first mesh.
+    :param mesh: intervals of the first mesh (default 8; 16 for closed-loop
+        problems, the setting measured there).
     :param max_mesh: largest mesh; refinement stops there.
     :param rel_tol: refinement stops when the energy changes by less.
     :param eps_schedule: smoothing of the friction sign, motor rad/s, one
@@ -175,13 +176,13 @@ class Collocation(Optimizer):
 
     name = "collocation"
 
-    def __init__(self, mesh: int = 16, max_mesh: int = 64, rel_tol: float = 1e-3,
+    def __init__(self, mesh: int | None = None, max_mesh: int = 64, rel_tol: float = 1e-3,
                  eps_schedule=(1.0, 0.3, 0.1), margin: float = 0.003, max_iter: int = 600,
                  warm_start=None, polish: int = 300, polish_knots: int = 7,
                  closed_loop_mesh: int = 32, max_evaluations: int | None = None) -> None:
-        if mesh < 2 or max_mesh < mesh:
+        if mesh is not None and (mesh < 2 or max_mesh < mesh):
             raise MethodError(f"collocation: mesh {mesh} .. {max_mesh} intervals is not a range")
-        self.mesh = int(mesh)
+        self.mesh = None if mesh is None else int(mesh)
         self.max_mesh = int(max_mesh)
         self.rel_tol = float(rel_tol)
         self.eps_schedule = tuple(float(e) for e in eps_schedule)
@@ -195,6 +196,7 @@ class Collocation(Optimizer):
         self.closed_loop_mesh = int(closed_loop_mesh)
         self.max_evaluations = max_evaluations
         self._scale = None
+        self._inverse = None
 
     # ---------------------------------------------------------------- NLP
 
@@ -343,7 +345,7 @@ class Collocation(Optimizer):
         refinements = []
         guess = initial
         previous = None
-        N = self.mesh
+        N = self.mesh or (16 if closed else 8)
         max_mesh = self.max_mesh if not closed else min(self.max_mesh, self.closed_loop_mesh)
         open_loop = None
         failure = None
@@ -366,12 +368,25 @@ class Collocation(Optimizer):
                                                     warm=False)
                     fig["iterations"] += first["iterations"]
                     fig["solve_s"] += first["solve_s"]
-                traj, evaluation = raw, ev.evaluate(raw)
+                traj = raw
                 if snapped is not None:
-                    e_snap = ev.evaluate(snapped)
-                    fig["dwell_snapped"] = e_snap.cost < evaluation.cost
-                    if e_snap.cost < evaluation.cost:
-                        traj, evaluation = snapped, e_snap
+                    # rests or creeping, judged in the NLP's own (open-loop) model
+                    use = self._open_loop_cost(problem, ev, snapped) < \
+                        self._open_loop_cost(problem, ev, raw)
+                    fig["dwell_snapped"] = bool(use)
+                    if use:
+                        traj = snapped
+                if closed:
+                    fig["open_loop_evaluated_J"] = self._open_loop_cost(problem, ev, traj)
+                evaluation = ev.evaluate(traj)
+                if closed and snapped is not None:
+                    # the closed loop may prefer the other one (held joints stick
+                    # there and the PI integral holds them): a candidate too
+                    other = raw if traj is snapped else snapped
+                    e_other = ev.evaluate(other)
+                    if e_other.admissible and e_other.cost < best[0].cost and fig["success"]:
+                        best = (e_other, other)
+                        open_loop = fig["energy_J"]
                 fig["evaluated_energy_J"] = evaluation.result.energy_J
                 fig["admissible"] = evaluation.admissible
                 refinements.append(fig)
@@ -419,6 +434,19 @@ class Collocation(Optimizer):
             trajectory, ev.evaluations - start_evals, ev.calls, ev.cache_hits,
             time.perf_counter() - t_run, [], stopped, [], [], initial,
             open_loop_energy_J=open_loop, solver=solver, refinements=refinements)
+
+    def _open_loop_cost(self, problem, ev, trajectory) -> float:
+        """The trajectory's cost in the problem's model, or for a closed-loop
+        problem in the same robot's inverse-dynamics model (the NLP's)."""
+        if problem.energy.model != "closed-loop":
+            return ev.evaluate(trajectory).cost
+        if self._inverse is None:
+            from planner.energy_inverse import InverseDynamicsModel
+
+            self._inverse = InverseDynamicsModel(problem.robot, 2001, quantity=problem.quantity,
+                                                 limit=problem.limit)
+        r = self._inverse.evaluate(trajectory)
+        return r.energy_J if r.admissible else float("inf")
 
     @staticmethod
     def _dwell_tolerance(problem, eps: float):
