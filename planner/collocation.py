@@ -172,6 +172,9 @@ class Collocation(Optimizer):
     :param polish_knots: interior knots of that spline.
     :param closed_loop_mesh: mesh limit of closed-loop problems (each of
         their evaluations is a 20 s closed-loop run).
+    :param closed_loop_eps: the smallest friction smoothing of closed-loop
+        problems (the closed loop judges the result, and on the V15 IPOPT
+        stalled at 0.1 on 16 intervals in every run measured).
     """
 
     name = "collocation"
@@ -179,7 +182,8 @@ class Collocation(Optimizer):
     def __init__(self, mesh: int | None = None, max_mesh: int = 64, rel_tol: float = 1e-3,
                  eps_schedule=(1.0, 0.3, 0.1), margin: float = 0.003, max_iter: int = 600,
                  warm_start=None, polish: int = 300, polish_knots: int = 7,
-                 closed_loop_mesh: int = 32, max_evaluations: int | None = None) -> None:
+                 closed_loop_mesh: int = 32, closed_loop_eps: float = 0.3,
+                 max_evaluations: int | None = None) -> None:
         if mesh is not None and (mesh < 2 or max_mesh < mesh):
             raise MethodError(f"collocation: mesh {mesh} .. {max_mesh} intervals is not a range")
         self.mesh = None if mesh is None else int(mesh)
@@ -194,6 +198,7 @@ class Collocation(Optimizer):
         self.polish = int(polish)
         self.polish_knots = int(polish_knots)
         self.closed_loop_mesh = int(closed_loop_mesh)
+        self.closed_loop_eps = float(closed_loop_eps)
         self.max_evaluations = max_evaluations
         self._scale = None
         self._inverse = None
@@ -354,6 +359,8 @@ class Collocation(Optimizer):
         failures = []
         while True:
             schedule = self.eps_schedule if eps_final is None else (eps_final,)
+            if closed and eps_final is None:
+                schedule = tuple(e for e in schedule if e >= self.closed_loop_eps) or schedule[:1]
             if single:   # no friction to smooth
                 schedule = self.eps_schedule[-1:]
             done_here = None
