@@ -377,9 +377,10 @@ class Collocation(Optimizer):
                     fig["solve_s"] += first["solve_s"]
                 traj = raw
                 if snapped is not None:
-                    # rests or creeping, judged in the NLP's own (open-loop) model
-                    use = self._open_loop_cost(problem, ev, snapped) < \
-                        self._open_loop_cost(problem, ev, raw)
+                    # rests or creeping, judged by the problem's own model (for the
+                    # closed loop: on the V15 the creeping guess led to 568 J, the
+                    # one with rests, better in the open loop, to 617 J)
+                    use = ev.evaluate(snapped).cost < ev.evaluate(raw).cost
                     fig["dwell_snapped"] = bool(use)
                     if use:
                         traj = snapped
