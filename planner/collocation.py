@@ -1,17 +1,17 @@
 """Direct collocation to the energy optimum of a problem's own model
 (``v15 plan PROBLEM --method collocation``), solved by IPOPT through CasADi.
 
-Transcription (Hermite-Simpson, docs/planner.md "Collocation"): a uniform
-mesh of N intervals over the motion time T (a variable when the problem's
-time is free); the states are the joint angles and speeds at the N + 1 mesh
-nodes; on each interval the joint angle is the cubic Hermite polynomial
-through the two nodes' angles and speeds, so the control, the joint
-acceleration, is linear on the interval and the double-integrator dynamics
-hold exactly. The energy integral is Simpson's rule on each interval (its
-two ends, with that interval's own acceleration, and its midpoint); the
-result is a C1 cubic spline (:func:`planner.splines.c1_cubic`) whose knots
-are the mesh nodes, i.e. exactly the curve the NLP optimised, which every
-energy model then evaluates as it evaluates any other method's result.
+Transcription (trapezoidal, docs/planner.md "Collocation"): a uniform mesh
+of N intervals over the motion time T (a variable when the problem's time is
+free); the states are the joint angles and speeds at the N + 1 nodes, the
+control one joint acceleration per interval (piecewise constant). The
+trapezoidal defects are exact for the double integrator, so the trajectory
+is piecewise quadratic: the result is a C1 cubic spline
+(:func:`planner.splines.c1_cubic`) with the nodes as knots, exactly the
+curve the NLP optimised, which every energy model then evaluates as it
+evaluates any other method's result. The energy integral is Simpson's rule
+on each interval (its two ends, with that interval's acceleration, and its
+midpoint).
 
 The model at each quadrature point is the problem's: joint torques from the
 symbolic RNEA (:mod:`planner.collocation_dynamics`), plant.md's drives (rotor
@@ -26,11 +26,13 @@ ranges; joint speed limits ([limits].joint_speed). Penalty E3 is an
 epigraph term as well.
 
 Mesh refinement: N doubles (the previous solution warm-starts the next
-mesh) until the NLP's energy changes by less than ``rel_tol`` (0.1 %).
+mesh) until the NLP's energy changes by less than ``rel_tol`` (0.1 %) or
+the mesh limit is reached. Dwells: :func:`snap_dwells`.
 
 Closed-loop problems (the V15): the NLP uses the same robot's open-loop
-(inverse-dynamics) model; its optimum is then polished in the closed-loop
-evaluator by Powell over a C2 spline fitted to it (``polish``).
+(inverse-dynamics) model; every solve is judged in the closed-loop
+evaluator, and the best is polished there by Powell over a C2 spline fitted
+to it (``polish``).
 
 A solver failure ends in one line on the log and the best admissible
 trajectory met (the start at worst), never a traceback.
@@ -39,7 +41,6 @@ trajectory met (the start at worst), never a traceback.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass
 
@@ -353,7 +354,6 @@ class Collocation(Optimizer):
         N = self.mesh or (16 if closed else 8)
         max_mesh = self.max_mesh if not closed else min(self.max_mesh, self.closed_loop_mesh)
         open_loop = None
-        failure = None
         eps_final = None
         converged = False
         failures = []
