@@ -17,5 +17,8 @@ __all__ = ["IoParameters", "hardware_parameters"]
 
 
 def hardware_parameters(robot="v15") -> IoParameters:
-    """The I/O figures of a robot (a name of robots.toml or a Robot)."""
-    return load_io(robot if isinstance(robot, str) else robot.name)
+    """The I/O figures of a robot (a name of robots.toml or a Robot; a robot
+    derived from another one, such as a truth or robot file, has its base's)."""
+    if isinstance(robot, str):
+        return load_io(robot)
+    return load_io(getattr(robot, "io_robot", "") or robot.name)

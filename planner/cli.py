@@ -32,7 +32,7 @@ __all__ = ["register"]
 def _problem(args):
     from planner.problem import load_problem
 
-    return load_problem(args.problem)
+    return load_problem(args.problem).with_robot(getattr(args, "robot", None))
 
 
 def _print_human(d: dict) -> None:
@@ -60,6 +60,7 @@ def _evaluate(args) -> int:
     out["evaluations"] = 1
     out["problem"] = problem.name
     out["representation"] = rep
+    out["robot"] = problem.model_robot or problem.robot_name
     if ev.reason:
         out["reason"] = ev.reason
     if args.json:
@@ -223,6 +224,12 @@ def _add_executor_options(p) -> None:
                    help="Dask scheduler address, tcp://host:port (--executor dask)")
 
 
+def _add_robot_option(p) -> None:
+    p.add_argument("--robot", metavar="NAME|FILE", default=None,
+                   help="build the energy model on this robot (of robots.toml, or a robot file "
+                        "such as v15 identify writes) instead of the problem's")
+
+
 def register(sub) -> None:
     from planner.problem import builtin_problems
 
@@ -234,6 +241,7 @@ def register(sub) -> None:
     ev.add_argument("--representation", choices=("time", "phase"), default="time",
                     help="initial knots (time, default) or control vertices (phase)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_robot_option(ev)
     ev.set_defaults(func=_evaluate)
 
     pl = sub.add_parser(
@@ -272,6 +280,7 @@ def register(sub) -> None:
     pl.add_argument("--plot", metavar="DIR", default=None, help="write PNG figures here")
     pl.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     pl.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_robot_option(pl)
     pl.set_defaults(func=_plan)
 
     st = sub.add_parser("study", help="planner studies (random starts)",

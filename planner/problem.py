@@ -162,10 +162,41 @@ class Problem:
     points_per_segment: int = 64
     joint_range: tuple[np.ndarray, np.ndarray] | None = None
     _models: dict = field(default_factory=dict, compare=False, repr=False)
+    # the robot the model is built on when it is not robot_name's own: another
+    # robot of robots.toml or a robot file (v15 identify's); robot_name stays
+    # the robot the controller and the setpoint files name
+    model_robot: str | None = None
 
     @property
     def robot(self):
+        if self.model_robot:
+            from planner.robot_choice import resolve_robot
+
+            return resolve_robot(self.model_robot)
         return load_robot(self.robot_name)
+
+    def with_robot(self, spec) -> "Problem":
+        """This problem with its model built on ``spec`` (a robot of robots.toml
+        or a robot file; ``None`` or the problem's own robot: unchanged). The
+        robot must drive the same joints with the same controller."""
+        import dataclasses
+
+        from planner.robot_choice import controller_robot, resolve_robot
+
+        if spec is None or str(spec) == self.robot_name:
+            return self
+        robot = resolve_robot(spec)
+        if getattr(robot, "n_joints", 0) != self.n_joints:
+            raise ProblemError(f"robot {str(spec)!r}: {getattr(robot, 'n_joints', 0)} joints, "
+                               f"problem {self.name!r} has {self.n_joints}")
+        own = controller_robot(robot)
+        base = load_robot(self.robot_name)
+        if own != self.robot_name and controller_robot(base) != own:
+            raise ProblemError(f"robot {str(spec)!r} starts from robot {own!r}; problem "
+                               f"{self.name!r} is for robot {self.robot_name!r}")
+        path = Path(str(spec))
+        model = str(path.resolve()) if path.is_file() else str(spec)
+        return dataclasses.replace(self, model_robot=model, _models={})
 
     @property
     def n_joints(self) -> int:
@@ -249,7 +280,8 @@ class Problem:
 
     def header(self) -> dict:
         """What a setpoint file records about the problem."""
-        return {"name": self.name, "source": self.source, "robot": self.robot_name,
+        extra = {"model_robot": self.model_robot} if self.model_robot else {}
+        return {"name": self.name, "source": self.source, "robot": self.robot_name, **extra,
                 "objective": self.objective, "energy_model": self.energy.model,
                 "time_mode": self.time_mode, "time_initial_s": self.time_initial}
 
@@ -304,9 +336,23 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
     pt = top.table("problem", required=True)
     name = pt.string("name")
     description = pt.string("description", "")
-    robot_name = pt.string("robot", choices=robot_names())
+    robot_name = pt.string("robot")
+    model_robot = None
+    if robot_name not in robot_names():
+        # a robot file (v15 identify's), relative to the problem file's folder
+        from planner.robot_choice import controller_robot, resolve_robot
+
+        here = Path(source).parent if Path(source).is_file() else None
+        try:
+            robot = resolve_robot(robot_name, here)
+        except UserError as exc:
+            known = ", ".join(map(repr, robot_names()))
+            pt.fail("robot", f"{robot_name!r} is not one of {known}, nor a robot file ({exc})")
+        path = Path(robot_name) if here is None or Path(robot_name).is_absolute() \
+            else here / robot_name
+        model_robot, robot_name = str(path.resolve()), controller_robot(robot)
     try:
-        robot = load_robot(robot_name)
+        robot = load_robot(robot_name) if model_robot is None else robot
     except ParameterError as exc:
         pt.fail("robot", str(exc))
     objective = pt.string("objective", "energy", choices=OBJECTIVES)
@@ -456,4 +502,5 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
         tolerances=tolerances, representation=representation, knots=knots,
         knot_values=values, knot_slopes=slopes, phase_vertices=phase,
         axis_fraction=axis_fraction, points_per_segment=pps, joint_range=joint_range,
+        model_robot=model_robot,
     )

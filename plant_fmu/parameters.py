@@ -161,6 +161,7 @@ class Robot:
     amplifier: Amplifier | None = None
     step_size: float = 1.0e-3
     postures: dict[str, np.ndarray] = field(default_factory=dict)
+    io_robot: str = ""          # a derived robot: the robots.toml robot of its I/O hardware
 
     n_joints = 3
 
@@ -253,7 +254,10 @@ def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
     """A three-joint robot called ``name``: robot ``base``'s table with
     ``overrides`` laid over it as robots.toml's own ``base`` does (a truth
     plant of planner/validation); ParameterError names what is wrong."""
-    return _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
+    import dataclasses
+
+    robot = _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
+    return dataclasses.replace(robot, io_robot=base)
 
 
 def _build_robot(name: str, t: dict) -> Robot:

@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "controller.runtime.cli",
     "planner.cli",
     "planner.validation.cli",
+    "planner.identify.cli",
     "controller.fault_scenarios.cli",
     "v15hil.demo",
     "v15hil.ui.cli",

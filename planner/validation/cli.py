@@ -34,7 +34,8 @@ def print_validation(d: dict, out=None) -> None:
     diff = d["difference_pct"]
     p = lambda *a: print(*a, file=out)  # noqa: E731
     p(f"validate {d['setpoints']}: {d['engine']} engine, {d['mode']}, truth {d['truth']}")
-    p(f"  model energy      {'-' if model is None else f'{model:10.2f} J'}   (the file's header)")
+    src = f"robot {d['model_robot']}" if d.get("model_robot") else "the file's header"
+    p(f"  model energy      {'-' if model is None else f'{model:10.2f} J'}   ({src})")
     p(f"  measured energy   {d['measured_energy_J']:10.2f} J   "
       + ("" if diff is None else f"({diff:+.2f} % of the model) ")
       + f"RTI-600: {d['samples']} samples every {d['sample_period_ms']:g} ms, quantisation "
@@ -61,7 +62,8 @@ def _validate(args) -> int:
     from planner.validation.validate import validate
 
     progress = _progress(args)
-    result = validate(args.setpoints, args.truth, engine=args.engine, realtime=args.realtime,
+    result = validate(args.setpoints, args.truth, robot=args.robot, engine=args.engine,
+                      realtime=args.realtime,
                       record=args.record, overwrite=args.overwrite,
                       sample_period_ms=args.sample_ms, seed=args.seed, progress=progress)
     if progress is not None and sys.stderr.isatty():
@@ -102,6 +104,9 @@ def register(sub) -> None:
     v.add_argument("--seed", type=int, default=0, help="seeds the emulator")
     v.add_argument("--quiet", action="store_true", help="no progress on stderr")
     v.add_argument("--json", action="store_true", help="print one JSON object")
+    v.add_argument("--robot", metavar="NAME|FILE", default=None,
+                   help="the model energy is this robot's closed-loop prediction of the file "
+                        "(of robots.toml, or a robot file of v15 identify) instead of its header's")
     v.set_defaults(func=_validate)
 
     from planner.validation.report import add_report_arguments

@@ -39,6 +39,7 @@ class ValidationResult:
     tracking_max_rad: list[float]
     plant_energy_J: float | None
     plant_overcurrent: bool
+    model_robot: str | None = None      # the model energy is this robot's prediction (--robot)
 
     @property
     def measured_energy_J(self) -> float:
@@ -89,6 +90,7 @@ class ValidationResult:
             "setpoints": ex.path,
             "recording": ex.recording,
             "wall_s": round(ex.wall_s, 3),
+            "model_robot": self.model_robot,
         }
 
 
@@ -114,7 +116,19 @@ def validation_of(ex: Execution, **check_options) -> ValidationResult:
                             d.plant_energy(ex.t_from_ms, ex.t_to_ms), plant_over)
 
 
-def validate(path, truth="nominal", **execute_options) -> ValidationResult:
+def validate(path, truth="nominal", robot=None, **execute_options) -> ValidationResult:
     """Execute ``path`` (see :func:`planner.validation.execute.execute` for
-    the options) and measure it."""
-    return validation_of(execute(path, truth, **execute_options))
+    the options) and measure it. ``robot`` (a name of robots.toml or a robot
+    file): the model energy is that robot's closed-loop prediction of the
+    file (:mod:`planner.validation.prediction`) instead of its header's."""
+    if robot is not None:
+        from planner.robot_choice import resolve_robot
+
+        resolve_robot(robot)                        # checked before anything moves
+    result = validation_of(execute(path, truth, **execute_options))
+    if robot is not None:
+        from planner.validation.prediction import predicted_energy
+
+        result.model_energy_J = predicted_energy(result.execution.setpoints, robot)
+        result.model_robot = str(robot)
+    return result

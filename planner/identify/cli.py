@@ -1,0 +1,92 @@
+"""``v15 identify``: identify the robot from its recorded runs
+(docs/identification.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+__all__ = ["print_identification", "register"]
+
+
+def print_identification(ident, out=None) -> None:
+    from planner.identify.fit import Z95
+    from planner.identify.robot_file import written_parameters
+
+    out = out or sys.stdout
+    p = lambda *a: print(*a, file=out)  # noqa: E731
+    fit = ident.fit
+    par = written_parameters(fit)
+    se = fit.stderr
+    src = f"truth {ident.truth}" if ident.truth else "recordings"
+    p(f"identify: {len(ident.recordings)} runs ({', '.join(ident.excitations)}; {src}), "
+      f"{int(fit.equations.sum())} equations, {ident.wall_s:.1f} s")
+    p("  parameter        joint 1                    joint 2                    joint 3")
+    for key, unit in (("tau_mu", "N m"), ("K_f", "N m s"), ("K_f2", "N m s^2")):
+        cells = [f"{v:.4g} +- {s:.2g}" for v, s in zip(par[key], se[key])]
+        p(f"  {key:<7} {unit:<8} " + "".join(f"{c:<27}" for c in cells))
+    for key, unit in (("mass_3", "kg"), ("com_3", "m")):
+        v, s = par[key], se[key]
+        p(f"  {key:<7} {unit:<8} {v:.5g} +- {s:.2g}   (95 %: {v - Z95 * s:.5g} .. "
+          f"{v + Z95 * s:.5g})")
+    before = fit.before_rms_A
+    p("  residual rms     " + ", ".join(f"{x * 1000:.1f}" for x in fit.residual_rms_A)
+      + " mA per current monitor (the nominal model: "
+      + ", ".join(f"{x * 1000:.0f}" for x in before) + " mA)")
+    for path in ident.plots:
+        p(f"  plot             {path}")
+    p(f"  robot file       {ident.robot_file}")
+
+
+def _identify(args) -> int:
+    from planner.identify.identify import identify
+    from planner.validation.report import progress_printer
+    from v15hil.errors import UserError
+
+    if args.from_ and args.truth is not None:
+        raise UserError("--from fits recordings that exist: it takes no --truth")
+    say = progress_printer(args.quiet or args.json)
+    names = [n for n in (args.excitations or "").split(",") if n]
+    ident = identify(args.truth or "nominal", args.from_, args.out, args.dir, names or None,
+                     args.engine, args.adc_noise, args.seed, say)
+    if args.plot:
+        from planner.identify.plots import identification_plots
+
+        ident.plots = [str(p) for p in identification_plots(ident, args.plot)]
+    if args.json:
+        print(json.dumps(ident.as_dict()))
+    else:
+        print_identification(ident)
+    return 0
+
+
+def register(sub) -> None:
+    from planner.identify.excitation import EXCITATIONS
+    from planner.identify.identify import ADC_NOISE_V
+
+    p = sub.add_parser(
+        "identify", help="identify friction and link-3 mass from measured currents and motion",
+        description="Run excitation trajectories (single-joint moves at several speeds, both "
+                    "directions) on the emulated robot, or take existing recordings (--from), "
+                    "fit the drives' friction (tau_mu, K_f, K_f2) and link 3's mass and mass "
+                    "centre from the RTI-600 current monitors and tachometers and the "
+                    "encoders, and write a robot file (base v15, the identified keys) for "
+                    "--robot. docs/identification.md.")
+    p.add_argument("--truth", default=None, metavar="nominal|mismatch|FILE",
+                   help="the plant the excitations run on (default nominal)")
+    p.add_argument("--from", dest="from_", nargs="+", metavar="RECORDING",
+                   help="fit these recordings instead of running anything")
+    p.add_argument("--out", metavar="ROBOT.toml", help="the robot file (default DIR/robot.toml)")
+    p.add_argument("--dir", metavar="DIR", help="excitation files and recordings "
+                                                "(default out/identify-<time>/)")
+    p.add_argument("--plot", metavar="DIR", help="measured against model currents, per run")
+    p.add_argument("--excitations", metavar="NAME[,NAME...]",
+                   help=f"which excitations (default all: {', '.join(EXCITATIONS)})")
+    p.add_argument("--engine", choices=("inprocess", "processes"), default="inprocess",
+                   help="the single-process lockstep runner (default) or the four processes")
+    p.add_argument("--adc-noise", type=float, default=ADC_NOISE_V, metavar="V",
+                   help=f"Gaussian noise on every RTI-600 conversion (default {ADC_NOISE_V} V)")
+    p.add_argument("--seed", type=int, default=0, help="seeds the emulator's noise")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_identify)

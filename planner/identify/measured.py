@@ -1,0 +1,78 @@
+"""What a run's recording holds of the controller side, and nothing else:
+CPU_0's RTI-600 samples (current monitors, divided tachometers, already
+reconstructed to the middle of each 12-bit code's interval) and CPU_2's
+cycles (the joint angles its encoders measured, servo power, the counts it
+wrote), with their time stamps. The plant's own topic (``hardware/plant``)
+and the run's settings (which name the truth) are never read here: the fit
+sees what the real robot's controller could see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from v15hil.errors import UserError
+
+__all__ = ["MEASURED_TOPICS", "Measured", "read_measured"]
+
+MEASURED_TOPICS = ("cpu0/motor/data", "cpu2/state")
+
+
+@dataclass
+class Measured:
+    """One run, at the RTI-600's sample times (s)."""
+
+    name: str
+    t: np.ndarray          # (n,) s
+    q: np.ndarray          # (n, 3) joint angles from the encoders, at the sample times
+    current: np.ndarray    # (n, 3) A, current monitors
+    omega: np.ndarray      # (n, 3) rad/s motor speed, tachometers
+    servo_on: np.ndarray   # (n,) servo power commanded by the last cycle
+    source: str = ""
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def _topic(rec, suffix: str) -> list[dict]:
+    msgs = [m.decoded() for m in rec.messages if m.topic.endswith(suffix)]
+    msgs.sort(key=lambda m: m["t_ms"])
+    return msgs
+
+
+def read_measured(path, name: str | None = None) -> Measured:
+    """The controller-side channels of a recording (UserError naming the file
+    if it has none)."""
+    from controller.recording.mcap_reader import read_recording
+
+    p = Path(path)
+    if not p.exists():
+        raise UserError(f"{p}: no such recording")
+    if p.is_dir():
+        raise UserError(f"{p}: is a folder, not a recording")
+    rec = read_recording(p)
+    motor = _topic(rec, MEASURED_TOPICS[0])
+    state = _topic(rec, MEASURED_TOPICS[1])
+    if len(motor) < 10:
+        raise UserError(f"{p}: {len(motor)} RTI-600 motor samples (topic cpu0/motor/data); "
+                        "too few to fit")
+    if len(state) < 10:
+        raise UserError(f"{p}: {len(state)} control cycles (topic cpu2/state); too few to fit")
+    try:
+        ts = np.asarray([m["t_ms"] for m in motor], float)
+        cur = np.asarray([m["current_A"] for m in motor], float).reshape(-1, 3)
+        spd = np.asarray([m["motor_speed_rad_s"] for m in motor], float).reshape(-1, 3)
+        tc = np.asarray([m["t_ms"] for m in state], float)
+        qc = np.asarray([m["q"] for m in state], float).reshape(-1, 3)
+        on = np.asarray([bool(m.get("servo_on")) for m in state])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"{p}: a motor sample or control cycle lacks a field ({exc})") from None
+    # samples inside the cycles' span; joint angles and servo power at the sample times
+    keep = (ts >= tc[0]) & (ts <= tc[-1])
+    ts, cur, spd = ts[keep], cur[keep], spd[keep]
+    q = np.column_stack([np.interp(ts, tc, qc[:, j]) for j in range(3)])
+    last = np.clip(np.searchsorted(tc, ts, side="left") - 1, 0, len(tc) - 1)
+    return Measured(name or p.stem, ts / 1000.0, q, cur, spd, on[last], str(p))

@@ -1,0 +1,108 @@
+"""The identified robot as a robot file: a TOML document holding one robot
+table at its top level in robots.toml's format, ``base = "v15"`` and only the
+identified keys (link 3's mass and mass centre go in as the full ``mass`` and
+``com`` arrays of ``[links]``, the other links' entries the base robot's;
+``[friction]`` the base model's three keys, the base robot's
+``use_improved = false`` selecting them). Every component reads it as it
+reads a robot of robots.toml: ``--robot FILE``, ``robot = "FILE"`` in a
+problem file, ``--truth FILE``.
+
+Standard errors and 95 % intervals go in as comments. An estimate below
+zero (a friction figure the data cannot tell from zero) is written as 0,
+the plant's lower bound.
+"""
+
+from __future__ import annotations
+
+import datetime
+from pathlib import Path
+
+import numpy as np
+
+from v15hil.errors import UserError
+
+__all__ = ["robot_toml", "truth_toml", "write_robot_file"]
+
+
+def _arr(v) -> str:
+    return "[" + ", ".join(f"{float(x):.8g}" for x in np.asarray(v, float).reshape(-1)) + "]"
+
+
+def _rows(rows) -> str:
+    return "[" + ", ".join(_arr(r) for r in rows) + "]"
+
+
+def robot_toml(fit, base: str = "v15", description: str = "") -> str:
+    """The robot file's text for a :class:`planner.identify.fit.FitResult`."""
+    from plant_fmu.parameters import robot_table
+    from planner.identify.fit import Z95
+
+    b = robot_table(base)
+    mass = list(b["links"]["mass"])
+    com = [list(c) for c in b["links"]["com"]]
+    p = written_parameters(fit)
+    mass[2] = p["mass_3"]
+    com[2][0] = p["com_3"]
+    se = fit.stderr
+    lines = [
+        "# Robot identified by `v15 identify` from the currents and motion the",
+        "# controller measured (docs/identification.md). Standard error and 95 %",
+        "# interval of each estimate in the comment above it.",
+        f'base = "{base}"',
+        f'description = "{description or "identified robot"}"',
+        "",
+        "[links]",
+        f"# link 3: mass {p['mass_3']:.4g} +- {se['mass_3']:.2g} kg "
+        f"(95 %: {p['mass_3'] - Z95 * se['mass_3']:.4g} .. {p['mass_3'] + Z95 * se['mass_3']:.4g}),",
+        f"# mass centre along the link {p['com_3']:.5g} +- {se['com_3']:.2g} m",
+        f"mass = {_arr(mass)}",
+        f"com = {_rows(com)}",
+        "",
+        "[friction]",
+    ]
+    for key in ("tau_mu", "K_f", "K_f2"):
+        v, s = np.asarray(p[key]), np.asarray(se[key])
+        lines.append("# +- " + ", ".join(f"{x:.2g}" for x in s) + "; 95 %: "
+                     + ", ".join(f"{a:.4g} .. {c:.4g}" for a, c in zip(v - Z95 * s, v + Z95 * s)))
+        lines.append(f"{key} = {_arr(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def written_parameters(fit) -> dict:
+    """The estimates as written (friction figures below zero as 0)."""
+    p = fit.parameters()
+    for key in ("tau_mu", "K_f", "K_f2"):
+        p[key] = [max(0.0, float(x)) for x in p[key]]
+    return p
+
+
+def write_robot_file(fit, path, base: str = "v15", description: str = "") -> Path:
+    """Write the robot file (its folder is created); UserError if it cannot."""
+    path = Path(path)
+    text = robot_toml(fit, base, description or
+                      f"identified {datetime.datetime.now().strftime('%Y-%m-%d %H:%M')} from "
+                      f"{len(fit.names)} runs ({', '.join(fit.names)})")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write the robot file ({exc.strerror})") from None
+    return path
+
+
+def truth_toml(tau_mu, K_f, K_f2, mass_3: float, com_3: float, base: str = "v15",
+               description: str = "") -> str:
+    """A truth file with the improved friction model's figures and link 3's
+    mass and mass centre (for studies and tests of the identification)."""
+    from plant_fmu.parameters import robot_table
+
+    b = robot_table(base)
+    mass = list(b["links"]["mass"])
+    com = [list(c) for c in b["links"]["com"]]
+    mass[2] = float(mass_3)
+    com[2][0] = float(com_3)
+    return "\n".join([
+        f'base = "{base}"', f'description = "{description or "drawn truth"}"', "",
+        "[links]", f"mass = {_arr(mass)}", f"com = {_rows(com)}", "",
+        "[friction]", "use_improved = true", f"improved_tau_mu = {_arr(tau_mu)}",
+        f"improved_K_f = {_arr(K_f)}", f"improved_K_f2 = {_arr(K_f2)}", ""])
