@@ -181,7 +181,7 @@ class Problem:
         robot must drive the same joints with the same controller."""
         import dataclasses
 
-        from planner.robot_choice import controller_robot, resolve_robot
+        from planner.robot_choice import resolve_robot
 
         if spec is None or str(spec) == self.robot_name:
             return self
@@ -189,11 +189,13 @@ class Problem:
         if getattr(robot, "n_joints", 0) != self.n_joints:
             raise ProblemError(f"robot {str(spec)!r}: {getattr(robot, 'n_joints', 0)} joints, "
                                f"problem {self.name!r} has {self.n_joints}")
-        own = controller_robot(robot)
         base = load_robot(self.robot_name)
-        if own != self.robot_name and controller_robot(base) != own:
-            raise ProblemError(f"robot {str(spec)!r} starts from robot {own!r}; problem "
-                               f"{self.name!r} is for robot {self.robot_name!r}")
+        same = getattr(base, "amplifier", None) == getattr(robot, "amplifier", None)
+        if hasattr(base, "drives"):
+            same = same and np.array_equal(base.drives.motor_to_joint, robot.drives.motor_to_joint)
+        if not same:
+            raise ProblemError(f"robot {str(spec)!r}: its transmission or servo amplifier is not "
+                               f"robot {self.robot_name!r}'s, whose controller the problem runs")
         path = Path(str(spec))
         model = str(path.resolve()) if path.is_file() else str(spec)
         return dataclasses.replace(self, model_robot=model, _models={})

@@ -11,6 +11,12 @@ RTI-600's current-monitor and tachometer channels, prints the comparison
 table and writes setpoint files, recordings, plots and the table into one
 folder, named at the end. The ``quick`` planning profile keeps it to a few
 minutes on two cores (docs/validation.md says what it trims).
+
+Then the loop of a model that the robot does not obey: the same
+trajectories executed on the mismatch truth (link 3 of 28.5 kg, the improved
+friction model), the robot identified there from excitation runs
+(``v15 identify``), the phase-space row planned again on the identified
+model and executed: the before/after table.
 """
 
 from __future__ import annotations
@@ -22,26 +28,49 @@ from pathlib import Path
 __all__ = ["register", "run_demo"]
 
 
+LOOP_TRUTH = "mismatch"
+
+
 def run_demo(out=None, profile: str = "quick", engine: str = "processes",
-             truth: str = "nominal", workers: int = 2, quiet: bool = False):
+             truth: str = "nominal", workers: int = 2, quiet: bool = False,
+             loop_truth: str | None = LOOP_TRUTH):
+    """The report on ``truth``; then (``loop_truth`` not None) its
+    trajectories on ``loop_truth``, identification there, the phase-space row
+    replanned on the identified model: ``report.loop``."""
     from planner.validation.report import build_report, default_out, progress_printer
 
     out = Path(out) if out is not None else default_out("demo")
     say = progress_printer(quiet)
     if say is not None:
         say(f"v15 demo: V15 pick and place, planned and executed on the emulated robot -> {out}/")
-    return build_report(out, profile, truth, engine, workers, False, True, say)
+    report = build_report(out, profile, truth, engine, workers, False, True, say)
+    report.loop = None
+    if loop_truth is not None:
+        if say is not None:
+            say(f"the same trajectories on truth {loop_truth}, then identify and replan")
+        report.loop = build_report(out, profile, loop_truth, engine, workers, True, False, say,
+                                   identify=True)
+    return report
 
 
 def _cmd(args) -> int:
     report = run_demo(args.out, args.profile, args.engine, args.truth, args.workers,
                       quiet=args.quiet or args.json)
+    loop = getattr(report, "loop", None)
     if args.json:
-        print(json.dumps(report.as_dict()))
+        d = report.as_dict()
+        if loop is not None:
+            d["loop"] = loop.as_dict()
+        print(json.dumps(d))
         return 0
     print()
     print(report.markdown())
     print()
+    if loop is not None:
+        print(f"On truth {loop.truth}, before and after identifying the robot:")
+        print()
+        print(loop.markdown())
+        print()
     for p in report.plots:
         print(f"plot: {p}")
     print(f"recordings: {Path(report.out_dir) / 'recordings'}/ (v15 export RECORDING reads them)")

@@ -81,6 +81,9 @@ class FitResult:
     covariance: np.ndarray = field(repr=False, default=None)
     names: tuple[str, ...] = ()
     before_rms_A: np.ndarray | None = None   # the nominal model's residual, same equations
+    # per equation: run, sample, joint, measured current, the nominal model's
+    # and the fitted model's current (A) - for the figures
+    samples: dict = field(default_factory=dict, repr=False)
 
     def parameters(self) -> dict:
         return {"tau_mu": self.tau_mu.tolist(), "K_f": self.K_f.tolist(),
@@ -384,6 +387,7 @@ def fit_measured(runs, robot="v15", iterations: int = 8, passes: int = 2) -> Fit
                                 "at least 30 needed (add an excitation that moves it)")
         if before_rms is None:
             before = eq.lhs - eq.Y3 @ arm.pi3(m, cx) - eq.phi @ nominal_f.reshape(-1)
+            before_eq = eq
             before_rms = np.array([np.sqrt(np.mean((before[eq.joint == j] / arm.K_m[j]) ** 2))
                                    for j in range(3)])
         m, cx, theta_f, e, X, weights, it = _solve(eq, arm, m, cx, theta.reshape(-1), iterations)
@@ -411,6 +415,12 @@ def fit_measured(runs, robot="v15", iterations: int = 8, passes: int = 2) -> Fit
     resid = np.array([np.sqrt(np.mean((e[eq.joint == j] / arm.K_m[j]) ** 2)) for j in range(3)])
     stderr = {"tau_mu": fse[:, 0].tolist(), "K_f": fse[:, 1].tolist(), "K_f2": fse[:, 2].tolist(),
               "mass_3": float(se[9]), "com_3": float(se[10])}
+    measured = np.array([runs[r].current[k, j] for r, k, j in zip(eq.run, eq.sample, eq.joint)])
+    same = len(before_eq.lhs) == len(eq.lhs)
+    samples = {"run": eq.run, "sample": eq.sample, "joint": eq.joint, "current_A": measured,
+               "model_after_A": measured - e / arm.K_m[eq.joint],
+               "model_before_A": (measured - before / arm.K_m[eq.joint]) if same
+               else np.full(len(measured), np.nan)}
     return FitResult(theta[:, 0].copy(), theta[:, 1].copy(), theta[:, 2].copy(), float(m),
                      float(cx), stderr, resid, counts, n_iter, cov,
-                     tuple(getattr(r, "name", "") for r in runs), before_rms)
+                     tuple(getattr(r, "name", "") for r in runs), before_rms, samples)

@@ -153,11 +153,15 @@ def _reused(path: Path, key: str, label: str) -> PlannedRow | None:
 
 def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
               progress: Callable[[str], None] | None = None, reuse: bool = False,
-              rows=("initial", "time3", "time5", "phase")) -> list[PlannedRow]:
+              rows=("initial", "time3", "time5", "phase"), robot=None,
+              tag: str = "") -> list[PlannedRow]:
     """Plan the report's rows into ``out_dir/<key>.sp`` (see the module text).
     With ``reuse`` an existing file is taken as it is (its header holds the
     model energy and the evaluations), and planning continues from the
-    first row that is missing."""
+    first row that is missing. ``robot``: the model is built on this robot
+    (a name of robots.toml or a robot file) instead of the problem's; ``tag``
+    names such rows: files ``<key>-<tag>.sp``, labels ``"<label>, <tag>
+    model"``, keys ``<key>-<tag>``."""
     from planner.evaluation import Evaluator
     from planner.parallel import open_executor
     from planner.problem import load_problem
@@ -167,15 +171,18 @@ def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
         raise UserError(f"profile {profile!r}: expected one of {', '.join(PROFILES)}")
     plans = PROFILES[profile]
     labels = dict(ROWS)
+    if tag:
+        labels = {k: f"{v}, {tag} model" for k, v in labels.items()}
+    suffix = f"-{tag}" if tag else ""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda text: None)
-    problem = load_problem(PROBLEM)
+    problem = load_problem(PROBLEM).with_robot(robot)
     done: dict[str, PlannedRow] = {}
     try:
         if reuse:
             for key in rows:
-                r = _reused(out / f"{key}.sp", key, labels[key])
+                r = _reused(out / f"{key}{suffix}.sp", key + suffix, labels[key])
                 if r is None:
                     break
                 done[key] = r
@@ -196,7 +203,7 @@ def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
 
             for key in rows:
                 plan = plans[key]
-                path = out / f"{key}.sp"
+                path = out / f"{key}{suffix}.sp"
                 t0 = time.perf_counter()
                 say(f"planning {labels[key]} ({plan.method}"
                     + (f", at most {plan.options['max_evaluations']} evaluations"
@@ -211,7 +218,7 @@ def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
                     traj, best = result.trajectory, result.best
                     evaluations, rep, note = result.evaluations, result.representation, result.stopped
                 write_row(path, problem, traj, best, plan.method, rep, evaluations, labels[key])
-                done[key] = PlannedRow(key, labels[key], str(path), best.result.energy_J,
+                done[key] = PlannedRow(key + suffix, labels[key], str(path), best.result.energy_J,
                                        evaluations, plan.method, time.perf_counter() - t0,
                                        best.admissible, traj, note)
                 say(f"  {labels[key]}: model energy {best.result.energy_J:.1f} J after "

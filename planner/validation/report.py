@@ -52,6 +52,9 @@ class Report:
     out_dir: str
     wall_s: float = 0.0
     plots: list[str] = field(default_factory=list)
+    robot: str | None = None               # the planning model's robot when not the problem's
+    identification: object = None          # planner.identify.identify.Identification
+    identified_energy_J: list = field(default_factory=list)   # per row, the identified model's
 
     def rows(self) -> list[dict]:
         m0 = self.planned[0].model_energy_J if self.planned else None
@@ -82,24 +85,41 @@ class Report:
                 "planning_s": round(p.wall_s, 1),
                 "stopped": p.note,
             })
+        if self.identification is not None:
+            for row, e in zip(out, self.identified_energy_J):
+                m = row["measured_energy_J"]
+                row["identified_model_energy_J"] = e
+                row["identified_difference_pct"] = (None if e is None or m is None or not e
+                                                    else 100.0 * (m - e) / e)
         return out
 
     def as_dict(self) -> dict:
-        return {"rows": self.rows(), "truth": self.truth, "engine": self.engine,
-                "profile": self.profile, "out": self.out_dir, "plots": self.plots,
-                "wall_s": round(self.wall_s, 1)}
+        d = {"rows": self.rows(), "truth": self.truth, "engine": self.engine,
+             "profile": self.profile, "out": self.out_dir, "plots": self.plots,
+             "wall_s": round(self.wall_s, 1)}
+        if self.robot is not None:
+            d["robot"] = self.robot
+        if self.identification is not None:
+            d["identification"] = self.identification.as_dict()
+        return d
 
     def markdown(self) -> str:
         def f(x, fmt="{:.1f}"):
             return "-" if x is None else fmt.format(x)
 
+        ident = self.identification is not None
         lines = ["| trajectory | model energy (J) | reduction (%) | evaluations | "
-                 "measured energy (J) | reduction (%) |",
-                 "| --- | ---: | ---: | ---: | ---: | ---: |"]
+                 "measured energy (J) | reduction (%) | measured vs model (%) |"
+                 + (" identified model (J) | measured vs identified (%) |" if ident else ""),
+                 "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"
+                 + (" ---: | ---: |" if ident else "")]
         for r in self.rows():
             lines.append(f"| {r['trajectory']} | {f(r['model_energy_J'])} | "
                          f"{f(r['model_reduction_pct'])} | {r['evaluations']} | "
-                         f"{f(r['measured_energy_J'])} | {f(r['measured_reduction_pct'])} |")
+                         f"{f(r['measured_energy_J'])} | {f(r['measured_reduction_pct'])} | "
+                         f"{f(r['difference_pct'], '{:+.1f}')} |"
+                         + (f" {f(r['identified_model_energy_J'])} | "
+                            f"{f(r['identified_difference_pct'], '{:+.1f}')} |" if ident else ""))
         for r in self.rows():
             if r["faults"]:
                 lines.append(f"| (!) {r['trajectory']}: the run faulted ({r['faults'][0]}); "
@@ -109,10 +129,17 @@ class Report:
                              f"{r['implausible_channels']} | | | | | |")
         methods = ", ".join(f"{r['trajectory']}: {r['method']}" for r in self.rows())
         how = self.profile if self.profile.startswith("reused") else f"profile {self.profile}"
-        lines += ["", f"V15 pick and place, 20 s. Planned with: {methods} ({how}). "
+        lines += ["", f"V15 pick and place, 20 s. Planned with: {methods} ({how}"
+                      + (f", model on robot {self.robot}" if self.robot else "") + "). "
                       f"Measured on the emulated robot ({self.engine}, truth "
                       f"{self.truth}) from the RTI-600's current-monitor and tachometer "
                       "channels; reductions against the initial row."]
+        if ident:
+            i = self.identification
+            lines += ["", f"Identified on truth {i.truth} from {len(i.recordings)} excitation "
+                          f"runs ({', '.join(i.excitations)}; {i.wall_s:.1f} s): robot file "
+                          f"{i.robot_file}. The identified-model column is each trajectory "
+                          "predicted on it; the last row was planned on it."]
         return "\n".join(lines)
 
 
@@ -127,8 +154,14 @@ def _fresh(path: Path) -> Path:
 
 def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
                  engine: str = "processes", workers: int = 2, reuse: bool = False,
-                 plots: bool = True, progress: Callable[[str], None] | None = None) -> Report:
-    """Plan, execute, measure, tabulate and plot into ``out_dir``."""
+                 plots: bool = True, progress: Callable[[str], None] | None = None,
+                 robot=None, identify: bool = False, identify_options: dict | None = None) -> Report:
+    """Plan, execute, measure, tabulate and plot into ``out_dir``. ``robot``:
+    plan on this robot's model (a name or a robot file). ``identify``: then
+    identify the robot on the same truth (``OUT/identify/``), predict every
+    row on the identified model, plan the phase-space row (and the
+    three-stage row it starts from) on it and execute it: the row "phase
+    space, identified model"."""
     from planner.validation.truth import load_truth
     from planner.validation.validate import validate
 
@@ -138,24 +171,35 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     out = Path(out_dir)
     say = progress or (lambda text: None)
     truth_obj = load_truth(truth)          # checked before any planning
+    if robot is not None:
+        from planner.robot_choice import resolve_robot
+
+        resolve_robot(robot)
     kept = sorted(p.name for p in (out / "recordings").glob("*.mcap")) if out.exists() else []
     if kept and not reuse:
         raise UserError(f"{out}: holds the recordings of an earlier report ({', '.join(kept)}); "
                         "choose another --out, or --reuse to execute its setpoint files again "
                         "(new recordings beside the old: nothing recorded is overwritten)")
-    planned = plan_rows(out / "setpoints", profile, workers, say, reuse)
+    planned = plan_rows(out / "setpoints", profile, workers, say, reuse, robot=robot)
     validations = []
-    for k, row in enumerate(planned):
+
+    def execute_row(k: int, row, total: int) -> None:
         say(f"executing {row.label} on the emulated robot ({engine}, truth {truth_obj.name}) "
-            f"[{k + 1}/{len(planned)}]")
+            f"[{k + 1}/{total}]")
         v = validate(row.setpoints, truth_obj, engine=engine,
                      record=_fresh(out / "recordings" / f"{row.key}.mcap"),
                      progress=lambda text: say("  " + text))
         say(f"  measured {v.measured_energy_J:.1f} J (model {row.model_energy_J:.1f} J)")
         validations.append(v)
+
+    for k, row in enumerate(planned):
+        execute_row(k, row, len(planned) + (1 if identify else 0))
     report = Report(planned, validations, truth_obj.name, engine,
                     "reused setpoint files" if reuse and all(p.note == "reused" for p in planned)
-                    else profile, str(out))
+                    else profile, str(out), robot=None if robot is None else str(robot))
+    if identify:
+        _identify_and_replan(report, out, profile, truth_obj, workers, reuse, say, execute_row,
+                             identify_options or {})
     if plots:
         from planner.validation.plots import report_plots
 
@@ -166,6 +210,36 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     _fresh(out / "report.md").write_text(report.markdown() + "\n")
     _fresh(out / "report.json").write_text(json.dumps(report.as_dict(), indent=1))
     return report
+
+
+def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, workers: int,
+                         reuse: bool, say, execute_row, options: dict) -> None:
+    """Identify on the report's truth, predict its rows on the identified
+    model, plan and execute the phase-space row on it."""
+    from planner.identify.identify import identify
+    from planner.setpoint_file import read_setpoints
+    from planner.validation.prediction import predicted_energy
+
+    folder = out / "identify"
+    n = 1
+    while (folder / "recordings").exists():
+        n += 1
+        folder = out / f"identify-{n}"
+    say(f"identifying the robot on truth {truth_obj.name} -> {folder}/")
+    ident = identify(truth_obj, folder=folder, progress=lambda text: say("  " + text), **options)
+    fit = ident.fit
+    say(f"  link 3 {fit.mass_3:.2f} kg, friction tau_mu "
+        + ", ".join(f"{x:.3g}" for x in fit.tau_mu) + f" N m ({ident.wall_s:.1f} s)")
+    report.identification = ident
+    report.identified_energy_J = [predicted_energy(read_setpoints(p.setpoints), ident.robot_file)
+                                  for p in report.planned]
+    rows = plan_rows(out / "setpoints", profile, workers, say, reuse,
+                     rows=("initial", "time3", "phase"),
+                     robot=ident.robot_file, tag="identified")
+    phase = rows[-1]
+    execute_row(len(report.planned), phase, len(report.planned) + 1)
+    report.planned.append(phase)
+    report.identified_energy_J.append(phase.model_energy_J)
 
 
 def add_report_arguments(p) -> None:
@@ -183,6 +257,13 @@ def add_report_arguments(p) -> None:
     p.add_argument("--no-plots", action="store_true", help="no figures")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true", help='print {"rows": [...]}')
+    p.add_argument("--robot", metavar="NAME|FILE", default=None,
+                   help="plan the rows on this robot's model (of robots.toml, or a robot file of "
+                        "v15 identify)")
+    p.add_argument("--identify", action="store_true",
+                   help='then identify the robot on the same truth, plan the phase-space row on '
+                        'the identified model and execute it: the row "phase space, identified '
+                        'model"')
 
 
 def default_out(stem: str) -> Path:
@@ -209,7 +290,8 @@ def progress_printer(quiet: bool) -> Callable[[str], None] | None:
 def run_report_command(args) -> int:
     out = Path(args.out) if args.out else default_out("report")
     report = build_report(out, args.profile, args.truth, args.engine, args.workers, args.reuse,
-                          not args.no_plots, progress_printer(args.quiet or args.json))
+                          not args.no_plots, progress_printer(args.quiet or args.json),
+                          robot=args.robot, identify=args.identify)
     if args.json:
         print(json.dumps(report.as_dict()))
     else:

@@ -1,0 +1,172 @@
+"""``v15 identify``: truths recovered from what the controller measured.
+
+Every identification here runs the shipped excitations on the emulated robot
+(the single-process runner, the plant FMU, the RTI-600 through its
+registers) with the A/D's quantisation and Gaussian noise on every
+conversion, and fits only the recorded controller-side channels.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from plant_fmu.parameters import load_robot
+from planner.identify.fit import Z95
+from planner.identify.identify import ADC_NOISE_V, identify
+from planner.identify.robot_file import truth_toml
+from v15hil.cli import main as v15
+
+NOMINAL = load_robot("v15")
+MISMATCH = load_robot("v15-mismatch")
+KEYS = ("tau_mu", "K_f", "K_f2")
+
+
+def _truth_values(robot) -> dict:
+    tau_mu, K_f, K_f2 = robot.friction.active()
+    return {"tau_mu": tau_mu, "K_f": K_f, "K_f2": K_f2, "mass_3": robot.links.mass[2],
+            "com_3": robot.links.com[2][0]}
+
+
+def _outside_interval(ident, truth: dict) -> list[str]:
+    p, se = ident.as_dict()["parameters"], ident.fit.stderr
+    bad = []
+    for key, value in truth.items():
+        est, s, v = (np.atleast_1d(np.asarray(x, float)) for x in (p[key], se[key], value))
+        for j in np.flatnonzero(np.abs(est - v) > Z95 * s):
+            bad.append(f"{key}[{j}]: truth {v[j]:.6g}, estimate {est[j]:.6g} +- {s[j]:.2g}")
+    return bad
+
+
+@pytest.fixture(scope="module")
+def mismatch_file(tmp_path_factory):
+    """The mismatch truth written as a truth file, identified from it."""
+    d = tmp_path_factory.mktemp("mismatch")
+    truth = d / "truth.toml"
+    t = _truth_values(MISMATCH)
+    truth.write_text(truth_toml(t["tau_mu"], t["K_f"], t["K_f2"], t["mass_3"], t["com_3"]))
+    ident = identify(str(truth), folder=d / "run", adc_noise_V=ADC_NOISE_V)
+    return ident, truth, d
+
+
+def test_the_mismatch_truth_friction_within_5_and_mass_within_2_percent(mismatch_file):
+    ident, _, _ = mismatch_file
+    p = ident.as_dict()["parameters"]
+    t = _truth_values(MISMATCH)
+    for key in KEYS:
+        np.testing.assert_allclose(p[key], t[key], rtol=0.05, err_msg=key)
+    assert p["mass_3"] == pytest.approx(28.5, rel=0.02)
+    assert _outside_interval(ident, t) == []
+    # the fit explains the currents: residuals near the converter's noise
+    assert max(ident.fit.residual_rms_A) < 0.1 < min(ident.fit.before_rms_A)
+    assert ident.excitations == ["joint1", "joint2", "joint3", "joint3-upright"]
+
+
+def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_path):
+    """Recordings cut down to CPU_0's A/D samples and CPU_2's cycles (no plant
+    topic, no run settings naming the truth), the truth file deleted: the
+    fit gives the same figures."""
+    from controller.recording.mcap_reader import read_recording
+    from controller.recording.mcap_writer import RecordingWriter
+    from planner.identify.measured import MEASURED_TOPICS
+
+    ident, truth, _ = mismatch_file
+    stripped = []
+    for rec in ident.recordings:
+        src = read_recording(rec)
+        dst = tmp_path / f"{rec.split('/')[-1]}"
+        w = RecordingWriter(dst)
+        for m in src.messages:
+            if m.topic.endswith(MEASURED_TOPICS):
+                w.write(m.topic, m.t_ms, m.seq, m.data)
+        w.close()
+        cut = read_recording(dst)
+        assert not any("plant" in t for t in cut.topics()) and "run" not in cut.metadata
+        stripped.append(str(dst))
+    saved = truth.read_text()
+    truth.unlink()
+    try:
+        again = identify(from_recordings=stripped, out=tmp_path / "robot.toml")
+    finally:
+        truth.write_text(saved)
+    assert again.truth is None
+    assert again.as_dict()["parameters"] == ident.as_dict()["parameters"]
+    assert again.fit.stderr == ident.fit.stderr
+
+
+def test_the_robot_file_is_read_like_a_robot_of_robots_toml(mismatch_file, tmp_path, capsys):
+    """--robot FILE on evaluate, robot = FILE in a problem file, --truth FILE:
+    the identified model predicts the initial pick and place on the mismatch
+    truth as the truth itself does."""
+    from planner.problem import load_problem, parse_problem
+    from planner.validation.truth import load_truth
+
+    ident, _, _ = mismatch_file
+    text = open(ident.robot_file).read()
+    assert text.count("[") >= 2 and 'base = "v15"' in text
+    assert set(load_truth(ident.robot_file).overrides) >= {"link_mass[3]", "tau_mu[2]", "K_f2[2]"}
+    assert v15(["evaluate", "v15-pick-place", "--robot", ident.robot_file, "--json"]) == 0
+    identified = json.loads(capsys.readouterr().out)["energy_J"]
+    assert v15(["evaluate", "v15-pick-place", "--robot", "v15-mismatch", "--json"]) == 0
+    truth = json.loads(capsys.readouterr().out)["energy_J"]
+    assert identified == pytest.approx(truth, rel=0.002)
+    shutil.copy(ident.robot_file, tmp_path / "identified.toml")
+    builtin = load_problem("v15-pick-place")
+    problem_file = tmp_path / "pick.toml"
+    problem_file.write_text(builtin.text.replace('robot = "v15"', 'robot = "identified.toml"'))
+    p = load_problem(problem_file)
+    assert p.robot_name == "v15" and p.model_robot == str(tmp_path / "identified.toml")
+    assert p.robot.links.mass[2] == pytest.approx(ident.fit.mass_3, abs=1e-5)
+    with pytest.raises(Exception, match=r"robot: 'nowhere.toml' is not one of"):
+        parse_problem(builtin.text.replace('robot = "v15"', 'robot = "nowhere.toml"'),
+                      str(problem_file))
+
+
+def test_identify_json_has_the_issue_keys(mismatch_file, tmp_path, capsys):
+    ident, _, _ = mismatch_file
+    out = tmp_path / "r.toml"
+    assert v15(["identify", "--from", *ident.recordings, "--out", str(out), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d) == {"parameters", "stderr", "residual_rms_A", "excitations", "runs",
+                      "wall_s", "robot_file"}
+    assert set(d["parameters"]) == set(d["stderr"]) == {"tau_mu", "K_f", "K_f2", "mass_3",
+                                                        "com_3"}
+    assert all(len(d["parameters"][k]) == 3 for k in KEYS) and len(d["residual_rms_A"]) == 3
+    assert d["runs"] == 4 and d["robot_file"] == str(out) and out.exists()
+    assert v15(["identify", "--from", str(tmp_path / "none.mcap"), "--out", str(out)]) == 2
+    assert "no such recording" in capsys.readouterr().err
+    assert v15(["identify", "--from", *ident.recordings, "--truth", "mismatch"]) == 2
+
+
+def _drawn_truth(seed: int) -> dict:
+    """Each improved-model friction figure 0.5-3 times its value, link 3 of
+    20-45 kg, its mass centre -80..+20 mm along the link."""
+    rng = np.random.default_rng(seed)
+    f = NOMINAL.friction
+    return {"tau_mu": f.improved_tau_mu * rng.uniform(0.5, 3, 3),
+            "K_f": f.improved_K_f * rng.uniform(0.5, 3, 3),
+            "K_f2": f.improved_K_f2 * rng.uniform(0.5, 3, 3),
+            "mass_3": rng.uniform(20, 45), "com_3": rng.uniform(-0.08, 0.02)}
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_drawn_truths_are_inside_the_95_percent_intervals(seed, tmp_path):
+    t = _drawn_truth(seed)
+    truth = tmp_path / "truth.toml"
+    truth.write_text(truth_toml(t["tau_mu"], t["K_f"], t["K_f2"], t["mass_3"], t["com_3"]))
+    ident = identify(str(truth), folder=tmp_path / "run", seed=seed)
+    assert _outside_interval(ident, t) == []
+
+
+def test_the_nominal_truth_gives_the_nominal_model_back(tmp_path):
+    ident = identify("nominal", folder=tmp_path / "run")
+    p = ident.as_dict()["parameters"]
+    t = _truth_values(NOMINAL)
+    assert _outside_interval(ident, t) == []
+    np.testing.assert_allclose(p["tau_mu"], 0.33, rtol=0.02)
+    np.testing.assert_allclose(p["K_f"], 2.9e-4, rtol=0.05)
+    assert max(p["K_f2"]) < 1e-6                       # none: the base model has no square term
+    assert p["mass_3"] == pytest.approx(39.9, rel=0.01)
