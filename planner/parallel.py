@@ -62,10 +62,12 @@ class ProblemSpec:
 
     text: str
     source: str
+    model_robot: str | None = None     # Problem.with_robot's, applied after parsing
 
     @cached_property
     def key(self) -> str:
-        return hashlib.sha256((self.source + "\0" + self.text).encode()).hexdigest()
+        return hashlib.sha256((self.source + "\0" + self.text + "\0"
+                               + (self.model_robot or "")).encode()).hexdigest()
 
 
 def problem_spec(problem):
@@ -73,7 +75,7 @@ def problem_spec(problem):
     sent as it is (it must pickle)."""
     text = getattr(problem, "text", None)
     if isinstance(text, str) and text:
-        return ProblemSpec(text, problem.source)
+        return ProblemSpec(text, problem.source, getattr(problem, "model_robot", None))
     return problem
 
 
@@ -99,6 +101,8 @@ def worker_problem(spec):
         from planner.problem import parse_problem
 
         p = parse_problem(spec.text, spec.source)
+        if spec.model_robot and spec.model_robot != p.model_robot:
+            p = p.with_robot(spec.model_robot)
         p.energy_model()
         _WORKER_PROBLEMS[spec.key] = p
     return p

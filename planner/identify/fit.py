@@ -175,6 +175,15 @@ def end_of_period_acceleration(Mm: np.ndarray, D: np.ndarray, d_omega: np.ndarra
     return acc
 
 
+def _smoothed(x: np.ndarray, half: int = 4) -> np.ndarray:
+    """Centred moving mean over 2 half + 1 samples (shorter at the ends)."""
+    c = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
+    n = len(x)
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    return (c[hi] - c[lo]) / (hi - lo)[:, None]
+
+
 def _sliding(omega: np.ndarray, on: np.ndarray, current: np.ndarray, i_max: float,
              amp_per_rad_s: np.ndarray) -> np.ndarray:
     """(n, 3) True where the motor slides beyond W_MIN with one sign at this
@@ -191,14 +200,7 @@ def _sliding(omega: np.ndarray, on: np.ndarray, current: np.ndarray, i_max: floa
     ok &= on[:, None]
     # decided on smoothed signals with a margin, so that a sample's own noise
     # does not decide whether it is kept (that would bias the fit)
-    from scipy.signal import savgol_filter
-
-    win = 9 if len(omega) >= 9 else (len(omega) // 2) * 2 - 1
-    if win >= 3:
-        w_s = savgol_filter(omega, win, 2, axis=0, mode="interp")
-        i_s = savgol_filter(current, win, 2, axis=0, mode="interp")
-    else:
-        w_s, i_s = omega, current
+    w_s, i_s = _smoothed(omega), _smoothed(current)
     start = i_s.copy()
     start[1:] += amp_per_rad_s * np.diff(w_s, axis=0)
     limit = i_max - CLIP_MARGIN_A
@@ -220,7 +222,9 @@ class _Equations:
 
 
 def _accelerations(arm: "_Arm", run, m3: float, c3: float, friction: np.ndarray) -> np.ndarray:
-    """(n, 3) end-of-period motor accelerations of a run (stuck motors: 0)."""
+    """(n, 3) end-of-period motor accelerations of a run (stuck motors: 0),
+    :func:`end_of_period_acceleration` for every sample, batched by the set
+    of motors moving."""
     pin = arm.pin
     model = arm.model.copy() if hasattr(arm.model, "copy") else arm.model
     c = arm.com3.copy()
@@ -229,25 +233,38 @@ def _accelerations(arm: "_Arm", run, m3: float, c3: float, friction: np.ndarray)
     data = model.createData()
     n = len(run)
     acc = np.zeros((n, 3))
-    dt = np.diff(run.t)
-    D0 = arm.servo_gain
+    if n < 2:
+        return acc
+    w = run.omega
+    moving = (np.abs(w[1:]) > W_MOVING) | (np.abs(w[:-1]) > W_MOVING)
+    moving &= run.servo_on[1:, None]
+    ks = np.flatnonzero(moving.any(axis=1)) + 1
+    if not len(ks):
+        return acc
+    M = np.array([pin.crba(model, data, run.q[k]) for k in ks])
+    M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
+    T = arm.T
+    Mm = np.einsum("ai,nab,bj->nij", T, M, T) + np.diag(arm.J_a)
     # the load's change over a period: gravity on the motor shafts as the arm turns
-    grav = np.array([arm.T.T @ pin.computeGeneralizedGravity(model, data, q) for q in run.q])
-    for k in range(1, n):
-        moving = (np.abs(run.omega[k]) > W_MOVING) | (np.abs(run.omega[k - 1]) > W_MOVING)
-        if not moving.any() or not run.servo_on[k]:
-            continue
-        M = pin.crba(model, data, run.q[k])
-        M = np.triu(M) + np.triu(M, 1).T
-        Mm = np.diag(arm.J_a) + arm.T.T @ M @ arm.T
-        w = np.abs(run.omega[k])
-        D = D0 + friction[:, 1] + 2.0 * friction[:, 2] * w
-        idx = np.flatnonzero(moving)
-        h = float(dt[k - 1])
-        rate = (grav[k] - grav[k - 1]) / h
-        acc[k, idx] = end_of_period_acceleration(Mm[np.ix_(idx, idx)], D[idx],
-                                                 run.omega[k, idx] - run.omega[k - 1, idx],
-                                                 h, rate[idx])
+    grav = np.array([pin.computeGeneralizedGravity(model, data, q) for q in run.q]) @ T
+    h = np.diff(run.t)[ks - 1]
+    rate = (grav[ks] - grav[ks - 1]) / h[:, None]
+    D = arm.servo_gain + friction[:, 1] + 2.0 * friction[:, 2] * np.abs(w[ks])
+    dw = w[ks] - w[ks - 1]
+    masks = moving[ks - 1]
+    for mask in np.unique(masks, axis=0):
+        rows = np.flatnonzero((masks == mask).all(axis=1))
+        idx = np.flatnonzero(mask)
+        sub = np.ix_(rows, idx, idx)
+        d = np.sqrt(D[np.ix_(rows, idx)])                       # (r, m)
+        S = d[:, :, None] * np.linalg.inv(Mm[sub]) * d[:, None, :]
+        lam, V = np.linalg.eigh(0.5 * (S + np.swapaxes(S, 1, 2)))
+        g = lam / np.expm1(lam * h[rows, None])
+        Gs = np.einsum("rik,rk,rjk->rij", V, g, V)
+        a = np.einsum("rij,rj->ri", Gs, d * dw[np.ix_(rows, idx)]) / d
+        u = -rate[np.ix_(rows, idx)] / D[np.ix_(rows, idx)]
+        a += u - h[rows, None] * np.einsum("rij,rj->ri", Gs, d * u) / d
+        acc[ks[rows][:, None], idx[None, :]] = a
     return acc
 
 

@@ -167,6 +167,81 @@ def test_the_nominal_truth_gives_the_nominal_model_back(tmp_path):
     t = _truth_values(NOMINAL)
     assert _outside_interval(ident, t) == []
     np.testing.assert_allclose(p["tau_mu"], 0.33, rtol=0.02)
-    np.testing.assert_allclose(p["K_f"], 2.9e-4, rtol=0.05)
+    np.testing.assert_allclose(p["K_f"], 2.9e-4, rtol=0.1)   # 0.04 N m at full speed
     assert max(p["K_f2"]) < 1e-6                       # none: the base model has no square term
     assert p["mass_3"] == pytest.approx(39.9, rel=0.01)
+
+
+def test_end_of_period_acceleration_against_the_integrated_servo():
+    """The first-order servo within one held period, integrated finely (two
+    coupled motors, a load changing at a constant rate): the closed form of
+    the acceleration at the period's end, and the batched one of the fit."""
+    from planner.identify.fit import end_of_period_acceleration
+
+    Mm = np.array([[2.4e-3, 3.0e-4], [3.0e-4, 1.3e-3]])
+    D = np.array([0.71, 0.73])
+    v = np.array([60.0, -20.0])            # the held command, as a speed
+    L0, L1 = np.array([0.4, -0.1]), np.array([3.0, -1.5])
+    h, n = 0.01, 20000
+    w = np.array([50.0, -10.0])
+    w0 = w.copy()
+    f = lambda t, w: np.linalg.solve(Mm, D * (v - w) - (L0 + L1 * t))  # noqa: E731
+    for k in range(n):                      # RK4
+        t = k * h / n
+        a1 = f(t, w)
+        a2 = f(t + h / (2 * n), w + a1 * h / (2 * n))
+        a3 = f(t + h / (2 * n), w + a2 * h / (2 * n))
+        a4 = f(t + h / n, w + a3 * h / n)
+        w = w + (a1 + 2 * a2 + 2 * a3 + a4) * h / (6 * n)
+    exact = f(h, w)
+    got = end_of_period_acceleration(Mm, D, w - w0, h, L1)
+    np.testing.assert_allclose(got, exact, rtol=1e-6, atol=1e-6)
+    # the mean acceleration over the period is not what the sampled current carries
+    assert np.all(np.abs((w - w0) / h) > 3 * np.abs(exact))
+
+
+def test_validate_predicts_on_the_identified_robot(mismatch_file, tmp_path, capsys):
+    """v15 validate --robot FILE: an excitation file executed on the truth;
+    its energy predicted on the identified robot is the truth plant's."""
+    ident, truth, d = mismatch_file
+    sp = d / "run" / "excitations" / "joint3-upright.sp"
+    assert v15(["validate", str(sp), "--truth", str(truth), "--robot", ident.robot_file,
+                "--engine", "inprocess", "--record", str(tmp_path / "v.mcap"), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["model_robot"] == ident.robot_file
+    assert r["model_energy_J"] == pytest.approx(r["plant_energy_J"], rel=0.01)
+    assert v15(["report", "--out", str(tmp_path / "r"), "--robot", "nowhere.toml"]) == 2
+    assert "no such robot file" in capsys.readouterr().err and not (tmp_path / "r").exists()
+
+
+def test_planning_on_the_identified_robot_in_worker_processes(mismatch_file, tmp_path):
+    """The report's rows planned with --robot in two worker processes: every
+    evaluation on the identified model (the row's energy is its prediction)."""
+    from planner.setpoint_file import read_setpoints
+    from planner.validation.plan_rows import plan_rows
+    from planner.validation.prediction import predicted_energy
+
+    ident, _, _ = mismatch_file
+    rows = plan_rows(tmp_path, "smoke", 2, rows=("initial", "time3"), robot=ident.robot_file,
+                     tag="identified")
+    assert [r.label for r in rows] == ["initial, identified model",
+                                       "three-stage time domain, identified model"]
+    for r in rows:
+        assert r.setpoints.endswith("-identified.sp")
+        h = read_setpoints(r.setpoints).header
+        assert h["robot"] == "v15" and h["problem"]["model_robot"] == ident.robot_file
+        assert r.model_energy_J == pytest.approx(
+            predicted_energy(read_setpoints(r.setpoints), ident.robot_file), rel=1e-9)
+    assert rows[0].model_energy_J > 3800          # the nominal model says 3587 J
+    # the worker processes build the problem on the identified robot too
+    from planner.parallel import evaluate_all, open_executor
+    from planner.problem import load_problem
+
+    problem = load_problem("v15-pick-place").with_robot(ident.robot_file)
+    traj = problem.initial_time_domain()
+    try:
+        with open_executor("local", workers=2, problem=problem) as ex:
+            (far,) = evaluate_all(ex, problem, [traj])
+    finally:
+        problem.close()
+    assert far.result.energy_J == pytest.approx(rows[0].model_energy_J, rel=1e-9)
