@@ -160,8 +160,9 @@ def end_of_period_acceleration(Mm: np.ndarray, D: np.ndarray, d_omega: np.ndarra
 
     >>> a = end_of_period_acceleration(np.array([[2e-3]]), np.array([0.7]),
     ...                                np.array([1.0]), 0.01)
-    >>> round(float(a[0]), 2), round(350 / (np.exp(3.5) - 1), 2)
-    (10.88, 10.88)
+    >>> lam = 0.7 / 2e-3                        # 350 /s: settled in 3 ms
+    >>> bool(abs(a[0] - lam / np.expm1(lam * 0.01)) < 1e-9), round(float(a[0]), 1)
+    (True, 10.9)
     """
     d = np.sqrt(D)
     S = (d[:, None] * np.linalg.inv(Mm)) * d[None, :]
