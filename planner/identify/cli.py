@@ -48,7 +48,7 @@ def _identify(args) -> int:
     say = progress_printer(args.quiet or args.json)
     names = [n for n in (args.excitations or "").split(",") if n]
     ident = identify(args.truth or "nominal", args.from_, args.out, args.dir, names or None,
-                     args.engine, args.adc_noise, args.seed, say)
+                     "inprocess", args.adc_noise, args.seed, say)
     if args.plot:
         from planner.identify.plots import identification_plots
 
@@ -82,8 +82,6 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="DIR", help="measured against model currents, per run")
     p.add_argument("--excitations", metavar="NAME[,NAME...]",
                    help=f"which excitations (default all: {', '.join(EXCITATIONS)})")
-    p.add_argument("--engine", choices=("inprocess", "processes"), default="inprocess",
-                   help="the single-process lockstep runner (default) or the four processes")
     p.add_argument("--adc-noise", type=float, default=ADC_NOISE_V, metavar="V",
                    help=f"Gaussian noise on every RTI-600 conversion (default {ADC_NOISE_V} V)")
     p.add_argument("--seed", type=int, default=0, help="seeds the emulator's noise")

@@ -2,10 +2,13 @@
 take recordings that exist), fit, write the robot file.
 
 The excitations are setpoint files executed like any other
-(:func:`planner.validation.execute.execute`: the single-process lockstep
-runner by default, or the four processes), each recorded; the fit reads the
-recordings' controller-side channels only (:mod:`planner.identify.measured`).
-With ``from_recordings`` nothing runs and no truth is needed.
+(:func:`planner.validation.execute.execute`, the single-process lockstep
+runner: it reads the RTI-600 just before each cycle writes the D/A, at the
+end of a held period, which the fit's model of a period needs; CPU_0's
+server in the four processes samples half a period after the write), each
+recorded; the fit reads the recordings' controller-side channels only
+(:mod:`planner.identify.measured`). With ``from_recordings`` nothing runs
+and no truth is needed.
 """
 
 from __future__ import annotations
@@ -66,6 +69,9 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
     from planner.identify.robot_file import write_robot_file
     from planner.validation.report import default_out
 
+    if engine != "inprocess":
+        raise UserError(f"engine {engine!r}: the fit needs the RTI-600 sampled at the end of a "
+                        "held D/A period, as the single-process runner (inprocess) samples it")
     t0 = time.perf_counter()
     say = progress or (lambda text: None)
     truth_name = None
