@@ -18,18 +18,24 @@ as the original did); link 3's parameters are those of mass m and mass centre
 - **Linear** in the friction figures and, through the regressor, in m and
   m c_x (the m c_x^2 of the parallel-axis theorem aside): the first solution
   is linear least squares; Gauss-Newton on (friction, m, c_x) then refines it
-  (two or three steps; the friction part stays linear).
+  (a few steps; the friction part stays linear); the equations are then
+  built again with the estimate and solved once more.
+- **The acceleration a sample sees**: the sample ends a period in which the
+  D/A voltage was held and the velocity servo settled within milliseconds;
+  dw/dt is that first-order system's at the period's end
+  (:func:`end_of_period_acceleration`), not the period's mean.
 - **Stiction**: a stuck motor's friction is anything within +-tau_mu, so a
   joint's equation is used only where its motor slides, its speed beyond
   ``W_MIN`` (about 20 tachometer steps, far beyond the 0.01 rad/s stiction
-  band) with one sign over the derivative window.
+  band) with one sign at this sample and the one before; samples where the
+  amplifier reached its limit within the period are left out (decided on
+  smoothed signals with a margin, so that noise does not select).
 - **Quantisation and noise**: the readings are the middles of their codes;
-  the speed is smoothed and differentiated with a Savitzky-Golay filter
-  (second order, 9 samples); the equations of each joint are weighted by the
-  inverse of that joint's residual spread, and large residuals (transients
-  the 10 ms samples do not resolve) are down-weighted with Huber's weights.
+  the equations of each joint are weighted by the inverse of that joint's
+  residual spread, and large residuals are down-weighted with Huber's
+  weights.
 - **Standard errors**: the residuals of neighbouring samples are correlated
-  (the servo's transients, the filter), so the covariance is the
+  (the servo's transients), so the covariance is the
   heteroscedasticity- and autocorrelation-consistent one (Newey-West, lag
   ``HAC_LAG`` samples, within each run and joint) or the cluster-robust one
   (each move of a joint a cluster), whichever is larger per parameter; to it
@@ -54,7 +60,7 @@ __all__ = ["FRICTION_KEYS", "FitResult", "fit_measured"]
 FRICTION_KEYS = ("tau_mu", "K_f", "K_f2")
 W_MIN = 4.0          # rad/s motor speed: the joint's motor slides
 HAC_LAG = 25         # samples (250 ms at 10 ms)
-GAP = 5
+GAP = 5              # samples: a longer gap between equations starts the next move (cluster)
 W_MOVING = 0.5       # rad/s: a motor this fast is in the servo's hands, not stuck
 CLIP_MARGIN_A = 1.5  # A below the amplifier's limit
 HUBER_K = 2.5        # residual spreads

@@ -233,8 +233,9 @@ def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, wor
     report.identification = ident
     report.identified_energy_J = [predicted_energy(read_setpoints(p.setpoints), ident.robot_file)
                                   for p in report.planned]
-    rows = plan_rows(out / "setpoints", profile, workers, say, reuse,
-                     rows=("initial", "time3", "phase"),
+    # planned again for every identification (a later one's files in setpoints/identify-N/)
+    where = out / "setpoints" if n == 1 else out / "setpoints" / folder.name
+    rows = plan_rows(where, profile, workers, say, False, rows=("initial", "time3", "phase"),
                      robot=ident.robot_file, tag="identified")
     phase = rows[-1]
     execute_row(len(report.planned), phase, len(report.planned) + 1)
