@@ -54,6 +54,9 @@ def run_demo(out=None, profile: str = "quick", engine: str = "processes",
 
 
 def _cmd(args) -> int:
+    import time
+
+    t0 = time.perf_counter()
     report = run_demo(args.out, args.profile, args.engine, args.truth, args.workers,
                       quiet=args.quiet or args.json)
     loop = getattr(report, "loop", None)
@@ -74,7 +77,7 @@ def _cmd(args) -> int:
     for p in report.plots:
         print(f"plot: {p}")
     print(f"recordings: {Path(report.out_dir) / 'recordings'}/ (v15 export RECORDING reads them)")
-    print(f"output folder: {report.out_dir}/  ({report.wall_s:.0f} s)")
+    print(f"output folder: {report.out_dir}/  ({time.perf_counter() - t0:.0f} s)")
     sys.stdout.flush()
     return 0
 

@@ -61,13 +61,16 @@ class Report:
         v0 = self.validations[0].measured_energy_J if self.validations and self.validations[0] \
             else None
         out = []
-        for p, v in zip(self.planned, self.validations):
+        for k, (p, v) in enumerate(zip(self.planned, self.validations)):
             measured = v.measured_energy_J if v is not None else None
             d = v.as_dict() if v is not None else {}
+            # a row planned on the identified model: its reduction against that model's initial
+            own0 = (self.identified_energy_J[0] if p.key.endswith("-identified")
+                    and self.identified_energy_J else m0)
             out.append({
                 "trajectory": p.label,
                 "model_energy_J": p.model_energy_J,
-                "model_reduction_pct": _reduction(m0, p.model_energy_J),
+                "model_reduction_pct": _reduction(own0, p.model_energy_J),
                 "evaluations": p.evaluations,
                 "measured_energy_J": measured,
                 "measured_reduction_pct": _reduction(v0, measured),
@@ -240,6 +243,8 @@ def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, wor
     phase = rows[-1]
     execute_row(len(report.planned), phase, len(report.planned) + 1)
     report.planned.append(phase)
+    if report.profile.startswith("reused"):
+        report.profile = f"reused setpoint files; the identified rows: profile {profile}"
     report.identified_energy_J.append(phase.model_energy_J)
 
 
