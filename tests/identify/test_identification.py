@@ -245,3 +245,18 @@ def test_planning_on_the_identified_robot_in_worker_processes(mismatch_file, tmp
     finally:
         problem.close()
     assert far.result.energy_J == pytest.approx(rows[0].model_energy_J, rel=1e-9)
+
+
+def test_plan_on_the_identified_robot(mismatch_file, tmp_path, capsys):
+    from planner.setpoint_file import read_setpoints
+    from planner.validation.prediction import predicted_energy
+
+    ident, _, _ = mismatch_file
+    out = tmp_path / "p.sp"
+    assert v15(["plan", "v15-pick-place", "--method", "powell", "--max-evaluations", "3",
+                "--executor", "serial", "--robot", ident.robot_file, "--out", str(out),
+                "--quiet", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    sp = read_setpoints(out)
+    assert sp.header["robot"] == "v15" and sp.header["problem"]["model_robot"] == ident.robot_file
+    assert d["energy_J"] == pytest.approx(predicted_energy(sp, ident.robot_file), rel=1e-9)
