@@ -4,7 +4,9 @@ message, the columns ``t_s`` (the run's time stamp in seconds) and ``seq``,
 then the message fields in their first appearance order; a list becomes one
 column per element (``q_1``, ``q_2``, ``q_3``), a nested object one column
 per key (``record.q_1`` ...). A truncated recording is exported up to its
-last complete message, and said so.
+last complete message, and said so. The channels the writer derives in
+Foxglove's schemas (frame transforms, log) are not exported: they repeat
+the plant truth and the events.
 """
 
 from __future__ import annotations
@@ -50,11 +52,14 @@ def export_csv(recording, out_dir=None) -> tuple[Recording, list[Path]]:
     except OSError as exc:
         raise UserError(f"{out}: cannot create the export folder ({exc.strerror})") from None
     files = []
+    stamped = {m.topic for m in rec.messages if m.t_ms is not None}
     for topic in rec.topics():
+        if topic not in stamped:
+            continue
         rows = []
         columns: dict[str, None] = {"t_s": None, "seq": None}
         for m in rec.messages:
-            if m.topic != topic:
+            if m.topic != topic or m.t_ms is None:
                 continue
             flat = {"t_s": m.t_ms / 1000.0, "seq": m.seq}
             flat.update({k: v for k, v in flatten(m.decoded()).items() if k not in ("seq",)})

@@ -78,6 +78,18 @@ def prepare(config: RunConfig, need_end: bool = True) -> RunConfig:
     return config
 
 
+def wall_start_ns(start: dict) -> int:
+    """t = 0 of a real-time run on this host's wall clock (ns since 1970):
+    the start message's monotonic epoch on the hardware's host, or (another
+    host) now plus the start's lead."""
+    import socket
+
+    now_ns, now_mono = time.time_ns(), time.monotonic()
+    if start.get("host") == socket.gethostname() and "epoch_monotonic" in start:
+        return now_ns + int(round((float(start["epoch_monotonic"]) - now_mono) * 1e9))
+    return now_ns + int(round(float(start.get("lead_s", 0.0)) * 1e9))
+
+
 class Run:
     """One run of the four processes (see the module text).
 
@@ -155,7 +167,9 @@ class Run:
         try:
             self.start_message = decode(sample.payload)
         except UserError:
-            pass
+            return
+        if self.writer is not None and not self.config.lockstep:
+            self.writer.set_start(wall_start_ns(self.start_message))
 
     def _supervisor_event(self, kind: str, text: str, **fields) -> None:
         """An event of the supervisor, written to the recording directly."""
@@ -183,7 +197,8 @@ class Run:
         cfg = self.config
         lay = self.layout
         self.writer = RecordingWriter(self.record_path, {"settings": cfg.describe()},
-                                      overwrite=self.overwrite)
+                                      overwrite=self.overwrite, robot=cfg.robot,
+                                      clock="virtual" if cfg.lockstep else "wall")
         try:
             listen, connect = cfg.ports.session("supervisor")
             self.session = zenoh.open(loopback_config(listen, connect))

@@ -191,11 +191,12 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
                 "setpoints": str(sp.header.get("created_by", "")), "period_ms": period_ms,
                 "seed": seed, "faults": list(faults or [])}
     writer = RecordingWriter(record, {"settings": settings}, overwrite=True)
+    held: list[tuple] = []      # written at the end in time-stamp order (the state comes last)
 
     def put(topic: str, msg: dict) -> None:
         seq[topic] += 1
         msg["seq"] = seq[topic]
-        writer.write(topics[topic], msg["t_ms"], msg["seq"], encode(msg))
+        held.append((msg["t_ms"], len(held), topics[topic], msg["seq"], encode(msg)))
 
     def plant_record(run, t_ms: int) -> None:
         o = plant.outputs()
@@ -232,5 +233,7 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
             summary["energy_J"] = rec.energy
     finally:
         plant.close()
+        for t_ms, _, topic, n, data in sorted(held):
+            writer.write(topic, t_ms, n, data)
         writer.close(summary)
     return summary
