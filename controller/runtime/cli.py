@@ -72,6 +72,10 @@ def register(sub) -> None:
     p.add_argument("--details", action="store_true",
                    help="with --json: also per-task statistics, wall time, exit codes")
     p.add_argument("--quiet", action="store_true", help="no progress, no summary text")
+    p.add_argument("--external", action="append", choices=("cpu0", "cpu1", "cpu2"), default=[],
+                   metavar="PROC", help="real time: do not start PROC (cpu0, cpu1 or cpu2); wait "
+                                        "for an outside program to play it "
+                                        "(docs/byo_controller.md)")
     p.set_defaults(func=_run)
     register_process(sub)
     e = sub.add_parser("export", help="read a recording (says what a killed run truncated); "

@@ -119,7 +119,7 @@ def config_from_args(args, supervised: bool) -> RunConfig:
         planner_params=dict(_param(t) for t in args.params), setpoints=args.setpoints,
         planner_period_ms=args.planner_period_ms, loopread=loop,
         expect=tuple(x for x in expect.split(",") if x), supervised=supervised, nice=args.nice,
-        rt_priority=args.rt_priority)
+        rt_priority=args.rt_priority, external=tuple(getattr(args, "external", None) or ()))
 
 
 def _process(args) -> int:

@@ -105,6 +105,7 @@ class Run:
         self.session = None
         self.writer = None
         self.recorder = None
+        self.external = None                 # ExternalWatch of --external programs
         self._entities: list = []
         self.alive: set[str] = set()
         self.lost: list[tuple[str, int]] = []        # (process, t_ms) died before the stop
@@ -130,6 +131,8 @@ class Run:
         t = msg.get("t_ms")
         if isinstance(t, (int, float)) and t > self.t_ms:
             self.t_ms = int(t)
+        if key == lay.setpoint and self.external is not None:
+            self.external.seen("cpu1")
         if key == lay.state:
             self.state = msg
         elif key == lay.plant:
@@ -186,8 +189,10 @@ class Run:
 
     # ---- start ----
 
-    def start(self, timeout_s: float = 120.0) -> "Run":
-        """Spawn the processes and wait until the run has started."""
+    def start(self, timeout_s: float = 120.0, external_timeout_s: float | None = None) -> "Run":
+        """Spawn the processes and wait until the run has started (with
+        ``--external``: until the outside programs have joined too; None: as
+        long as it takes)."""
         import zenoh
 
         from controller.recording.mcap_writer import RecordingWriter
@@ -210,14 +215,27 @@ class Run:
             self.recorder = RunRecorder(self.session, lay, self.writer, cfg.lockstep,
                                         on_message=self._on_message)
             for name in START_ORDER:
-                self.supervisor.spawn(name)
+                if name not in cfg.external:
+                    self.supervisor.spawn(name)
+            if cfg.external:
+                from controller.runtime.external import ExternalWatch
+
+                self.external = ExternalWatch(cfg, self.session)
+                self._tell_external()
             deadline = time.monotonic() + timeout_s
+            ext_deadline = time.monotonic() + (external_timeout_s or 0.0)
             while not (set(PROCESSES) <= self.alive and self.start_message is not None):
                 dead = self.supervisor.exited()
                 if dead:
                     raise UserError("process(es) exited during start-up: " + ", ".join(
                         f"{n} (exit code {c})" for n, c in sorted(dead.items()))
                         + "; see the messages above")
+                waiting = set(cfg.external) - self.alive        # outside programs not seen yet
+                if waiting and external_timeout_s is None:
+                    deadline = time.monotonic() + timeout_s     # as long as it takes
+                elif waiting and time.monotonic() > ext_deadline:
+                    raise UserError(f"the external {', '.join(sorted(waiting))} did not join "
+                                    f"within {external_timeout_s:g} s")
                 if time.monotonic() > deadline:
                     missing = sorted(set(PROCESSES) - self.alive)
                     raise UserError(f"the run did not start within {timeout_s:g} s"
@@ -233,6 +251,16 @@ class Run:
             self._supervisor_event("start", "run started", epoch_monotonic=self.epoch,
                                    wall_clock=datetime.datetime.now().isoformat(timespec="milliseconds"))
         return self
+
+    def _tell_external(self) -> None:
+        from controller.runtime.external import endpoints
+
+        for name in self.config.external:
+            ep = endpoints(self.config, name)
+            can_part = (f"CAN bus {ep['can']} (channel {ep['can_channel']}), "
+                        if "can" in ep else "")
+            print(f"v15 run: waiting for the external {name}: {can_part}Zenoh listen "
+                  f"{ep['listen']} (docs/byo_controller.md)", file=sys.stderr, flush=True)
 
     # ---- running ----
 
@@ -278,7 +306,7 @@ class Run:
         """Servo power off first: cpu2 stops and opens the relays; True once
         the hardware confirms no power."""
         lay = self.layout
-        if "cpu2" in self.alive:
+        if "cpu2" in self.alive and "cpu2" not in self.config.external:
             try:
                 request(self.session, lay.control("cpu2"), {"command": "servo_off"}, 5.0)
             except RequestFailed:
@@ -324,6 +352,8 @@ class Run:
             time.sleep(0.05)      # the last events of the stopping processes
             self.recorder.close()
         for name in STOP_ORDER:
+            if name in cfg.external:
+                continue
             code = codes.get(name)
             self._supervisor_event("exit", f"{name} exited (code {code})", exit_code=code,
                                    exited=name)
@@ -407,6 +437,9 @@ class Run:
         """Kill whatever is left (by pid) and close the session and the file."""
         self._stopping = True
         self.supervisor.close()
+        if self.external is not None:
+            self.external.close()
+            self.external = None
         if self.recorder is not None:
             try:
                 self.recorder.close()

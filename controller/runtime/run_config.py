@@ -105,6 +105,7 @@ class RunConfig:
     plant_overrides: dict = field(default_factory=dict)   # FMU parameters of a "truth" plant
     setpoint_delay: dict = field(default_factory=dict)    # injected delay on the setpoint path (cpu2)
     expect: tuple[str, ...] = ("cpu0", "cpu1", "cpu2")
+    external: tuple[str, ...] = ()   # processes an outside program plays (v15 run --external)
     supervised: bool = False
     stats_interval_s: float = 1.0
     start_lead_s: float = 0.2
@@ -151,6 +152,13 @@ class RunConfig:
         self.q_start = tuple(float(x) for x in self.q_start)
         self.loopread = tuple(self.loopread)
         self.expect = tuple(self.expect)
+        self.external = tuple(self.external)
+        for name in self.external:
+            if name not in ("cpu0", "cpu1", "cpu2"):
+                raise UserError(f"--external {name!r}: expected cpu0, cpu1 or cpu2")
+        if self.external and self.lockstep:
+            raise UserError("--external needs --realtime: an outside program does not follow "
+                            "the lockstep clock")
 
     @property
     def lockstep(self) -> bool:
@@ -188,4 +196,8 @@ class RunConfig:
         d["can_timeout_ms"] = self.can_timeout_s * 1000.0
         d["loopread"] = list(self.loopread)
         d["q_start"] = list(self.q_start)
+        if not self.external:
+            d.pop("external", None)
+        else:
+            d["external"] = list(self.external)
         return d
