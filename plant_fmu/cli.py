@@ -23,3 +23,28 @@ def register(sub) -> None:
     b.add_argument("--json", action="store_true", help='print {"fmu": "<absolute path>"}')
     b.add_argument("--force", action="store_true", help="rebuild even if the cache is current")
     b.set_defaults(func=_build)
+    u = sub.add_parser("urdf", help="print the arm's URDF (generated from robots.toml)",
+                       description="Print the URDF of a robot of robots.toml (primitive shapes, "
+                                   "exact inertial data): for Foxglove's 3D panel, RViz, "
+                                   "pinocchio. docs/plant_fmu.md#urdf.")
+    u.add_argument("--robot", default="v15")
+    u.add_argument("--out", metavar="FILE", help="write it to FILE instead of stdout")
+    u.set_defaults(func=_urdf)
+
+
+def _urdf(args) -> int:
+    from pathlib import Path
+
+    from plant_fmu.urdf import urdf
+    from v15hil.errors import UserError
+
+    text = urdf(args.robot)
+    if args.out:
+        try:
+            Path(args.out).write_text(text)
+        except OSError as exc:
+            raise UserError(f"{args.out}: cannot write the URDF ({exc.strerror})") from None
+        print(args.out)
+    else:
+        print(text, end="")
+    return 0

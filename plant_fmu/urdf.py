@@ -31,7 +31,12 @@ FRAMES = ("base_link", "link1", "link2", "link3", "tool")
 
 
 def _robot(robot) -> Robot:
-    return load_robot(robot) if isinstance(robot, str) else robot
+    r = load_robot(robot) if isinstance(robot, str) else robot
+    if not isinstance(r, Robot):
+        from v15hil.errors import UserError
+
+        raise UserError(f"robot {getattr(r, 'name', robot)!r}: no URDF (not a three-joint arm)")
+    return r
 
 
 def _f(x: float) -> str:
