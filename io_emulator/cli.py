@@ -73,18 +73,29 @@ def _map(args) -> int:
 
 
 def _serve(args) -> int:
-    from io_emulator.server import serve
-    from io_emulator.zenoh_config import check_endpoint
+    import os
 
-    for e in args.listen + args.connect:
-        check_endpoint(e)
-    if not args.listen and not args.connect:
-        raise UserError("serve: give --listen tcp/127.0.0.1:PORT (or --connect)")
-    print(json.dumps({"serving": args.channel, "listen": args.listen, "connect": args.connect}),
-          flush=True)
+    from io_emulator.server import serve
+    from io_emulator.zenoh_config import ROUTER_ENV, check_endpoint, check_router_endpoint
+
+    listen = [check_endpoint(e) for e in args.listen]
+    connect = [check_endpoint(e) for e in args.connect]
+    router = None
+    if args.zenoh_router:
+        router = os.environ[ROUTER_ENV] = check_router_endpoint(args.zenoh_router)
+    elif os.environ.get(ROUTER_ENV, "").strip():
+        router = check_router_endpoint(os.environ[ROUTER_ENV].strip())
+    if router is not None and (listen or connect):
+        raise UserError("serve: --listen / --connect have no effect with a Zenoh router "
+                        f"({router}): give one or the other")
+    if router is None and not listen and not connect:
+        raise UserError("serve: give --listen tcp/127.0.0.1:PORT (or --connect, or "
+                        "--zenoh-router tcp/HOST:PORT)")
+    print(json.dumps({"serving": args.channel, "listen": listen, "connect": connect,
+                      "router": router, "relay": args.relay}), flush=True)
     try:
-        stats = serve(args.channel, args.listen, args.connect, args.robot, args.seed,
-                      args.realtime, args.node)
+        stats = serve(args.channel, listen, connect, args.robot, args.seed,
+                      args.realtime, args.node, relay=args.relay)
     except KeyboardInterrupt:
         return 0
     print(json.dumps({"stats": stats.as_dict()}))
@@ -121,4 +132,11 @@ def register(sub) -> None:
     s.add_argument("--node", type=int, default=1, help="node number of the emulator (0-127)")
     s.add_argument("--realtime", action="store_true",
                    help="advance virtual time with the wall clock")
+    s.add_argument("--zenoh-router", metavar="tcp/HOST:PORT",
+                   help="be a client of this Zenoh router instead of --listen / --connect "
+                        "(sets V15_ZENOH_ROUTER; every bus of the channel sees every frame)")
+    s.add_argument("--no-relay", dest="relay", action="store_false",
+                   help="do not forward frames between the buses connected to this one (by "
+                        "default the server's bus is the channel's hub: a logger connected to it "
+                        "sees the requests of the other buses too)")
     s.set_defaults(func=_serve)

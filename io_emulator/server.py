@@ -265,10 +265,13 @@ class CanRegisterServer:
 
 
 def serve(channel: str, listen=(), connect=(), robot: str = "v15", seed: int = 0,
-          realtime: bool = False, node: int = 1, stop=None, ready=None) -> ServerStats:
+          realtime: bool = False, node: int = 1, stop=None, ready=None,
+          relay: bool = False) -> ServerStats:
     """Run an emulator behind a Zenoh CAN bus until ``stop`` (an Event) is set.
     With ``realtime`` the emulator's virtual time follows the wall clock (1 ms
-    steps), as the real-time process of a soft-real-time run does."""
+    steps), as the real-time process of a soft-real-time run does; with
+    ``relay`` its bus is the channel's hub (every bus connected to it sees
+    every frame)."""
     import time
 
     from io_emulator.hardware import HardwareEmulator
@@ -276,7 +279,8 @@ def serve(channel: str, listen=(), connect=(), robot: str = "v15", seed: int = 0
 
     stop = stop or threading.Event()
     with HardwareEmulator(robot, seed=seed) as emu, \
-            ZenohCanBus(channel=channel, listen=list(listen), connect=list(connect)) as bus:
+            ZenohCanBus(channel=channel, listen=list(listen), connect=list(connect),
+                        relay=relay) as bus:
         server = CanRegisterServer(emu, bus, node=node).start()
         try:
             if ready is not None:

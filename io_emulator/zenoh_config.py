@@ -32,7 +32,7 @@ from v15hil.errors import UserError
 __all__ = ["ROUTER_ENV", "check_endpoint", "check_router_endpoint", "client_config", "free_port",
            "loopback_config", "loopback_endpoint", "router_config", "router_from_env"]
 
-_ENDPOINT = re.compile(r"^tcp/127\.0\.0\.1:(\d{1,5})$")
+_ENDPOINT = re.compile(r"^tcp/(?:127\.0\.0\.1|localhost):(\d{1,5})$")
 _ANY_ENDPOINT = re.compile(r"^tcp/([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
 
 _RETRY = {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}
@@ -42,12 +42,17 @@ ROUTER_ENV = "V15_ZENOH_ROUTER"
 
 
 def check_endpoint(endpoint: str) -> str:
-    """The endpoint if it is tcp/127.0.0.1:PORT, else a UserError naming it."""
-    m = _ENDPOINT.match(str(endpoint))
+    """The endpoint if it is tcp/127.0.0.1:PORT (``tcp/localhost:PORT`` is
+    taken as that), else a UserError naming it.
+
+    >>> check_endpoint("tcp/localhost:7447")
+    'tcp/127.0.0.1:7447'
+    """
+    m = _ENDPOINT.match(str(endpoint).strip())
     if not m or not 0 < int(m.group(1)) < 65536:
-        raise UserError(f"zenoh endpoint {endpoint!r}: only tcp/127.0.0.1:PORT is allowed "
-                        "(loopback)")
-    return str(endpoint)
+        raise UserError(f"zenoh endpoint {endpoint!r}: only tcp/127.0.0.1:PORT (or "
+                        "tcp/localhost:PORT) is allowed (loopback)")
+    return f"tcp/127.0.0.1:{int(m.group(1))}"
 
 
 def check_router_endpoint(endpoint: str) -> str:

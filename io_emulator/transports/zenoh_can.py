@@ -25,6 +25,27 @@ records ``(timestamp, arbitration id, flags, dlc, data)``, and
 function in the receiving Zenoh thread instead of queueing them (a server
 that answers at once, without a thread hand-over).
 
+Every bus sees every frame of the channel when the buses reach each other:
+the buses a bus is connected to directly (Zenoh peers do not route for each
+other), or all of them through a *hub*: a bus opened with ``relay=True``
+forwards every frame it receives from one peer to its other peers, so that
+the buses connected to it in a star - a client, the emulator, a logger -
+each see the frames of all the others. A Zenoh router
+(``V15_ZENOH_ROUTER``) gives the same.
+
+Configuration errors (a bad channel or endpoint, a session that cannot be
+opened, no peer within ``wait_for_peer_s``) raise
+:class:`ZenohCanConfigError`, a ``can.CanInitializationError`` (and the
+project's UserError). A bus given ``connect`` endpoints that has no peer
+after a second says so in the log (it keeps retrying). Endpoints: a list,
+or one string with several separated by commas (python-can's
+``--bus-kwargs connect=tcp/127.0.0.1:7447,tcp/127.0.0.1:7448``);
+``tcp/localhost:PORT`` is taken as ``tcp/127.0.0.1:PORT``. Received
+``can.Message`` objects are stamped with the receiver's clock
+(``time.time()`` when the sample arrived, python-can's convention); the
+records of :meth:`ZenohCanBus.recv_frames` keep the sender's stamp of the
+payload.
+
 Zenoh does not survive fork(): open the bus in the process that uses it
 (start children with the multiprocessing "spawn" method).
 """
@@ -32,6 +53,7 @@ Zenoh does not survive fork(): open the bus in the process that uses it
 from __future__ import annotations
 
 import collections
+import logging
 import os
 import queue
 import struct
@@ -42,9 +64,33 @@ from typing import Any, Optional
 import can
 from can.bus import BusABC, CanProtocol
 
-from io_emulator.zenoh_config import loopback_config
+from io_emulator.zenoh_config import check_endpoint, loopback_config, router_from_env
+from v15hil.errors import UserError
 
-__all__ = ["ZenohCanBus", "decode_frame", "decode_records", "encode_frame"]
+__all__ = ["ZenohCanBus", "ZenohCanConfigError", "decode_frame", "decode_records", "encode_frame"]
+
+log = logging.getLogger(__name__)
+
+
+class ZenohCanConfigError(can.CanInitializationError, UserError, ValueError):
+    """A zenoh CAN bus that cannot be opened as configured."""
+
+
+def _endpoints(value, what: str) -> list[str]:
+    """Endpoints as a list (one string may hold several, comma-separated),
+    each checked (loopback; localhost allowed)."""
+    if value is None:
+        return []
+    items = value.split(",") if isinstance(value, str) else list(value)
+    out = []
+    for e in items:
+        if isinstance(e, str) and not e.strip():
+            continue
+        try:
+            out.append(check_endpoint(e))
+        except UserError as exc:
+            raise ZenohCanConfigError(f"zenoh CAN bus {what}: {exc}") from None
+    return out
 
 # sender id (8 bytes), timestamp (float64), arbitration id, flags, dlc, data length
 _HEAD = struct.Struct(">8sdIBBB")
@@ -106,8 +152,10 @@ def decode_records(payload: bytes) -> tuple[bytes, list[tuple]] | None:
     return sender, records
 
 
-def _message(record: tuple, channel: str) -> can.Message:
+def _message(record: tuple, channel: str, received: float | None = None) -> can.Message:
     ts, arb, flags, dlc, data = record
+    if received is not None:
+        ts = received
     if flags == F_EXTENDED:  # the common case: fewer keyword arguments
         return can.Message(timestamp=ts, arbitration_id=arb, dlc=dlc, data=data,
                            channel=channel, check=False)
@@ -138,23 +186,32 @@ class ZenohCanBus(BusABC):
     :param listen: loopback endpoints this bus listens on (tcp/127.0.0.1:PORT).
     :param connect: loopback endpoints of other buses to connect to.
     :param receive_own_messages: also receive the frames this bus sends.
-    :param wait_for_peer_s: block up to this long until a peer is connected.
+    :param wait_for_peer_s: block up to this long until a peer is connected
+        (none by then: :class:`ZenohCanConfigError`).
+    :param relay: be the channel's hub: forward the frames received from one
+        peer to the others (see the module text).
     """
 
     def __init__(self, channel: Any = "v15/can0", can_filters=None, listen=(), connect=(),
                  receive_own_messages: bool = False, wait_for_peer_s: float = 0.0,
-                 **kwargs: object) -> None:
+                 relay: bool = False, **kwargs: object) -> None:
         import zenoh
 
         channel = str(channel)
         if not channel or any(c in channel for c in "*$?#") or channel.startswith("/") \
                 or channel.endswith("/"):
-            raise ValueError(f"zenoh CAN channel {channel!r}: must be a plain key expression "
-                             "like 'v15/can0'")
-        if isinstance(listen, str):
-            listen = [listen]
-        if isinstance(connect, str):
-            connect = [connect]
+            raise ZenohCanConfigError(f"zenoh CAN channel {channel!r}: must be a plain key "
+                                      "expression like 'v15/can0'")
+        listen = _endpoints(listen, channel)
+        connect = _endpoints(connect, channel)
+        if isinstance(relay, str):                 # python-can's --bus-kwargs relay=true
+            relay = relay.strip().lower() in ("1", "true", "yes", "on")
+        try:
+            wait_for_peer_s = float(wait_for_peer_s)
+        except (TypeError, ValueError):
+            raise ZenohCanConfigError(f"zenoh CAN bus {channel}: wait_for_peer_s = "
+                                      f"{wait_for_peer_s!r} is not a number") from None
+        self.relay = bool(relay)
         self.channel = channel
         self.channel_info = f"zenoh CAN bus {channel}"
         self.receive_own_messages = bool(receive_own_messages)
@@ -165,12 +222,23 @@ class ZenohCanBus(BusABC):
         self._batch: collections.deque[tuple] = collections.deque()
         self._receiver = None
         self._can_protocol = CanProtocol.CAN_20
-        self._session = zenoh.open(loopback_config(listen, connect))
+        try:
+            self._session = zenoh.open(loopback_config(listen, connect))
+        except Exception as exc:  # noqa: BLE001 - e.g. the listen port is taken
+            raise ZenohCanConfigError(f"zenoh CAN bus {channel}: cannot open its session on "
+                                      f"{', '.join(listen + connect) or 'no endpoint'} "
+                                      f"({exc})") from None
         key = f"{channel}/frames"
         try:
             self._pub = self._session.declare_publisher(
                 key, express=True, congestion_control=zenoh.CongestionControl.BLOCK,
                 priority=zenoh.Priority.REAL_TIME, reliability=zenoh.Reliability.RELIABLE)
+            self._relay_pub = None
+            if self.relay:
+                self._relay_pub = self._session.declare_publisher(
+                    key, express=True, congestion_control=zenoh.CongestionControl.BLOCK,
+                    priority=zenoh.Priority.REAL_TIME, reliability=zenoh.Reliability.RELIABLE,
+                    allowed_destination=zenoh.Locality.REMOTE)
             self._sub = self._session.declare_subscriber(key, self._on_sample)
         except Exception:
             self._session.close()
@@ -178,8 +246,22 @@ class ZenohCanBus(BusABC):
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
         with ZenohCanBus._live_lock:
             ZenohCanBus._live += 1
+        self._peer_check = None
         if wait_for_peer_s > 0:
-            self.wait_for_peers(1, wait_for_peer_s)
+            if not self.wait_for_peers(1, wait_for_peer_s):
+                self.shutdown()
+                raise ZenohCanConfigError(
+                    f"zenoh CAN bus {channel}: no peer within {wait_for_peer_s:g} s on "
+                    f"{', '.join(connect + listen) or 'no endpoint'} (is the other side running?)")
+        elif connect and router_from_env() is None:
+            self._peer_check = threading.Timer(1.0, self._check_peer, args=(connect,))
+            self._peer_check.daemon = True
+            self._peer_check.start()
+
+    def _check_peer(self, connect) -> None:
+        if not self._is_shutdown and self.peers() == 0:
+            log.warning("zenoh CAN bus %s: no peer reachable at %s after 1 s (still trying)",
+                        self.channel, ", ".join(connect))
 
     _live = 0
     _live_lock = threading.Lock()
@@ -189,17 +271,21 @@ class ZenohCanBus(BusABC):
         return cls._live
 
     def _on_sample(self, sample) -> None:
-        decoded = decode_records(sample.payload.to_bytes())
+        received = time.time()
+        payload = sample.payload.to_bytes()
+        decoded = decode_records(payload)
         if decoded is None:
             return
         sender, records = decoded
         if sender == self._sender and not self.receive_own_messages:
             return
+        if self._relay_pub is not None and sender != self._sender:
+            self._relay_pub.put(payload)      # the hub: to the other peers (the sender drops it)
         receiver = self._receiver
         if receiver is not None:
             receiver(records)
         else:
-            self._rx.put(records)
+            self._rx.put((received, records))
 
     def set_receiver(self, fn) -> None:
         """``fn(records)`` for every sample received from now on, called in
@@ -246,15 +332,15 @@ class ZenohCanBus(BusABC):
         next sample (frames left over by ``recv`` first), or None after
         ``timeout`` seconds (None: wait for ever). No filtering."""
         if self._batch:
-            out = list(self._batch)
+            out = [r for _, r in self._batch]
             self._batch.clear()
             return out
         try:
             if timeout is None:
-                return self._rx.get()
+                return self._rx.get()[1]
             if timeout <= 0:
-                return self._rx.get_nowait()
-            return self._rx.get(timeout=timeout)
+                return self._rx.get_nowait()[1]
+            return self._rx.get(timeout=timeout)[1]
         except queue.Empty:
             return None
 
@@ -262,23 +348,30 @@ class ZenohCanBus(BusABC):
         if not self._batch:
             try:
                 if timeout is None:
-                    self._batch.extend(self._rx.get())
+                    item = self._rx.get()
                 elif timeout <= 0:
-                    self._batch.extend(self._rx.get_nowait())
+                    item = self._rx.get_nowait()
                 else:
-                    self._batch.extend(self._rx.get(timeout=timeout))
+                    item = self._rx.get(timeout=timeout)
             except queue.Empty:
                 return None, False
-        return _message(self._batch.popleft(), self.channel), False
+            received, records = item
+            self._batch.extend((received, r) for r in records)
+        received, record = self._batch.popleft()
+        return _message(record, self.channel, received), False
 
     def shutdown(self) -> None:
         if self._is_shutdown:
             return
         self._receiver = None
+        if getattr(self, "_peer_check", None) is not None:
+            self._peer_check.cancel()
         super().shutdown()
         with ZenohCanBus._live_lock:
             ZenohCanBus._live -= 1
-        for entity in (self._sub, self._pub):
+        for entity in (self._sub, self._pub, self._relay_pub):
+            if entity is None:
+                continue
             try:
                 entity.undeclare()
             except Exception:  # noqa: BLE001 - the session is going away anyway

@@ -79,7 +79,7 @@ def test_receive_own_messages(endpoint):
 
 
 @pytest.mark.parametrize("bad", ["tcp/0.0.0.0:7447", "tcp/192.168.1.2:7447", "udp/127.0.0.1:7447",
-                                 "tcp/localhost:7447", "tcp/127.0.0.1:0", "tcp/127.0.0.1:99999"])
+                                 "tcp/127.0.0.1:0", "tcp/127.0.0.1:99999"])
 def test_only_loopback_endpoints(bad):
     with pytest.raises(UserError, match="loopback"):
         check_endpoint(bad)
@@ -159,11 +159,18 @@ def test_v15_io_serve_answers_and_stops_on_interrupt(endpoint):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         first = json.loads(proc.stdout.readline())
-        assert first == {"serving": "test/serve", "listen": [endpoint], "connect": []}
-        with ZenohCanBus(channel="test/serve", connect=[endpoint], wait_for_peer_s=10) as bus:
+        assert first == {"serving": "test/serve", "listen": [endpoint], "connect": [],
+                         "router": None, "relay": True}
+        with ZenohCanBus(channel="test/serve", connect=[endpoint], wait_for_peer_s=10) as bus, \
+                ZenohCanBus(channel="test/serve", connect=[endpoint], wait_for_peer_s=10) as logger:
             client = RegisterClient(CanTransport(bus, timeout_s=0.5))
             client.wait_ready(10)
+            while logger.recv(0.2) is not None:
+                pass
             assert client.read(A.STATUS_CARD0, 8) == A.STATUS_WATCHDOG
+            seen = [logger.recv(2.0), logger.recv(2.0)]
+            # the logger sees the client's request (through the server's hub) and the response
+            assert sorted((m.arbitration_id >> 23) & 1 for m in seen if m is not None) == [0, 1]
     finally:
         proc.send_signal(signal.SIGINT)
         try:

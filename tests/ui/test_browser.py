@@ -5,7 +5,8 @@ refused and never reaches CPU_2, the controller switches to the impedance law
 (a parameter edited on the page: a bad value refused, a good one applied) and
 back, the emergency stop cuts servo power, the F/T sensor panel opens, reads,
 biases, selects a tool and collects a data file, the hand controller's
-joystick moves the tool point and centring it stops it, and a fault scenario
+joystick moves the tool point and centring it stops it, the live arm view
+draws the arm where pinocchio puts it, and a fault scenario
 injected from the page is detected and acknowledged (servo power back).
 
 The tests share one server and one page and run in file order (the last
@@ -65,6 +66,36 @@ def test_live_values_update(browser_page):
     q1 = page.inner_text("#home-q-1")
     wait_for(lambda: page.inner_text("#home-q-1") != q1, 60, "joint 1's angle to change")
     shot(page, "02-live")
+
+
+def test_the_arm_view_shows_the_arm_where_pinocchio_puts_it(browser_page):
+    """The live side and top views: the tool point drawn for the plant's joint
+    angles is pinocchio's tool position of those angles, and it moves."""
+    import json
+
+    from plant_fmu.pinocchio_model import PinocchioArm
+
+    page = browser_page
+    arm = PinocchioArm("v15")
+    side = page.locator("#arm-side")
+    wait_for(lambda: side.get_attribute("data-tool"), 60, "the arm view to be drawn")
+    seen = set()
+    for _ in range(2):
+        q = json.loads(side.get_attribute("data-q"))
+        tool = json.loads(side.get_attribute("data-tool"))
+        assert np.allclose(tool, arm.tip_position(q), atol=1e-9)
+        seen.add(round(q[0], 5))
+        pts = side.locator(".links").get_attribute("points").split()
+        assert len(pts) == 5                  # base, joints 1-3 (joint 2 at joint 1), tool
+        x, z = (float(v) for v in pts[-1].split(","))
+        assert abs(x - tool[0]) < 1e-4 and abs(z - tool[2]) < 1e-4
+        top = page.locator("#arm-top .links").get_attribute("points").split()
+        x_top, y_top = (float(v) for v in top[-1].split(","))
+        assert abs(y_top - tool[1]) < 1e-4
+        page.wait_for_timeout(700)
+    wait_for(lambda: round(json.loads(side.get_attribute("data-q"))[0], 5) not in seen, 60,
+             "the arm view to move")
+    shot(page, "02b-arm-view")
 
 
 def test_moving_a_sinewave_amplitude_changes_the_motion(browser_page, ui_server):

@@ -72,7 +72,10 @@ def make_info(bridge, operator) -> dict:
     from controller.pi_law import PiGains
     from io_emulator.binary_io import INPUT_BITS, OUTPUT_BITS
 
+    from plant_fmu.parameters import load_robot
+
     lim = bridge.limits
+    kin = load_robot(bridge.robot).kinematics
     scenarios = []
     for sc in find_scenarios([]):
         live = all(i.action != "delay" for i in sc.injections) and (
@@ -83,6 +86,8 @@ def make_info(bridge, operator) -> dict:
         "robot": bridge.robot, "prefix": bridge.layout.prefix, "mode": bridge.mode,
         "own": bridge.own, "controller": bridge.controller_name,
         "joint_min": lim.joint_min, "joint_max": lim.joint_max,
+        "arm": {"joint_xyz": kin.joint_xyz, "joint_rpy": kin.joint_rpy,
+                "tool_xyz": kin.tool_xyz},
         "speed_limit": lim.speed, "pi": {
             "K_P_range": PiGains.K_P_RANGE, "K_I_range": PiGains.K_I_RANGE,
             "limit_range": PiGains.LIMIT_RANGE, "period_ms": bridge.controller_period_ms},

@@ -514,6 +514,7 @@ function onTelemetry(m) {
   }
   if (m.hand) $("hand-read").textContent = (m.hand.axes || []).map(v => Number(v).toFixed(2)).join(", ");
   limitWarning(m.state && m.state.q);
+  drawArm(m);
 }
 
 function drawPlots() {
@@ -536,6 +537,49 @@ function drawPlots() {
   P.stripChart($("plot-current"), [0, 1, 2].map(j => ({ xs: tp, ys: col(pl, 7 + j), colour: C[j] })), "s");
   P.stripChart($("plot-energy"), [{ xs: tp, ys: col(pl, 10), colour: "#6a1b9a" }], "s");
   for (let j = 0; j < 3; j++) P.phasePlot($(`phase-${j + 1}`), col(pl, 1 + j), col(pl, 4 + j), C[j]);
+}
+
+// ---------------------------------------------------------------- the arm
+
+// The joint frames' origins and the tool point at joint angles q (m, base
+// frame): each joint's placement (xyz, then rpy about fixed X, Y, Z) from the
+// robot's kinematics (GET /api/info "arm"), then its rotation q about z.
+function armPoints(q) {
+  const a = ui.info.arm;
+  const mul = (A, B) => A.map(r => [0, 1, 2].map(j => r[0] * B[0][j] + r[1] * B[1][j] + r[2] * B[2][j]));
+  const apply = (R, v) => R.map(r => r[0] * v[0] + r[1] * v[1] + r[2] * v[2]);
+  const rx = t => [[1, 0, 0], [0, Math.cos(t), -Math.sin(t)], [0, Math.sin(t), Math.cos(t)]];
+  const ry = t => [[Math.cos(t), 0, Math.sin(t)], [0, 1, 0], [-Math.sin(t), 0, Math.cos(t)]];
+  const rz = t => [[Math.cos(t), -Math.sin(t), 0], [Math.sin(t), Math.cos(t), 0], [0, 0, 1]];
+  let R = [[1, 0, 0], [0, 1, 0], [0, 0, 1]], p = [0, 0, 0];
+  const pts = [p];
+  for (let j = 0; j < 3; j++) {
+    const d = apply(R, a.joint_xyz[j]);
+    p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+    const [r, pi, y] = a.joint_rpy[j];
+    R = mul(mul(R, mul(rz(y), mul(ry(pi), rx(r)))), rz(q[j]));
+    pts.push(p);
+  }
+  const d = apply(R, a.tool_xyz);
+  pts.push([p[0] + d[0], p[1] + d[1], p[2] + d[2]]);
+  return pts;
+}
+
+function drawArmView(svg, pts, ix, iy, q) {
+  const xy = pts.map(v => [v[ix], v[iy]]);
+  svg.querySelector(".links").setAttribute("points", xy.map(v => v[0].toFixed(4) + "," + v[1].toFixed(4)).join(" "));
+  const g = svg.querySelector(".joints");
+  g.innerHTML = xy.slice(0, 4).map(v => `<circle cx="${v[0].toFixed(4)}" cy="${v[1].toFixed(4)}" r="0.05"/>`).join("");
+  svg.dataset.q = JSON.stringify(q);
+  svg.dataset.tool = JSON.stringify(pts[4]);
+}
+
+function drawArm(m) {
+  const src = (m.plant && m.plant.q) ? m.plant : m.state;
+  if (!src || !src.q || !ui.info || !ui.info.arm) return;
+  const pts = armPoints(src.q);
+  drawArmView($("arm-side"), pts, 0, 2, src.q);
+  drawArmView($("arm-top"), pts, 0, 1, src.q);
 }
 
 function connect() {
