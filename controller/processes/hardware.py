@@ -63,7 +63,7 @@ class HardwareProcess:
             raise
         self.plant_pub = node.counted(lay.plant, "data")
         self.time_pub = node.session.declare_publisher(lay.time, **qos("realtime"))
-        self.start_pub = node.session.declare_publisher(lay.start, **qos("event"))
+        self.start_pub = node.session.declare_publisher(lay.start, **qos("event", json=True))
         self.start_message: dict | None = None
         self._powered = False
         self._next_plant = 0

@@ -158,9 +158,10 @@ class ClockMaster:
         self.finished = threading.Event()
         self.mark_ms = int(mark_ms)
         self._next_mark = 0
-        self._tick_pub = session.declare_publisher(layout.tick, **qos("realtime"))
+        self._tick_pub = session.declare_publisher(layout.tick, **qos("realtime", json=True))
         self._proc_pubs: dict[str, object] = {}     # process -> publisher of its ticks
-        self._finished_pub = session.declare_publisher(layout.finished, **qos("realtime"))
+        self._finished_pub = session.declare_publisher(layout.finished,
+                                                       **qos("realtime", json=True))
         self._done_sub = session.declare_subscriber(layout.done, self._on_done)
         self._reg = session.declare_queryable(layout.register, self._on_register)
         self._alive = session.liveliness().declare_subscriber(layout.all_alive, self._on_alive,
@@ -370,7 +371,7 @@ class ClockMaster:
             pub = self._proc_pubs.get(proc)
             if pub is None:
                 pub = self._proc_pubs[proc] = self.session.declare_publisher(
-                    tick_key(self.layout, proc), **qos("realtime"))
+                    tick_key(self.layout, proc), **qos("realtime", json=True))
             msg = {"t_ms": t, "due": {proc: names}, "seq": seq}
             if lost:
                 msg["lost"] = lost
@@ -420,7 +421,7 @@ class ClockParticipant:
         self.tasks: dict[str, Task] = {}
         self._ticks: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
-        self._done_pub = session.declare_publisher(layout.done, **qos("realtime"))
+        self._done_pub = session.declare_publisher(layout.done, **qos("realtime", json=True))
         self._tick_sub = session.declare_subscriber(tick_key(layout, process), self._on_tick)
         self._fin_sub = session.declare_subscriber(layout.finished, self._on_finished)
         self.finished = threading.Event()

@@ -96,7 +96,8 @@ class Node:
         listen, connect = config.ports.session(name)
         self.session = zenoh.open(loopback_config(listen, connect))
         self._events = self.counted(self.layout.events(name), "event")
-        self._stats_pub = self.session.declare_publisher(self.layout.stats(name), **qos("event"))
+        self._stats_pub = self.session.declare_publisher(self.layout.stats(name),
+                                                      **qos("event", json=True))
         self._entities.append(self._stats_pub)
         self._entities.append(self.session.liveliness().declare_subscriber(
             self.layout.all_alive, self._on_alive, history=True))

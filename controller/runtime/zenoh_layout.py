@@ -135,12 +135,15 @@ class Layout:
 # ---------------------------------------------------------------- QoS
 
 
-def qos(kind: str) -> dict:
+def qos(kind: str, json: bool = False) -> dict:
     """Publisher options: ``"realtime"`` (setpoint / state / clock: express,
     real-time priority, reliable, blocking - nothing is dropped), ``"data"``
-    (telemetry: data-high priority, reliable, blocking) or ``"event"``."""
+    (telemetry: data-high priority, reliable, blocking) or ``"event"``;
+    ``json``: the payloads are JSON (encoding ``application/json``)."""
     import zenoh
 
+    if json:
+        return dict(qos(kind), encoding=zenoh.Encoding.APPLICATION_JSON)
     if kind == "realtime":
         return dict(express=True, priority=zenoh.Priority.REAL_TIME,
                     congestion_control=zenoh.CongestionControl.BLOCK,
@@ -269,7 +272,8 @@ def request_all(session, key: str, message: dict | None = None, timeout_s: float
     payload = encode(message or {})
     out = []
     for reply in session.get(key, payload=payload, timeout=float(timeout_s),
-                             consolidation=zenoh.ConsolidationMode.NONE):
+                             consolidation=zenoh.ConsolidationMode.NONE,
+                             encoding=zenoh.Encoding.APPLICATION_JSON):
         if reply.ok is not None:
             out.append(decode(reply.ok.payload))
         else:
