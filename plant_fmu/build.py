@@ -22,6 +22,7 @@ from pathlib import Path
 import fmpy
 
 from plant_fmu import generate
+from plant_fmu.fmu_documentation import markdown_html
 from plant_fmu.parameters import ROBOTS_TOML
 
 __all__ = ["BuildError", "build_dir", "build_fmu", "c_compiler", "fmi_headers", "fmu_path"]
@@ -36,6 +37,7 @@ def _inputs() -> list[Path]:
     return [C_DIR / f for f in C_SOURCES + HEADERS + ("README.md",)] + [
         Path(generate.__file__),
         Path(__file__).with_name("variables.py"),
+        Path(__file__).with_name("fmu_documentation.py"),
         ROBOTS_TOML,
         Path(__file__),
     ]
@@ -104,7 +106,7 @@ def build_fmu(force: bool = False) -> Path:
         src.mkdir()
         for f in C_SOURCES + HEADERS:
             shutil.copy(C_DIR / f, src / f)
-        (src / "model_variables.h").write_text(generate.model_header())
+        (src / "model_variables.h").write_text(generate.model_header(digest))
         for f in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
             shutil.copy(fmi_headers() / f, src / f)
         (tmp / "modelDescription.xml").write_text(generate.model_description(digest))
@@ -120,9 +122,9 @@ def build_fmu(force: bool = False) -> Path:
         if proc.returncode != 0:
             raise BuildError(f"C build failed:\n{' '.join(cmd)}\n{proc.stderr}")
         (tmp / "documentation").mkdir()
-        (tmp / "documentation" / "index.md").write_text(
-            (C_DIR / "README.md").read_text() + "\n" + generate.variable_table_markdown()
-        )
+        doc = (C_DIR / "README.md").read_text() + "\n" + generate.variable_table_markdown()
+        (tmp / "documentation" / "index.md").write_text(doc)
+        (tmp / "documentation" / "index.html").write_text(markdown_html(doc, "ReisV15 plant FMU"))
         partial = out_dir / f".{generate.MODEL_IDENTIFIER}.fmu.partial"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
             for p in sorted(tmp.rglob("*")):

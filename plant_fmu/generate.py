@@ -13,6 +13,7 @@ from plant_fmu.variables import STATES, Variable, bool_variables, parameter_valu
 
 __all__ = [
     "MODEL_IDENTIFIER",
+    "guid",
     "N_EVENT_INDICATORS",
     "model_description",
     "model_header",
@@ -37,8 +38,16 @@ def _c_double(x: float) -> str:
     return repr(float(x)) if x == x else "NAN"
 
 
-def model_header() -> str:
-    """The C header of value references, start values, ranges and names."""
+def guid(guid_seed: str) -> str:
+    """The FMU's GUID: from the build's sources (the same in the header and
+    modelDescription.xml)."""
+    h = hashlib.sha256(guid_seed.encode()).hexdigest()
+    return f"{{{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}}}"
+
+
+def model_header(guid_seed: str = "") -> str:
+    """The C header of value references, start values, ranges and names, and
+    the GUID fmi2Instantiate checks."""
     defaults = _defaults()
     reals, bools = real_variables(), bool_variables()
     lines = [
@@ -46,6 +55,7 @@ def model_header() -> str:
         "#ifndef MODEL_VARIABLES_H",
         "#define MODEL_VARIABLES_H",
         f'#define MODEL_IDENTIFIER {MODEL_IDENTIFIER}',
+        f'#define MODEL_GUID "{guid(guid_seed)}"',
         f"#define N_REAL {len(reals)}",
         f"#define N_BOOL {len(bools)}",
         f"#define N_STATES {len(STATES)}",
@@ -100,6 +110,9 @@ _UNITS = {
     "V": dict(kg=1, m=2, s=-3, A=-1), "V.s/rad": dict(kg=1, m=2, s=-2, A=-1, rad=-1),
     "A": dict(A=1), "A/V": dict(kg=-1, m=-2, s=3, A=2), "J": dict(kg=1, m=2, s=-2),
     "W": dict(kg=1, m=2, s=-3), "N/m": dict(kg=1, s=-2), "N.s/m": dict(kg=1, s=-1),
+    # ratios: dimensionless, named for what they divide (a gain of volts per volt, radians of
+    # the joint per radian of the motor)
+    "V/V": {}, "rad/rad": {},
 }
 
 
@@ -121,8 +134,7 @@ def model_description(guid_seed: str) -> str:
     reals, bools = real_variables(), bool_variables()
     everything = list(reals) + list(bools)
     index = {v.name: i + 1 for i, v in enumerate(everything)}
-    guid = hashlib.sha256(guid_seed.encode()).hexdigest()
-    guid = f"{{{guid[:8]}-{guid[8:12]}-{guid[12:16]}-{guid[16:20]}-{guid[20:32]}}}"
+    the_guid = guid(guid_seed)
     sources = "".join(
         f'\n      <File name="{f}"/>' for f in ("fmi2_interface.c", "v15_model.c")
     )
@@ -131,7 +143,7 @@ def model_description(guid_seed: str) -> str:
         "<fmiModelDescription",
         '  fmiVersion="2.0"',
         f'  modelName="{MODEL_IDENTIFIER}"',
-        f'  guid="{guid}"',
+        f'  guid="{the_guid}"',
         '  description="Reis V15 links 1-3: mechanism, harmonic drives, DC motors, '
         'PWM servo amplifiers with their velocity loop"',
         '  generationTool="v15hil plant_fmu/generate.py"',

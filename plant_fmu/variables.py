@@ -123,13 +123,13 @@ def _parameters() -> Iterator[Variable]:
         for c_ in (1, 2, 3):
             n, c = _idx("motor_to_joint", r, c_)
             yield Variable(n, c, description="transmission: joint speed = matrix * motor speed",
-                           minimum=-1.0, maximum=1.0,
+                           unit="rad/rad", minimum=-1.0, maximum=1.0,
                            source=f"drives.motor_to_joint.{r-1}.{c_-1}", **P)
     for name, desc, unit, lo, hi, src in (
         ("V_cc", "supply voltage", "V", 0.0, 1000.0, "drives.V_cc"),
         ("I_quiescent", "bridge no-load current per drive", "A", 0.0, 10.0, "drives.I_quiescent"),
         ("i_max", "armature current limit", "A", 0.0, 1000.0, "drives.i_max"),
-        ("amp_K_P", "servo amplifier velocity-loop gain", "", 0.0, 1e4, "amplifier.K_P"),
+        ("amp_K_P", "servo amplifier velocity-loop gain", "V/V", 0.0, 1e4, "amplifier.K_P"),
         ("K_tach", "tachometer feedback after divider", "V.s/rad", 0.0, 10.0, "amplifier.K_tach"),
         ("K_SF", "current command scale", "A/V", 0.0, 1e3, "amplifier.K_SF"),
         ("v_in_max", "amplifier input range (clipped)", "V", 0.0, 100.0, "amplifier.v_in_max"),

@@ -78,11 +78,23 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean on, size_t n,
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String location, const fmi2CallbackFunctions *cb,
                               fmi2Boolean visible, fmi2Boolean logging) {
-    (void)location; (void)visible; (void)guid;
+    (void)location; (void)visible;
     if (!cb || !cb->logger) return NULL;
     if (!name || !name[0]) {
         cb->logger(cb->componentEnvironment, "?", fmi2Error, "logStatusError",
                    "fmi2Instantiate: missing instance name");
+        return NULL;
+    }
+    if (!guid || strcmp(guid, MODEL_GUID) != 0) {
+        /* another build's modelDescription.xml: its variables may not be ours */
+        cb->logger(cb->componentEnvironment, name, fmi2Error, "logStatusError",
+                   "fmi2Instantiate: GUID %s is not this FMU's (" MODEL_GUID ")",
+                   guid ? guid : "(null)");
+        return NULL;
+    }
+    if (type != fmi2ModelExchange && type != fmi2CoSimulation) {
+        cb->logger(cb->componentEnvironment, name, fmi2Error, "logStatusError",
+                   "fmi2Instantiate: unknown FMU type");
         return NULL;
     }
     Instance *c = (Instance *)calloc(1, sizeof(Instance));
@@ -257,19 +269,18 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
                     BOOL_NAME[vr[i]]);
             return fmi2Error;
         }
-    }
-    for (size_t i = 0; i < n; i++) {
-        int v = value[i] ? 1 : 0;
-        /* a discrete input changed outside event mode (some importers do this
-         * from their root-finding callback): take it, and ask for an event at
-         * the next completed integrator step so the brakes are decided there */
-        if (c->type == fmi2ModelExchange && c->state == S_CONT && c->m.b[vr[i]] != v) {
-            c->event_pending = 1;
-            log_msg(c, fmi2OK, "logEvents", "fmi2SetBoolean: %s changed in continuous-time mode",
-                    BOOL_NAME[vr[i]]);
+        /* FMI 2.0 (Model Exchange): discrete inputs change only in event mode;
+         * the same value again is no change (importers re-apply all inputs
+         * from their root-finding callbacks) */
+        if (c->type == fmi2ModelExchange && c->state == S_CONT
+            && c->m.b[vr[i]] != (value[i] ? 1 : 0)) {
+            log_msg(c, fmi2Error, "logStatusError",
+                    "fmi2SetBoolean: %s is a discrete input: change it in event mode "
+                    "(fmi2EnterEventMode first), not in continuous-time mode", BOOL_NAME[vr[i]]);
+            return fmi2Error;
         }
-        c->m.b[vr[i]] = v;
     }
+    for (size_t i = 0; i < n; i++) c->m.b[vr[i]] = value[i] ? 1 : 0;
     c->m.outputs_valid = 0;
     return fmi2OK;
 }

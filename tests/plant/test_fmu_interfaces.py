@@ -52,6 +52,11 @@ def test_model_exchange_agrees_with_co_simulation(fmu_file):
     assert me["energy_total"][n - 1] == pytest.approx(cs["energy_total"][n - 1], rel=5e-3)
 
 
+# fmpy's root function re-applies every input, servo_enable included, in
+# continuous-time mode; the FMU refuses that change (FMI 2.0: discrete inputs
+# change in event mode) and fmpy applies it at the input event right after -
+# the refusal inside fmpy's callback shows as an unraisable exception
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_brakes_in_model_exchange_hold_after_servo_off(fmu_file):
     sig = _input_signal(servo_off_at=1.0)
     r = simulate_fmu(str(fmu_file), fmi_type="ModelExchange", stop_time=2.0,

@@ -80,18 +80,20 @@ def test_the_arm_view_shows_the_arm_where_pinocchio_puts_it(browser_page):
     side = page.locator("#arm-side")
     wait_for(lambda: side.get_attribute("data-tool"), 60, "the arm view to be drawn")
     seen = set()
+    read_view = """() => { const s = document.getElementById("arm-side");
+        return [s.dataset.q, s.dataset.tool, s.querySelector(".links").getAttribute("points"),
+                document.querySelector("#arm-top .links").getAttribute("points")]; }"""
     for _ in range(2):
-        q = json.loads(side.get_attribute("data-q"))
-        tool = json.loads(side.get_attribute("data-tool"))
+        q, tool, side_pts, top_pts = page.evaluate(read_view)       # one frame of the page
+        q, tool = json.loads(q), json.loads(tool)
         assert np.allclose(tool, arm.tip_position(q), atol=1e-9)
         seen.add(round(q[0], 5))
-        pts = side.locator(".links").get_attribute("points").split()
+        pts = side_pts.split()
         assert len(pts) == 5                  # base, joints 1-3 (joint 2 at joint 1), tool
         x, z = (float(v) for v in pts[-1].split(","))
         assert abs(x - tool[0]) < 1e-4 and abs(z - tool[2]) < 1e-4
-        top = page.locator("#arm-top .links").get_attribute("points").split()
-        x_top, y_top = (float(v) for v in top[-1].split(","))
-        assert abs(y_top - tool[1]) < 1e-4
+        x_top, y_top = (float(v) for v in top_pts.split()[-1].split(","))
+        assert abs(x_top - tool[0]) < 1e-4 and abs(y_top - tool[1]) < 1e-4
         page.wait_for_timeout(700)
     wait_for(lambda: round(json.loads(side.get_attribute("data-q"))[0], 5) not in seen, 60,
              "the arm view to move")
