@@ -90,3 +90,59 @@ def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(confi
         pytest.skip(why)
     assert rms.max() < 2e-3, rms                       # within 2 mrad RMS, every joint
     assert all(p["servo_powered"] for p in plant)
+
+
+PLANNER = """
+import json, sys, time, zenoh
+conf = zenoh.Config()
+conf.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+q0 = [float(x) for x in sys.argv[2].split(",")]
+with zenoh.open(conf) as s:
+    pub = s.declare_publisher("v15/cpu1/setpoint")
+    k = 0
+    while True:                    # a ramp on joint 1, 10 ms apart, stamped by count
+        k += 1
+        q = [q0[0] + min(k, 200) * 1e-4, q0[1], q0[2]]
+        pub.put(json.dumps({"t_ms": 10 * k, "q": q, "qd": None, "planner": "mine", "seq": k}))
+        time.sleep(0.01)
+"""
+
+POLLER = """
+import sys, time, can
+bus = can.Bus(interface="zenoh", channel="v15/can/cpu0", connect=sys.argv[1])
+while True:                        # read card 0's status register, 20 times a second
+    bus.send(can.Message(arbitration_id=0x0A010000, data=bytes([0x11, 0, 0xFC, 3, 1, 0, 0, 0])))
+    time.sleep(0.05)
+"""
+
+
+@pytest.mark.parametrize("proc", ["cpu1", "cpu0"])
+def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
+    from controller.runtime.external import endpoints
+    from controller.runtime.run import Run
+
+    cfg = config(mode="realtime", external=(proc,))
+    ep = endpoints(cfg, proc)
+    args = ([PLANNER, ep["listen"], ",".join(str(x) for x in cfg.q_start)] if proc == "cpu1"
+            else [POLLER, ep["can"]])
+    prog = subprocess.Popen([sys.executable, "-c"] + args)
+    run = Run(cfg, record=tmp_path / f"{proc}.mcap")
+    try:
+        run.start(timeout_s=120.0, external_timeout_s=60.0)
+        assert proc not in run.supervisor.procs           # not started by the run
+        wait_until(lambda: run.state is not None and run.state["t_ms"] >= 2500, 60,
+                   "CPU_2's state at t >= 2.5 s")
+        if proc == "cpu1":                                 # CPU_2 follows the outside planner
+            assert run.state["setpoint"][0] == pytest.approx(cfg.q_start[0] + 0.02, abs=1e-9)
+            assert run.state["mode"] == "running"
+        prog.send_signal(signal.SIGKILL)
+        prog.wait(10)
+        wait_until(lambda: any(e.get("kind") == "lost" and e.get("process_lost") == proc
+                               for e in run.events), 10, f"{proc} lost")
+        run.stop()
+    finally:
+        run.close()
+        if prog.poll() is None:
+            prog.kill()
+            prog.wait(10)
