@@ -189,10 +189,11 @@ class Run:
 
     # ---- start ----
 
-    def start(self, timeout_s: float = 120.0, external_timeout_s: float | None = None) -> "Run":
+    def start(self, timeout_s: float = 120.0, external_timeout_s: float | None = None,
+              should_stop=None) -> "Run":
         """Spawn the processes and wait until the run has started (with
         ``--external``: until the outside programs have joined too; None: as
-        long as it takes)."""
+        long as it takes, or until ``should_stop()``: Ctrl-C)."""
         import zenoh
 
         from controller.recording.mcap_writer import RecordingWriter
@@ -231,6 +232,8 @@ class Run:
                         f"{n} (exit code {c})" for n, c in sorted(dead.items()))
                         + "; see the messages above")
                 waiting = set(cfg.external) - self.alive        # outside programs not seen yet
+                if waiting and should_stop is not None and should_stop():
+                    raise KeyboardInterrupt                     # Ctrl-C while waiting for them
                 if waiting and external_timeout_s is None:
                     deadline = time.monotonic() + timeout_s     # as long as it takes
                 elif waiting and time.monotonic() > ext_deadline:
@@ -489,7 +492,7 @@ def run_with_signals(run: Run, progress=None) -> dict:
     for s in signals:
         signal.signal(s, handler)
     try:
-        run.start()
+        run.start(should_stop=stop.is_set)
         run.wait(stop, progress)
         return run.stop()
     finally:
