@@ -77,21 +77,24 @@ def main():
         latest["q"], latest["qd"] = msg["q"], msg.get("qd") or [0.0, 0.0, 0.0]
         got.set()
     sub = session.declare_subscriber(f"{a.prefix}/cpu1/setpoint", on_setpoint)
-    while True:                                         # the hardware answers once it is up
-        try:
+    while not got.is_set():             # until the run starts: poll the hardware (the run
+        try:                            # hears the program by its traffic on the bus)
             regs.transact([("r", ENCODER[0], 16)])
-            break
         except TimeoutError:
-            time.sleep(0.1)
-    got.wait()                                          # the run started: the arm stands at
-    q0 = list(latest["q"])                              # the first setpoint, the start posture
+            pass                        # not up yet
+        got.wait(0.1)
+    q0 = list(latest["q"])              # the arm stands at the first setpoint: the start posture
     raw = regs.transact([("r", e, 16) for e in ENCODER])
     counts, integral, t_next = [0, 0, 0], [0.0, 0.0, 0.0], time.monotonic()
     regs.transact([("w", WATCHDOG, 8, 0xFF), ("w", RELAYS, 8, 1)])   # servo power on
     try:
         while True:
-            # reload the watchdog (20 ms), read the encoders
-            now = regs.transact([("w", WATCHDOG, 8, 0xFF)] + [("r", e, 16) for e in ENCODER])[1:]
+            t_next = max(t_next + PERIOD, time.monotonic() - PERIOD)   # late: no catch-up burst
+            try:                                        # reload the watchdog (20 ms), read the encoders
+                now = regs.transact([("w", WATCHDOG, 8, 0xFF)] + [("r", e, 16) for e in ENCODER])[1:]
+            except TimeoutError:                        # a lost exchange: skip this cycle
+                time.sleep(max(0.0, t_next - time.monotonic()))
+                continue
             for j in range(3):                          # extend the 16-bit counters
                 counts[j] += (now[j] - raw[j] + 32768) % 65536 - 32768
             raw = now
@@ -105,8 +108,10 @@ def main():
                 u.append(K_P * e + K_I * integral[j] + K_V * qd[j])
             out = [max(-LIMIT, min(LIMIT, round(sum(S[i][k] * u[k] for k in range(3)))))
                    for i in range(3)]
-            regs.transact([("w", SERVO[j], 16, out[j]) for j in range(3)])
-            t_next += PERIOD
+            try:
+                regs.transact([("w", SERVO[j], 16, out[j]) for j in range(3)])
+            except TimeoutError:
+                pass                                    # the next cycle writes them again
             time.sleep(max(0.0, t_next - time.monotonic()))
     except KeyboardInterrupt:
         pass

@@ -14,7 +14,7 @@ builds the router's own configuration; it listens on loopback unless
 >>> check_endpoint("tcp/10.0.0.1:7447")
 Traceback (most recent call last):
 ...
-v15hil.errors.UserError: zenoh endpoint 'tcp/10.0.0.1:7447': only tcp/127.0.0.1:PORT is allowed (loopback)
+v15hil.errors.UserError: zenoh endpoint 'tcp/10.0.0.1:7447': only tcp/127.0.0.1:PORT (or tcp/localhost:PORT) is allowed (loopback)
 >>> check_router_endpoint("tcp/controller-host:7447")
 'tcp/controller-host:7447'
 """

@@ -12,7 +12,7 @@ URDF moves it with the recorded joint angles.
 >>> xml = urdf("v15")
 >>> xml.count("<joint ") , 'type="revolute"' in xml
 (4, True)
->>> [round(x, 3) for x in link_transforms("v15", [0.0, 0.0, 0.0])[1][1]]
+>>> [round(x, 3) for x in link_transforms("v15", [0.0, 0.0, 0.0])[0][2]]
 [0.0, 0.0, 0.4]
 """
 

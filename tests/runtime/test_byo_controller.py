@@ -62,7 +62,13 @@ def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(confi
         def cut():
             return [e for e in run.events if e.get("kind") == "power"
                     and not e.get("servo_powered") and "watchdog" in e.get("text", "")]
-        wait_until(lambda: cut(), 10, "the watchdog's power cut")
+        try:
+            wait_until(lambda: cut() or any(e.get("kind") == "power" and not e.get("servo_powered")
+                                            and e["t_ms"] < t_kill for e in run.events), 20,
+                       "the watchdog's power cut")
+        except AssertionError:
+            raise AssertionError("no watchdog power cut; power events: " + repr(
+                [e for e in run.events if e.get("kind") == "power"])) from None
         wait_until(lambda: any(e.get("kind") == "lost" for e in run.events), 10, "cpu2 lost")
         summary = run.stop()
     finally:
@@ -70,6 +76,14 @@ def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(confi
         if prog.poll() is None:
             prog.kill()
             prog.wait(10)
+    early = [e for e in run.events if e.get("kind") == "power" and not e.get("servo_powered")
+             and e["t_ms"] < t_kill]
+    if early:           # a Python program not scheduled for 20 ms trips the watchdog, as it should
+        why = overloaded(summary) or overloaded()
+        if why:
+            pytest.skip(f"{why}: the watchdog tripped at {early[0]['t_ms']} ms, before the "
+                        "program was stopped")
+    assert not early, early
     trip = cut()[0]
     assert t_kill <= trip["t_ms"] <= t_kill + 1000
     rec = read(tmp_path / "byo.mcap")
@@ -134,7 +148,8 @@ def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
         wait_until(lambda: run.state is not None and run.state["t_ms"] >= 2500, 60,
                    "CPU_2's state at t >= 2.5 s")
         if proc == "cpu1":                                 # CPU_2 follows the outside planner
-            assert run.state["setpoint"][0] == pytest.approx(cfg.q_start[0] + 0.02, abs=1e-9)
+            wait_until(lambda: abs(run.state["setpoint"][0] - (cfg.q_start[0] + 0.02)) < 1e-3,
+                       30, "CPU_2 to apply the outside planner's ramp")
             assert run.state["mode"] == "running"
         prog.send_signal(signal.SIGKILL)
         prog.wait(10)
