@@ -161,3 +161,31 @@ def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
         if prog.poll() is None:
             prog.kill()
             prog.wait(10)
+
+
+def test_the_examples_constants_are_the_robots():
+    """The example may not import the project, so it spells the robot's facts
+    out: they must be robots.toml's (and the register map's)."""
+    import importlib.util
+    import math
+
+    from controller.hardware_parameters import hardware_parameters
+    from controller.pi_law import PiGains, servo_direction_matrix
+    from io_emulator import addresses as A
+    from plant_fmu.parameters import load_robot
+
+    spec = importlib.util.spec_from_file_location("pi_controller_example", EXAMPLE)
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    robot = load_robot("v15")
+    hw = hardware_parameters(robot)
+    T = np.asarray(robot.drives.motor_to_joint)
+    assert np.array_equal(np.asarray(ex.T), T)
+    assert np.allclose(np.asarray(ex.S), servo_direction_matrix(T), atol=1e-12)
+    assert ex.RAD_PER_COUNT == 2 * math.pi / hw.encoder_counts_per_rev
+    assert ex.ENCODER == tuple(A.ENCODER[:3]) and ex.SERVO == tuple(A.SERVO_DRIVER[:3])
+    assert ex.WATCHDOG == A.WATCHDOG_CARD0 and ex.RELAYS == A.SERVO_ENABLE_CARD0
+    gains = PiGains()
+    assert (ex.K_P, ex.K_I, ex.LIMIT) == (gains.K_P[0], gains.K_I[0], gains.limit)
+    amp = robot.amplifier
+    assert ex.K_V == pytest.approx(amp.K_tach / (abs(T[0, 0]) * hw.K_DAC))
