@@ -42,9 +42,11 @@ class Registers:
             pending[self.tag] = addr
             order.append(self.tag)
         results, deadline = {}, time.monotonic() + timeout
-        while pending and time.monotonic() < deadline:
+        while pending:                                  # (past the deadline: what has arrived)
             m = self.bus.recv(max(0.0, deadline - time.monotonic()))
-            if m is None or m.arbitration_id >> 23 != (0x0A << 1 | 1):
+            if m is None:
+                break
+            if m.arbitration_id >> 23 != (0x0A << 1 | 1):
                 continue                                # not a response of our protocol
             tag = m.arbitration_id & 0xFFFF
             status, addr, value, error = struct.unpack(">BIHB", bytes(m.data))
@@ -109,7 +111,8 @@ def main():
             out = [max(-LIMIT, min(LIMIT, round(sum(S[i][k] * u[k] for k in range(3)))))
                    for i in range(3)]
             try:
-                regs.transact([("w", SERVO[j], 16, out[j]) for j in range(3)])
+                regs.transact([("w", SERVO[j], 16, out[j]) for j in range(3)]
+                              + [("w", WATCHDOG, 8, 0xFF)])     # reloaded twice a cycle
             except TimeoutError:
                 pass                                    # the next cycle writes them again
             time.sleep(max(0.0, t_next - time.monotonic()))

@@ -50,7 +50,7 @@ def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(confi
     cfg = config(mode="realtime", planner="sinewave", planner_params=WAVE, external=("cpu2",))
     ep = endpoints(cfg, "cpu2")
     prog = subprocess.Popen([sys.executable, str(EXAMPLE), "--can", ep["can"],
-                             "--listen", ep["listen"]])
+                             "--listen", ep["listen"]], stderr=open(tmp_path / "prog.err", "w"))
     run = Run(cfg, record=tmp_path / "byo.mcap")
     try:
         run.start(timeout_s=120.0, external_timeout_s=60.0)
@@ -81,9 +81,9 @@ def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(confi
     if early:           # a Python program not scheduled for 20 ms trips the watchdog, as it should
         why = overloaded(summary) or overloaded()
         if why:
-            pytest.skip(f"{why}: the watchdog tripped at {early[0]['t_ms']} ms, before the "
-                        "program was stopped")
-    assert not early, early
+            pytest.skip(f"{why}: servo power went off at {early[0]['t_ms']} ms "
+                        f"({early[0]['text']}), before the program was stopped")
+    assert not early, (early, (tmp_path / "prog.err").read_text()[-2000:])
     trip = cut()[0]
     assert t_kill <= trip["t_ms"] <= t_kill + 1000
     rec = read(tmp_path / "byo.mcap")
