@@ -78,6 +78,18 @@ def prepare(config: RunConfig, need_end: bool = True) -> RunConfig:
     return config
 
 
+def wall_start_ns(start: dict) -> int:
+    """t = 0 of a real-time run on this host's wall clock (ns since 1970):
+    the start message's monotonic epoch on the hardware's host, or (another
+    host) now plus the start's lead."""
+    import socket
+
+    now_ns, now_mono = time.time_ns(), time.monotonic()
+    if start.get("host") == socket.gethostname() and "epoch_monotonic" in start:
+        return now_ns + int(round((float(start["epoch_monotonic"]) - now_mono) * 1e9))
+    return now_ns + int(round(float(start.get("lead_s", 0.0)) * 1e9))
+
+
 class Run:
     """One run of the four processes (see the module text).
 
@@ -93,6 +105,7 @@ class Run:
         self.session = None
         self.writer = None
         self.recorder = None
+        self.external = None                 # ExternalWatch of --external programs
         self._entities: list = []
         self.alive: set[str] = set()
         self.lost: list[tuple[str, int]] = []        # (process, t_ms) died before the stop
@@ -118,6 +131,8 @@ class Run:
         t = msg.get("t_ms")
         if isinstance(t, (int, float)) and t > self.t_ms:
             self.t_ms = int(t)
+        if key == lay.setpoint and self.external is not None:
+            self.external.seen("cpu1")
         if key == lay.state:
             self.state = msg
         elif key == lay.plant:
@@ -155,7 +170,9 @@ class Run:
         try:
             self.start_message = decode(sample.payload)
         except UserError:
-            pass
+            return
+        if self.writer is not None and not self.config.lockstep:
+            self.writer.set_start(wall_start_ns(self.start_message))
 
     def _supervisor_event(self, kind: str, text: str, **fields) -> None:
         """An event of the supervisor, written to the recording directly."""
@@ -172,8 +189,11 @@ class Run:
 
     # ---- start ----
 
-    def start(self, timeout_s: float = 120.0) -> "Run":
-        """Spawn the processes and wait until the run has started."""
+    def start(self, timeout_s: float = 120.0, external_timeout_s: float | None = None,
+              should_stop=None) -> "Run":
+        """Spawn the processes and wait until the run has started (with
+        ``--external``: until the outside programs have joined too; None: as
+        long as it takes, or until ``should_stop()``: Ctrl-C)."""
         import zenoh
 
         from controller.recording.mcap_writer import RecordingWriter
@@ -183,7 +203,8 @@ class Run:
         cfg = self.config
         lay = self.layout
         self.writer = RecordingWriter(self.record_path, {"settings": cfg.describe()},
-                                      overwrite=self.overwrite)
+                                      overwrite=self.overwrite, robot=cfg.robot,
+                                      clock="virtual" if cfg.lockstep else "wall")
         try:
             listen, connect = cfg.ports.session("supervisor")
             self.session = zenoh.open(loopback_config(listen, connect))
@@ -195,14 +216,29 @@ class Run:
             self.recorder = RunRecorder(self.session, lay, self.writer, cfg.lockstep,
                                         on_message=self._on_message)
             for name in START_ORDER:
-                self.supervisor.spawn(name)
+                if name not in cfg.external:
+                    self.supervisor.spawn(name)
+            if cfg.external:
+                from controller.runtime.external import ExternalWatch
+
+                self.external = ExternalWatch(cfg, self.session)
+                self._tell_external()
             deadline = time.monotonic() + timeout_s
+            ext_deadline = time.monotonic() + (external_timeout_s or 0.0)
             while not (set(PROCESSES) <= self.alive and self.start_message is not None):
                 dead = self.supervisor.exited()
                 if dead:
                     raise UserError("process(es) exited during start-up: " + ", ".join(
                         f"{n} (exit code {c})" for n, c in sorted(dead.items()))
                         + "; see the messages above")
+                waiting = set(cfg.external) - self.alive        # outside programs not seen yet
+                if waiting and should_stop is not None and should_stop():
+                    raise KeyboardInterrupt                     # Ctrl-C while waiting for them
+                if waiting and external_timeout_s is None:
+                    deadline = time.monotonic() + timeout_s     # as long as it takes
+                elif waiting and time.monotonic() > ext_deadline:
+                    raise UserError(f"the external {', '.join(sorted(waiting))} did not join "
+                                    f"within {external_timeout_s:g} s")
                 if time.monotonic() > deadline:
                     missing = sorted(set(PROCESSES) - self.alive)
                     raise UserError(f"the run did not start within {timeout_s:g} s"
@@ -218,6 +254,16 @@ class Run:
             self._supervisor_event("start", "run started", epoch_monotonic=self.epoch,
                                    wall_clock=datetime.datetime.now().isoformat(timespec="milliseconds"))
         return self
+
+    def _tell_external(self) -> None:
+        from controller.runtime.external import endpoints
+
+        for name in self.config.external:
+            ep = endpoints(self.config, name)
+            can_part = (f"CAN bus {ep['can']} (channel {ep['can_channel']}), "
+                        if "can" in ep else "")
+            print(f"v15 run: waiting for the external {name}: {can_part}Zenoh listen "
+                  f"{ep['listen']} (docs/byo_controller.md)", file=sys.stderr, flush=True)
 
     # ---- running ----
 
@@ -263,7 +309,7 @@ class Run:
         """Servo power off first: cpu2 stops and opens the relays; True once
         the hardware confirms no power."""
         lay = self.layout
-        if "cpu2" in self.alive:
+        if "cpu2" in self.alive and "cpu2" not in self.config.external:
             try:
                 request(self.session, lay.control("cpu2"), {"command": "servo_off"}, 5.0)
             except RequestFailed:
@@ -309,6 +355,8 @@ class Run:
             time.sleep(0.05)      # the last events of the stopping processes
             self.recorder.close()
         for name in STOP_ORDER:
+            if name in cfg.external:
+                continue
             code = codes.get(name)
             self._supervisor_event("exit", f"{name} exited (code {code})", exit_code=code,
                                    exited=name)
@@ -392,6 +440,9 @@ class Run:
         """Kill whatever is left (by pid) and close the session and the file."""
         self._stopping = True
         self.supervisor.close()
+        if self.external is not None:
+            self.external.close()
+            self.external = None
         if self.recorder is not None:
             try:
                 self.recorder.close()
@@ -441,7 +492,7 @@ def run_with_signals(run: Run, progress=None) -> dict:
     for s in signals:
         signal.signal(s, handler)
     try:
-        run.start()
+        run.start(should_stop=stop.is_set)
         run.wait(stop, progress)
         return run.stop()
     finally:
