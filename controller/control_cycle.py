@@ -91,6 +91,12 @@ class ControlCycle:
         transaction timeout) is sent again up to this many times within the
         cycle (counted in ``lost_transactions``); still lost, it is a fatal
         error like a refused access.
+    :param step_guard: refuse a new setpoint that steps further from the
+        last one than the joints can follow in one cycle (planner.follow_limits):
+        the SETPOINT_STEP fault, the last good setpoint held. Always on in
+        CPU_2; off only for a bench characterisation of the bare loop's step
+        response. Laws whose command passes through their own target dynamics
+        (``filters_setpoint``: the impedance law) are not guarded.
     """
 
     def __init__(self, client, robot="v15", law: ControllerLaw | None = None, period_ms: int = 10,
@@ -98,7 +104,7 @@ class ControlCycle:
                  homing_order=(0, 1, 2), wait_for_start: bool = False,
                  enable_settle_cycles: int = 2, jump_margin: float = 1.5,
                  switch_hold_cycles: int = 2, messages: OperatorMessages | None = None,
-                 can_retries: int = 5) -> None:
+                 can_retries: int = 5, step_guard: bool = True) -> None:
         from plant_fmu.parameters import load_robot
 
         self.client = client
@@ -147,9 +153,45 @@ class ControlCycle:
         self.cycles = 0
         self.can_retries = int(can_retries)
         self.lost_transactions = 0     # register accesses lost on the bus (each attempt)
+        self.refused_steps = 0         # new setpoints refused by the step rule
+        self.step_guard = bool(step_guard)
+        self._step_ref: np.ndarray | None = None   # the last fresh setpoint applied
+        self._set_follow_limits()
         self._build_ops()
 
     # ---- configuration ----
+
+    def _set_follow_limits(self) -> None:
+        """The step rule (planner.follow_limits) at the controller period: the
+        largest setpoint change per cycle the joints can follow."""
+        from planner.follow_limits import follow_limits
+
+        lim = follow_limits(self.robot, self.period_ms / 1000.0)
+        self.follow = lim
+        self._step_bound = None if lim is None else tuple(
+            float(x) * (1 + 1e-6) + 1e-12 for x in lim.step)
+
+    def _step_refused(self, last, setpoint, t: int) -> bool:
+        """A new setpoint further from the last applied one than the joints
+        can follow in one cycle, whatever its source: the fault is latched
+        (servo power off), the last good setpoint is held."""
+        b = self._step_bound
+        if b is None:
+            return False
+        a = setpoint.tolist() if isinstance(setpoint, np.ndarray) else list(setpoint)
+        c = last.tolist()
+        if abs(a[0] - c[0]) <= b[0] and abs(a[1] - c[1]) <= b[1] and abs(a[2] - c[2]) <= b[2]:
+            return False
+        j = next(k for k in range(3) if not abs(a[k] - c[k]) <= b[k])
+        self.refused_steps += 1
+        self.buffer.hold(last, drop_pending=True)
+        self.faults.trip(Fault.SETPOINT_STEP, f"joint {j + 1}: setpoint steps "
+                         f"{abs(a[j] - c[j]):.4g} rad in one cycle, more than it can follow "
+                         f"({self.follow.step[j]:.4g} rad in {self.period_ms} ms); the last "
+                         "good setpoint is held", t)
+        self.messages.post(t, "status", f"setpoint refused: joint {j + 1} steps "
+                           f"{abs(a[j] - c[j]):.4g} rad in one cycle")
+        return True
 
     def _check_period_ms(self, period_ms) -> int:
         lo, hi = period_bounds_ms(self.robot)
@@ -284,6 +326,9 @@ class ControlCycle:
         if servo_on and (not self._servo_on or m.start_hold):
             self.law.reset(HoldState(q=q, servo_counts=None))
             self.buffer.hold(q, drop_pending=False)
+            self._step_ref = None       # the first new setpoint after a hold: the planner's start
+        elif not servo_on:
+            self._step_ref = None
         if servo_on and m.mode is Mode.RUNNING:
             setpoint, fresh = self._running_setpoint(q, m.setpoint, t)
         else:
@@ -403,6 +448,7 @@ class ControlCycle:
             self.messages.post(t, "dialogue", f"switching controller {self.law.name} -> "
                                f"{sw.pending.name}: holding the arm")
         if sw.holding:
+            self._step_ref = None
             self.buffer.take()          # planner setpoints during the hold are not applied
             hold = sw.q_hold.copy()
             if sw.tick():
@@ -411,7 +457,13 @@ class ControlCycle:
             return hold, False
         setpoint, fresh = self.buffer.take()
         if frozen is not None:
+            self._step_ref = None
             return frozen, fresh
+        if fresh and self.step_guard and not getattr(self.law, "filters_setpoint", False):
+            ref = self._step_ref
+            if ref is not None and self._step_refused(ref, setpoint, t):
+                return ref.copy(), False
+            self._step_ref = setpoint
         return setpoint, fresh
 
     def _apply_pending(self) -> None:
@@ -423,6 +475,7 @@ class ControlCycle:
         if period is not None:
             self.period_ms = int(round(float(period) * 1000.0))
             self.master.period_s = self.period_ms / 1000.0
+            self._set_follow_limits()
             if self.master._homing is not None:
                 self.master._homing.period_s = self.master.period_s
             if self.encoder is not None:

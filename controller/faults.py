@@ -38,6 +38,7 @@ class Fault(enum.IntFlag):
     ENCODER_JUMP = 1 << 4           # a count change beyond the motor's physical limit
     BUS_ERROR = 1 << 5              # a register access was refused
     HOMING_FAILED = 1 << 6          # a joint's home edge or reference pulse not found
+    SETPOINT_STEP = 1 << 7          # a new setpoint steps further than the joints can follow
 
     @property
     def label(self) -> str:

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.follow_limits import CONTROLLER_PERIOD_S, follow_limits
 from v15hil.errors import UserError
 
 __all__ = [
@@ -47,6 +48,10 @@ __all__ = [
 
 FORMAT = "v15hil-setpoints"
 VERSION = 1
+MAX_BYTES = 64 * 1024 * 1024     # a file is at most 64 MiB (docs/setpoint_files.md)
+MAX_LINES = 1_000_000            # data lines (10^4 s at 10 ms)
+PERIOD_RANGE_S = (0.001, 1.0)    # period_s
+MAX_ANGLE_RAD = 100.0            # |angle| and |speed| values (the joint limits are checked later)
 
 
 class SetpointFileError(UserError, ValueError):
@@ -131,24 +136,26 @@ def _key(k: str) -> str:
 
 def joint_step_limits(robot_name: str, period: float) -> np.ndarray | None:
     """Largest joint-angle change per period the joints can follow: the
-    amplifier's full-scale motor speed (v_in_max / K_tach, about 4000 rpm)
-    through the transmission, |T| @ omega_max, times the period. None for a
-    robot without servo amplifiers (no bound known)."""
-    from plant_fmu.parameters import Robot, load_robot
+    motor speed limit through the transmission (planner.follow_limits: the
+    amplifier's full-scale motor speed v_in_max / K_tach, about 4000 rpm, or
+    a linear amplifier's no-load speed), times the period. None for a robot
+    without drives in robots.toml (no bound known)."""
+    from planner.follow_limits import follow_limits
 
-    robot = load_robot(robot_name)
-    if not isinstance(robot, Robot) or robot.amplifier is None:
-        return None
-    omega_max = robot.amplifier.v_in_max / robot.amplifier.K_tach
-    T = np.abs(np.asarray(robot.drives.motor_to_joint, float))
-    return T @ np.full(T.shape[1], omega_max) * period
+    lim = follow_limits(robot_name, period)
+    return None if lim is None else lim.step
 
 
 # ---------------------------------------------------------------- write
 
 
-def write_setpoints(path, t, q, qd=None, header: dict | None = None) -> None:
+def write_setpoints(path, t, q, qd=None, header: dict | None = None,
+                    controller_period_s: float | None = None) -> None:
     """Write a setpoint file atomically (a temporary file renamed over path).
+
+    A trajectory the reader would refuse is not written (SetpointFileError
+    naming the row): a value not finite, a posture outside the robot's joint
+    range, a step beyond the rule of :mod:`planner.follow_limits`.
 
     ``header`` must name the ``robot`` and may give ``period_s`` (default the
     spacing of t); anything else (problem, energy estimate, method, command)
@@ -167,6 +174,7 @@ def write_setpoints(path, t, q, qd=None, header: dict | None = None) -> None:
         raise ValueError("the header must name the robot")
     period = float(header.pop("period_s", np.median(np.diff(t)) if t.size > 1 else 0.01))
     J = q.shape[1]
+    _check_written(path, q, qd, str(header["robot"]), period, controller_period_s)
     columns = ["t"] + [f"q{j + 1}" for j in range(J)]
     if qd is not None:
         columns += [f"qd{j + 1}" for j in range(J)]
@@ -197,21 +205,55 @@ def write_setpoints(path, t, q, qd=None, header: dict | None = None) -> None:
         raise
 
 
+def _check_written(path, q, qd, robot: str, period: float, controller_period_s) -> None:
+    from plant_fmu.parameters import Robot, load_robot
+
+    if not np.all(np.isfinite(q)) or (qd is not None and not np.all(np.isfinite(qd))):
+        k = int(np.nonzero(~np.isfinite(q).all(axis=1))[0][0]) if not np.all(np.isfinite(q)) \
+            else int(np.nonzero(~np.isfinite(qd).all(axis=1))[0][0])
+        raise SetpointFileError(f"{path}: not written: row {k + 1} holds a NaN or infinite value")
+    r = load_robot(robot)
+    if isinstance(r, Robot) and q.shape[1] == r.n_joints:
+        lo, hi = np.asarray(r.joint_min, float), np.asarray(r.joint_max, float)
+        out = np.nonzero((q < lo - 1e-9) | (q > hi + 1e-9))
+        if out[0].size:
+            k, j = int(out[0][0]), int(out[1][0])
+            raise SetpointFileError(f"{path}: not written: row {k + 1}: joint {j + 1} = "
+                                    f"{q[k, j]:.6g} rad is outside its range [{lo[j]:g}, "
+                                    f"{hi[j]:g}] rad")
+    cp = CONTROLLER_PERIOD_S if controller_period_s is None else float(controller_period_s)
+    rule = follow_limits(r, min(period, cp)) if isinstance(r, Robot) \
+        and q.shape[1] == r.n_joints else None
+    bad = None if rule is None else rule.first_violation(q)
+    if bad is not None:
+        raise SetpointFileError(f"{path}: not written: row {bad[0] + 1}: {rule.describe(bad)}")
+
+
 # ---------------------------------------------------------------- read
 
 
-def read_setpoints(path, robot: str | None = None) -> SetpointFile:
+def read_setpoints(path, robot: str | None = None,
+                   controller_period_s: float | None = None) -> SetpointFile:
     """Read and check a setpoint file (SetpointFileError names the line).
 
     :param robot: if given, the file must be for this robot.
+    :param controller_period_s: the period of the controller that will apply
+        the lines (default 10 ms, CPU_2's): the step rule of
+        :mod:`planner.follow_limits` at the shorter of it and the file's period.
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise SetpointFileError(f"{path}: {size} bytes, more than a setpoint file may hold "
+                                    f"({MAX_BYTES} bytes)")
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise SetpointFileError(f"{path}: cannot read ({exc.strerror})") from None
     except UnicodeDecodeError:
-        raise SetpointFileError(f"{path}: not a text file") from None
+        raise SetpointFileError(f"{path}: not a text file (not UTF-8)") from None
+    if "\x00" in text:
+        raise SetpointFileError(f"{path}: not a text file (holds NUL bytes)")
     lines = text.splitlines()
     head, first_data = [], len(lines)
     for n, line in enumerate(lines):
@@ -225,6 +267,8 @@ def read_setpoints(path, robot: str | None = None) -> SetpointFile:
         doc = tomllib.loads("\n".join(head))
     except tomllib.TOMLDecodeError as exc:
         raise SetpointFileError(f"{where}: header is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise SetpointFileError(f"{where}: header is nested too deeply") from None
     fmt = doc.get("setpoints")
     if not isinstance(fmt, dict) or fmt.get("format") != FORMAT:
         raise SetpointFileError(f"{where}: line 1: not a setpoint file (header "
@@ -235,6 +279,8 @@ def read_setpoints(path, robot: str | None = None) -> SetpointFile:
     if fmt.get("version") != VERSION:
         raise SetpointFileError(f"{where}: header: version {fmt.get('version')!r} "
                                 f"is not {VERSION}")
+    if not isinstance(fmt["robot"], str):
+        raise SetpointFileError(f"{where}: header: robot = {fmt['robot']!r} is not a name")
     if robot is not None and fmt["robot"] != robot:
         raise SetpointFileError(f"{where}: header: file is for robot {fmt['robot']!r}, "
                                 f"not {robot!r}")
@@ -245,19 +291,31 @@ def read_setpoints(path, robot: str | None = None) -> SetpointFile:
     except ParameterError as exc:
         raise SetpointFileError(f"{where}: header: robot: {exc}") from None
     J = fmt["joints"]
+    if isinstance(J, bool) or not isinstance(J, int):
+        raise SetpointFileError(f"{where}: header: joints = {J!r} is not a whole number")
     if J != r.n_joints:
         raise SetpointFileError(f"{where}: header: joints = {J}, but robot {r.name!r} has "
                                 f"{r.n_joints}")
     period = fmt["period_s"]
     if isinstance(period, bool) or not isinstance(period, (int, float)) or not period > 0:
         raise SetpointFileError(f"{where}: header: period_s = {period!r} is not positive")
+    lo, hi = PERIOD_RANGE_S
+    if not lo <= period <= hi:
+        raise SetpointFileError(f"{where}: header: period_s = {period!r} is outside "
+                                f"[{lo:g}, {hi:g}] s")
     period = float(period)
+    promised = fmt.get("lines")
+    if promised is not None and (isinstance(promised, bool) or not isinstance(promised, int)
+                                 or not 1 <= promised <= MAX_LINES):
+        raise SetpointFileError(f"{where}: header: lines = {promised!r} is not a whole number "
+                                f"in [1, {MAX_LINES}]")
+    cp = CONTROLLER_PERIOD_S if controller_period_s is None else float(controller_period_s)
     columns = fmt["columns"]
     if columns not in (_columns(J, False), _columns(J, True)):
         raise SetpointFileError(f"{where}: header: columns {columns!r} are not "
                                 f"{_columns(J, False)} or {_columns(J, True)}")
     width = len(columns)
-    step_limit = joint_step_limits(r.name, period)
+    rule = follow_limits(r, min(period, cp))
     rows, line_numbers = [], []
     for n in range(first_data, len(lines)):
         raw = lines[n].strip()
@@ -275,6 +333,9 @@ def read_setpoints(path, robot: str | None = None) -> SetpointFile:
             raise SetpointFileError(f"{where}: line {ln}: not a number in {raw!r}") from None
         if not all(math.isfinite(x) for x in row):
             raise SetpointFileError(f"{where}: line {ln}: NaN or infinite value")
+        if max(abs(x) for x in row[1:]) > MAX_ANGLE_RAD:
+            raise SetpointFileError(f"{where}: line {ln}: a value beyond +-{MAX_ANGLE_RAD:g} "
+                                    "rad (rad/s)")
         if rows:
             dt = row[0] - rows[-1][0]
             if dt <= 0:
@@ -283,15 +344,8 @@ def read_setpoints(path, robot: str | None = None) -> SetpointFile:
             if abs(dt - period) > 1e-6 * max(1.0, period) + 1e-9:
                 raise SetpointFileError(f"{where}: line {ln}: time step {dt:g} s is not "
                                         f"the period {period:g} s")
-            if step_limit is not None:
-                dq = np.abs(np.subtract(row[1:1 + J], rows[-1][1:1 + J]))
-                over = np.nonzero(dq > step_limit * (1 + 1e-9))[0]
-                if over.size:
-                    j = int(over[0])
-                    raise SetpointFileError(
-                        f"{where}: line {ln}: joint {j + 1} steps {dq[j]:.4g} rad in one "
-                        f"period, more than it can follow ({step_limit[j]:.4g} rad at the "
-                        "motor speed limit)")
+        if len(rows) >= MAX_LINES:
+            raise SetpointFileError(f"{where}: line {ln}: more than {MAX_LINES} setpoint lines")
         rows.append(row)
         line_numbers.append(ln)
     if not rows:
@@ -300,6 +354,11 @@ def read_setpoints(path, robot: str | None = None) -> SetpointFile:
         raise SetpointFileError(f"{where}: line {len(lines)}: {len(rows)} setpoint lines, the "
                                 f"header promises {fmt['lines']} (truncated file?)")
     data = np.array(rows)
+    if rule is not None:
+        bad = rule.first_violation(data[:, 1:1 + J])
+        if bad is not None:
+            raise SetpointFileError(f"{where}: line {line_numbers[bad[0]]}: "
+                                    f"{rule.describe(bad)}")
     qd = data[:, 1 + J:] if width > 1 + J else None
     header = dict(fmt)
     header.update({k: v for k, v in doc.items() if k != "setpoints"})

@@ -85,6 +85,9 @@ class ImpedanceLaw:
     """
 
     name = "impedance"
+    # the command is the equilibrium of the target impedance, not a position
+    # the drives track: CPU_2's step guard (planner.follow_limits) leaves it alone
+    filters_setpoint = True
     devices = ("force",)      # CPU_0 devices the law reads (opened by the CPU_2 process)
 
     def __init__(self, robot="v15", parameters: ImpedanceParameters | None = None,

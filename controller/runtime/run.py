@@ -64,7 +64,8 @@ def prepare(config: RunConfig, need_end: bool = True) -> RunConfig:
     if config.setpoints:
         from controller.processes.cpu1.file_planner import load_setpoint_file
 
-        sp, period_ms = load_setpoint_file(config.setpoints, config.robot)
+        sp, period_ms = load_setpoint_file(config.setpoints, config.robot,
+                                           config.controller_period_ms)
         if config.planner == "file":
             config = config.replace(q_start=tuple(float(x) for x in sp.q[0]),
                                     planner_period_ms=period_ms)

@@ -74,7 +74,14 @@ def load_setpoints(path, robot: str = "v15"):
         raise UserError(f"{p}: no such setpoint file")
     if p.is_dir():
         raise UserError(f"{p}: is a folder, not a setpoint file")
-    return load_setpoint_file(p, robot)
+    sp, period_ms = load_setpoint_file(p, robot)
+    from controller.control_cycle import period_bounds_ms
+
+    lo, hi = period_bounds_ms(robot)
+    if not lo <= period_ms <= hi:
+        raise UserError(f"{p}: header: period_s = {sp.period:g} s: validate runs the controller "
+                        f"at the file's period, which must be {lo}..{hi} ms")
+    return sp, period_ms
 
 
 def default_record_path(path, engine: str) -> Path:

@@ -43,7 +43,8 @@ def metrics(y, t):
 def test_step_matches_velocity_servo_model(runner, joint):
     dq = np.zeros(3)
     dq[joint] = 0.05                         # 250 counts: inside the clip
-    rec = runner().run(S.step(Q_START, dq, 350, at=50))
+    # the bare loop's step response: CPU_2's step guard off (a bench characterisation)
+    rec = runner(step_guard=False).run(S.step(Q_START, dq, 350, at=50))
     y = (rec.q_true[50:, joint] - Q_START[joint]) / 0.05
     t = rec.t[50:] - rec.t[50]
     t63, overshoot, settle = metrics(y, t)
@@ -99,7 +100,7 @@ def test_clipping_at_1000_and_saturated_speed(runner):
     """A 1.2 rad step on joint 1 and -0.6 rad on joint 3: the drivers sit at
     +1000 / -1000, never beyond, and the joints move at the speed the
     amplifier's velocity loop gives for 1000 counts."""
-    rec = runner().run(S.step(Q_START, [1.2, 0.0, -0.6], 250, at=10))
+    rec = runner(step_guard=False).run(S.step(Q_START, [1.2, 0.0, -0.6], 250, at=10))
     c = rec.servo_counts
     # joint 3 turns opposite to its motor: a negative joint step is +1000 on driver 3
     assert c[:, 0].max() == 1000 and c[:, 2].max() == 1000

@@ -114,11 +114,18 @@ def test_step_bound_comes_from_the_motor_speed_limit(tmp_path):
     for step, ok in ((0.999 * limit[0], True), (1.001 * limit[0], False)):
         path = tmp_path / "s.txt"
         q = np.array([Q0, Q0 + [step, 0, 0]])
-        write_setpoints(path, [0.0, 0.01], q, header={"robot": "v15"})
         if ok:
+            write_setpoints(path, [0.0, 0.01], q, header={"robot": "v15"})
             read_setpoints(path)
         else:
-            with pytest.raises(SetpointFileError, match="more than it can follow"):
+            # the writer refuses it, and so does the reader of a file made by hand
+            with pytest.raises(SetpointFileError, match="not written: row 2: .*can follow"):
+                write_setpoints(path, [0.0, 0.01], q, header={"robot": "v15"})
+            write_setpoints(path, [0.0, 0.01], np.array([Q0, Q0]), header={"robot": "v15"})
+            text = path.read_text().splitlines()
+            text[-1] = " ".join(f"{x:.9g}" for x in [0.01, *q[1]])
+            path.write_text("\n".join(text) + "\n")
+            with pytest.raises(SetpointFileError, match="line .*more than it can follow"):
                 read_setpoints(path)
 
 

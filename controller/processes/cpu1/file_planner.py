@@ -20,12 +20,13 @@ from v15hil.errors import UserError
 __all__ = ["FilePlanner", "load_setpoint_file"]
 
 
-def load_setpoint_file(path, robot: str = "v15"):
+def load_setpoint_file(path, robot: str = "v15", controller_period_ms: int = 10):
     """The checked setpoint file and its period in whole ms (UserError naming
-    the file and the line otherwise)."""
+    the file and the line otherwise); its steps follow the rule of
+    planner.follow_limits at the controller period."""
     from planner.setpoint_file import read_setpoints
 
-    sp = read_setpoints(path, robot=robot)
+    sp = read_setpoints(path, robot=robot, controller_period_s=controller_period_ms / 1000.0)
     period_ms = sp.period * 1000.0
     if abs(period_ms - round(period_ms)) > 1e-6 or round(period_ms) < 1:
         raise UserError(f"{path}: period {sp.period:g} s is not a whole number of milliseconds "
@@ -41,7 +42,8 @@ class FilePlanner(Planner):
     def __init__(self, limits: PlannerLimits, path, robot: str = "v15") -> None:
         super().__init__(limits)
         self.path = str(path)
-        self.file, self.period_ms = load_setpoint_file(path, robot)
+        self.file, self.period_ms = load_setpoint_file(
+            path, robot, getattr(limits, "controller_period_ms", 10))
         if self.period_ms != limits.period_ms:
             raise UserError(f"{path}: period {self.period_ms} ms differs from the planner period "
                             f"{limits.period_ms} ms")

@@ -38,23 +38,26 @@ class Setpoint:
 class PlannerLimits:
     """Joint range and per-period step limit of a robot at a planner period."""
 
-    def __init__(self, robot: str = "v15", period_ms: int = 10) -> None:
-        from planner.setpoint_file import joint_step_limits
+    def __init__(self, robot: str = "v15", period_ms: int = 10,
+                 controller_period_ms: int = 10) -> None:
         from plant_fmu.parameters import load_robot
 
         r = load_robot(robot)
         self.robot = r.name
         self.joint_min = np.asarray(r.postures.get("joint_min", [-np.inf] * 3), float)
         self.joint_max = np.asarray(r.postures.get("joint_max", [np.inf] * 3), float)
+        self.controller_period_ms = int(controller_period_ms)
         self.set_period(period_ms)
 
     def set_period(self, period_ms: int) -> None:
-        """A new planner period (the step limit scales with it)."""
-        from planner.setpoint_file import joint_step_limits
+        """A new planner period (the step limit scales with it, up to the
+        controller period: a setpoint is applied within one controller cycle,
+        the rule of planner.follow_limits)."""
+        from planner.follow_limits import follow_limits
 
         self.period_ms = int(period_ms)
-        step = joint_step_limits(self.robot, self.period_ms / 1000.0)
-        self.step = np.full(3, np.inf) if step is None else np.asarray(step, float)
+        lim = follow_limits(self.robot, min(self.period_ms, self.controller_period_ms) / 1000.0)
+        self.step = np.full(3, np.inf) if lim is None else np.asarray(lim.step, float)
 
     @property
     def speed(self) -> np.ndarray:

@@ -35,7 +35,7 @@ class Cpu1Process:
         self.node = node
         cfg = self.config = node.config
         lay = node.layout
-        self.limits = PlannerLimits(cfg.robot, cfg.planner_period_ms)
+        self.limits = PlannerLimits(cfg.robot, cfg.planner_period_ms, cfg.controller_period_ms)
         self.hold = HoldPlanner(self.limits, cfg.q_start)
         self.hand_axes = None
         self.upload = UploadArea()
@@ -116,7 +116,7 @@ def make_planner(name, limits: PlannerLimits, q_start, robot: str = "v15", param
 def check_planner(config: RunConfig) -> None:
     """Build the run's first planner and start it from the start posture, as
     CPU_1 will: bad parameters are refused before any process starts."""
-    limits = PlannerLimits(config.robot, config.planner_period_ms)
+    limits = PlannerLimits(config.robot, config.planner_period_ms, config.controller_period_ms)
     p = make_planner(config.planner, limits, config.q_start, config.robot, config.planner_params,
                      config.setpoints)
     p.start(0, np.asarray(config.q_start, float))
