@@ -14,12 +14,12 @@ or a time (s) and three joint angles; whitespace or commas; ``#`` comments.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from v15hil.errors import UserError
+from v15hil.json_text import json_text
 
 __all__ = ["load_setpoint_file", "register"]
 
@@ -110,7 +110,7 @@ def _run(args) -> int:
         if args.messages:
             summary["messages"] = [f"{m.t_ms} ms [{m.channel}] {m.text}" for m in run.messages]
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         for k, v in summary.items():
             if k == "messages":

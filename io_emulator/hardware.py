@@ -368,6 +368,27 @@ class HardwareEmulator:
             enc = card.encoders[j]
             enc.miss(s.params["fraction"] * (enc.counts(after[j]) - enc.counts(before[j])))
 
+    # ---- the hardware's own safe stop ----
+
+    def safe_stop(self, settle_ms: int = 5) -> dict:
+        """Servo power off and the brakes on, by the hardware itself (its
+        supervisor or controller is gone, or it is told to stop): both
+        cards' relays open and stay open (``locked_out``: a controller still
+        writing cannot close them again), the plant is advanced ``settle_ms``
+        so that its outputs show it; the final state. Idempotent; a closed
+        emulator reports what it last had."""
+        with self.lock:
+            for card in self.cards:
+                card.cut_power()
+                card.locked_out = True
+            if not self._closed and settle_ms > 0:
+                self.advance(int(settle_ms) // self.step_ms * self.step_ms or self.step_ms)
+            o = self._plant.outputs() if not self._closed else None
+            return {"t_ms": self.time_ms, "servo_powered": self.servo_powered,
+                    "brake_engaged": None if o is None else bool(o.brake_engaged),
+                    "q": None if o is None else [float(x) for x in o.q],
+                    "qd": None if o is None else [float(x) for x in o.qd]}
+
     # ---- lifecycle ----
 
     def close(self) -> None:

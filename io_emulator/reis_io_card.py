@@ -42,6 +42,7 @@ class ReisIoCard:
         self.drivers = [0] * len(self.joints)          # signed counts as written
         self.relays_closed = False
         self.interface_failure = False
+        self.locked_out = False        # the hardware's own safe stop: no power until restart
         self.watchdog = Watchdog(io.watchdog_full_scale_ms, hw.step_ms)
         self.home = HomeSwitches(home)
         self.ad8 = 0
@@ -52,7 +53,8 @@ class ReisIoCard:
 
     @property
     def powered(self) -> bool:
-        return self.relays_closed and not self.interface_failure and not self.watchdog.expired
+        return (self.relays_closed and not self.interface_failure and not self.watchdog.expired
+                and not self.locked_out)
 
     def status(self) -> int:
         return ((A.STATUS_INTERFACE_FAILURE if self.interface_failure else 0)

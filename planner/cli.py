@@ -17,7 +17,6 @@ PROBLEM is a built-in problem name (see ``v15 plan --help``) or a TOML file.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import shlex
 import sys
 import time
@@ -25,6 +24,7 @@ import time
 from planner.methods import METHOD_NAMES, PARALLEL_METHODS, make_method
 from planner.splines import KINDS
 from v15hil.errors import UserError
+from v15hil.json_text import json_text
 
 __all__ = ["register"]
 
@@ -63,7 +63,7 @@ def _evaluate(args) -> int:
     if ev.reason:
         out["reason"] = ev.reason
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         _print_human(out)
     return 0
@@ -171,7 +171,7 @@ def _plan(args) -> int:
         write_setpoints(args.out, sp.t, sp.q, sp.qd, header)
         out["setpoints"] = str(args.out)
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         _print_human(out)
     return 0
@@ -201,7 +201,7 @@ def _study(args) -> int:
     finally:
         problem.close()
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         for m, st in summary["methods"].items():
             print(f"{m:>12}: energy min {st['min_energy_J']:.6g} median "

@@ -52,6 +52,19 @@ class ProblemError(UserError, ValueError):
 # ---------------------------------------------------------------- validation
 
 
+MAX_TEXT = 1024 * 1024          # characters of a problem file
+# the bound of every number of a problem file (docs/problem_files.md, "bounds")
+BOUNDS = {
+    "time": (1.0e-3, 1.0e4),     # s: [time].initial, [energy].settle_s, [penalties].t_p
+    "samples": 100_000,          # [energy].samples, [phase].points_per_segment
+    "limit": 1.0e6,              # [limits].value (N m or A)
+    "weight": 1.0e15,            # penalty weights, costs and tolerances
+    "evaluations": 10_000_000,   # [tolerances].max_evaluations
+    "angle": 100.0,              # rad: |[start].q|, |[end].q| (and the joint range if known)
+    "speed": 1000.0,             # rad/s: |[start].qd|, |[end].qd|
+}
+
+
 class _Fields(Fields):
     """One table of a problem file, errors naming ``source: [table].key``."""
 
@@ -227,7 +240,18 @@ class Problem:
                                   {}, reason)
             cost, terms = self.penalties.cost(None, 0.0, self.limit, omega, self.free_time, False)
             return Evaluation(cost, None, result, terms, False, reason)
-        result = self.energy_model().evaluate(trajectory)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            result = self.energy_model().evaluate(trajectory)
+        overflow = [k for k, v in (("energy_J", result.energy_J), ("peak", result.peak))
+                    if v is not None and not math.isfinite(float(v))]
+        if overflow:
+            # an evaluation that overflows is inadmissible, with its reason
+            reason = (f"the energy model overflowed ({overflow[0]} = {getattr(result, overflow[0])}"
+                      f" for a motion time of {omega:g} s)")
+            result = EnergyResult(None, False, omega, self.quantity, float("inf"), self.limit,
+                                  {}, reason)
+            cost, terms = self.penalties.cost(None, 0.0, self.limit, omega, self.free_time, False)
+            return Evaluation(cost, None, result, terms, False, reason)
         objective = omega if self.objective == "time" else result.energy_J
         cost, terms = self.penalties.cost(objective, result.peak, self.limit, omega,
                                           self.free_time, result.admissible)
@@ -290,15 +314,30 @@ def load_problem(name_or_path: str | Path) -> Problem:
         path = builtin
     if not path.is_file():
         raise ProblemError(f"problem file {str(path)!r} does not exist")
-    return parse_problem(path.read_text(encoding="utf-8"), str(path))
+    try:
+        size = path.stat().st_size
+        if size > MAX_TEXT:
+            raise ProblemError(f"{path}: {size} bytes, more than a problem file may hold "
+                               f"({MAX_TEXT})")
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ProblemError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ProblemError(f"{path}: not a text file (not UTF-8)") from None
+    return parse_problem(text, str(path))
 
 
 def parse_problem(text: str, source: str = "<problem>") -> Problem:
     """Parse and validate a problem file's text; ProblemError names the field."""
+    if len(text) > MAX_TEXT:
+        raise ProblemError(f"{source}: {len(text)} characters, more than a problem file may "
+                           f"hold ({MAX_TEXT})")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"{source}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ProblemError(f"{source}: not valid TOML (nested too deeply)") from None
     top = _Fields(source, doc, "")
 
     pt = top.table("problem", required=True)
@@ -322,10 +361,25 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
 
     q_start, qd_start = state("start")
     q_end, qd_end = state("end")
+    for key, q, qd in (("start", q_start, qd_start), ("end", q_end, qd_end)):
+        where = top.table(key)
+        if np.abs(q).max() > BOUNDS["angle"]:
+            where.fail("q", f"{q.tolist()}: an angle beyond +-{BOUNDS['angle']:g} rad")
+        if np.abs(qd).max() > BOUNDS["speed"]:
+            where.fail("qd", f"{qd.tolist()}: a speed beyond +-{BOUNDS['speed']:g} rad/s")
+        postures = {} if isinstance(robot, SingleLinkArm) else robot.postures
+        if "joint_min" in postures and "joint_max" in postures:
+            lo, hi = np.asarray(postures["joint_min"]), np.asarray(postures["joint_max"])
+            out = np.nonzero((q < lo) | (q > hi))[0]
+            if out.size:
+                j = int(out[0])
+                where.fail("q", f"joint {j + 1} = {q[j]:g} rad is outside the robot's range "
+                                f"[{lo[j]:g}, {hi[j]:g}] rad")
 
     tt = top.table("time", required=True)
     time_mode = tt.string("mode", choices=TIME_MODES)
-    time_initial = tt.number("initial", positive=True)
+    time_initial = tt.number("initial", positive=True, minimum=BOUNDS["time"][0],
+                             maximum=BOUNDS["time"][1])
     tt.done()
 
     et = top.table("energy", required=True)
@@ -335,13 +389,13 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
 
     energy = EnergySpec(
         model=model,
-        samples=et.integer("samples", 401, minimum=3),
+        samples=et.integer("samples", 401, minimum=3, maximum=BOUNDS["samples"]),
         measure=et.string("measure", "supply", choices=MEASURES),
         include_quiescent=et.boolean("include_quiescent", False),
         actuator=et.string("actuator", "B2", choices=ACTUATORS),
-        period=et.number("period", 0.01, positive=True),
-        settle_s=et.number("settle_s", 0.0, minimum=0.0),
-        plant_step=et.number("plant_step", None, positive=True),
+        period=et.number("period", 0.01, minimum=0.001, maximum=1.0),
+        settle_s=et.number("settle_s", 0.0, minimum=0.0, maximum=BOUNDS["time"][1]),
+        plant_step=et.number("plant_step", None, minimum=1.0e-5, maximum=0.1),
     )
     et.done()
     single = isinstance(robot, SingleLinkArm)
@@ -369,7 +423,7 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
         default_limit = float(np.min(d.tau_max)) if quantity == "torque" else float(d.i_max)
     if model == "closed-loop" and quantity != "current":
         lt.fail("quantity", "the closed-loop model limits the armature current")
-    limit = lt.number("value", float(default_limit), positive=True)
+    limit = lt.number("value", float(default_limit), positive=True, maximum=BOUNDS["limit"])
     joint_range = None
     postures = {} if single else robot.postures
     if lt.boolean("joint_range", "joint_min" in postures and "joint_max" in postures):
@@ -381,12 +435,16 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
 
     pe = top.table("penalties")
     penalties = Penalties(
-        barrier=pe.boolean("E1", True), C1=pe.number("C1", 1.0e6, positive=True),
+        barrier=pe.boolean("E1", True),
+        C1=pe.number("C1", 1.0e6, positive=True, maximum=BOUNDS["weight"]),
         positive_time=pe.boolean("E2", time_mode == "free"),
-        C2=pe.number("C2", 1.0e10, positive=True),
-        late_arrival=pe.boolean("E3", False), t_p=pe.number("t_p", None, positive=True),
-        K3=pe.number("K3", 0.0, minimum=0.0),
-        inadmissible_cost=pe.number("inadmissible_cost", 1.0e9, positive=True),
+        C2=pe.number("C2", 1.0e10, positive=True, maximum=BOUNDS["weight"]),
+        late_arrival=pe.boolean("E3", False),
+        t_p=pe.number("t_p", None, positive=True, minimum=BOUNDS["time"][0],
+                      maximum=BOUNDS["time"][1]),
+        K3=pe.number("K3", 0.0, minimum=0.0, maximum=BOUNDS["weight"]),
+        inadmissible_cost=pe.number("inadmissible_cost", 1.0e9, positive=True,
+                                    maximum=BOUNDS["weight"]),
     )
     if penalties.late_arrival and penalties.t_p is None:
         pe.fail("t_p", "missing (E3 = true needs the penalty time)")
@@ -394,11 +452,12 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
 
     tol = top.table("tolerances")
     tolerances = Tolerances(
-        epsilon=tol.number("epsilon", 0.01, positive=True),
-        delta=tol.number("delta", 0.01, positive=True),
-        xtol=tol.number("xtol", 1.0e-4, positive=True),
-        max_interior=tol.integer("max_interior", 7, minimum=1),
-        max_evaluations=tol.integer("max_evaluations", 20000, minimum=1),
+        epsilon=tol.number("epsilon", 0.01, positive=True, maximum=BOUNDS["weight"]),
+        delta=tol.number("delta", 0.01, positive=True, maximum=BOUNDS["weight"]),
+        xtol=tol.number("xtol", 1.0e-4, positive=True, maximum=1.0),
+        max_interior=tol.integer("max_interior", 7, minimum=1, maximum=1000),
+        max_evaluations=tol.integer("max_evaluations", 20000, minimum=1,
+                                    maximum=BOUNDS["evaluations"]),
     )
     tol.done()
 
@@ -418,8 +477,8 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
     td.done()
 
     ph = top.table("phase")
-    axis_fraction = ph.number("axis_fraction", 0.5, positive=True)
-    pps = ph.integer("points_per_segment", 64, minimum=4)
+    axis_fraction = ph.number("axis_fraction", 0.5, positive=True, maximum=1.0)
+    pps = ph.integer("points_per_segment", 64, minimum=4, maximum=BOUNDS["samples"])
     joints = ph.raw("joint", None)
     phase = None
     if joints is not None:

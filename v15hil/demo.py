@@ -15,9 +15,9 @@ minutes on two cores (docs/validation.md says what it trims).
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
+from v15hil.json_text import json_text
 
 __all__ = ["register", "run_demo"]
 
@@ -37,7 +37,7 @@ def _cmd(args) -> int:
     report = run_demo(args.out, args.profile, args.engine, args.truth, args.workers,
                       quiet=args.quiet or args.json)
     if args.json:
-        print(json.dumps(report.as_dict()))
+        print(json_text(report.as_dict()))
         return 0
     print()
     print(report.markdown())

@@ -75,7 +75,7 @@ class Fields:
             self.fail(key, f"must be at most {maximum}, got {v}")
         return float(v)
 
-    def integer(self, key: str, default=..., *, minimum=None) -> int:
+    def integer(self, key: str, default=..., *, minimum=None, maximum=None) -> int:
         v, present = self._given(key, default)
         if not present:
             return v
@@ -83,6 +83,8 @@ class Fields:
             self.fail(key, f"expected a whole number, got {v!r}")
         if minimum is not None and v < minimum:
             self.fail(key, f"must be at least {minimum}, got {v}")
+        if maximum is not None and v > maximum:
+            self.fail(key, f"must be at most {maximum}, got {v}")
         return int(v)
 
     def boolean(self, key: str, default=...) -> bool:

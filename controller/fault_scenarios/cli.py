@@ -8,11 +8,11 @@ unknown name, a malformed scenario file: nothing runs)."""
 from __future__ import annotations
 
 import datetime
-import json
 import sys
 from pathlib import Path
 
 from v15hil.errors import UserError
+from v15hil.json_text import json_text
 
 __all__ = ["faults_table", "register"]
 
@@ -84,11 +84,11 @@ def _run(args) -> int:
                     print(f"      failed {c['name']}: {c['detail']}", file=sys.stderr)
             if d["error"]:
                 print(f"      error: {d['error']}", file=sys.stderr)
-    (out / "faults.json").write_text(json.dumps({"scenarios": results}, indent=1))
+    (out / "faults.json").write_text(json_text({"scenarios": results}, indent=1))
     table = faults_table(results)
     (out / "faults.md").write_text(table + "\n")
     if args.json:
-        print(json.dumps({"scenarios": results, "recordings": str(out)}))
+        print(json_text({"scenarios": results, "recordings": str(out)}))
     else:
         print(table)
         print(f"\nrecordings and results: {out}/")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 
 from v15hil.errors import UserError
+from v15hil.json_text import json_text
 
 __all__ = ["SCENARIO_HELP", "add_scenario_options", "parse_params", "scenario_command"]
 
@@ -69,7 +70,7 @@ def scenario_command(args) -> int:
         params.setdefault("seed", args.seed)
     metrics = run_scenario(args.scenario, params, lockstep=True)
     if getattr(args, "json", False):
-        print(json.dumps(metrics))
+        print(json_text(metrics))
     else:
         print(f"scenario {args.scenario}: "
               + ", ".join(f"{k} {'-' if v is None else v}" for k, v in metrics.items()))

@@ -14,6 +14,16 @@ currents, energy, servo power, brakes) and an event whenever servo power
 changes, with its cause (relays, watchdog, interface failure). The
 ``hardware/world`` queryable sets what the world does to the robot: hand
 controller voltages, a tool force, binary inputs, faults.
+
+Every way of stopping leaves the robot safe: whatever stops this process
+(SIGTERM or SIGINT, its supervisor's death - PR_SET_PDEATHSIG, the parent
+watch - or the supervisor's liveliness token gone, a stop request), it puts
+servo power off and the brakes on by itself before it exits, without
+waiting on anyone (:meth:`HardwareProcess.safe_stop`): the relays are opened
+and locked out, the plant advanced a few milliseconds, the final plant
+sample published, and one line with the final state written to stderr. A
+lost controller is the watchdog's (0xff: about 20 ms without a reload cuts
+power).
 """
 
 from __future__ import annotations
@@ -68,12 +78,42 @@ class HardwareProcess:
         self._powered = False
         self._next_plant = 0
         self.master = None
+        self.final_state: dict | None = None
         node.queryable(lay.world, self.on_world)
         node.queryable(lay.start, lambda msg: self.start_message or {"started": False})
         node.on_control("status", lambda msg: self.status())
         node.add_stats(lambda: {"can": {cpu: s.stats.as_dict() for cpu, s in self.servers.items()},
                                 "t_virtual_ms": self.emu.time_ms})
         node.at_close(self.close)
+        node.at_close(lambda: self.safe_stop("stopping"))   # runs before close
+
+    # ---- the safe stop ----
+
+    def safe_stop(self, why: str) -> dict:
+        """Servo power off, brakes on, by the hardware itself (idempotent):
+        the final state, published as a plant sample and a power event when
+        this cut the power, and written to stderr in one line."""
+        if self.final_state is not None:
+            return self.final_state
+        was = self.emu.servo_powered
+        # the plant runs on a few ms so that it shows the brakes (only when
+        # this cut the power: an orderly end, servo already off, adds nothing)
+        state = self.emu.safe_stop(settle_ms=5 if was else 0)
+        state["cut_by_hardware"] = bool(was)
+        self.final_state = state
+        if was:
+            try:
+                self._powered = False
+                self.node.event("power", f"servo power off (safe stop of the hardware: {why})",
+                                servo_powered=False, safe_stop=True)
+                self.publish_plant(state["t_ms"])
+            except Exception as exc:  # noqa: BLE001 - the session may be gone; the stop is not
+                print(f"v15 hardware: safe stop not published ({exc})", file=sys.stderr)
+        brakes = {True: "brakes on", False: "brakes released", None: "brakes unknown"}
+        print(f"v15 hardware: final state at t = {state['t_ms']} ms: servo power "
+              f"{'on' if state['servo_powered'] else 'off'}, {brakes[state['brake_engaged']]}"
+              + (f" (cut by the hardware: {why})" if was else ""), file=sys.stderr, flush=True)
+        return state
 
     # ---- what the hardware publishes ----
 
@@ -202,6 +242,7 @@ class HardwareProcess:
         runner = threading.Thread(target=sched.run, name="hardware-clock", daemon=True)
         runner.start()
         stop.wait()
+        self.safe_stop("stopping")
         sched.stop()
         runner.join(timeout=2.0)
 
@@ -235,6 +276,7 @@ class HardwareProcess:
                        ticks=master.ticks)
             node.add_stats(lambda: {"lockstep_wall_s": round(wall, 4)})
         stop.wait()
+        self.safe_stop("stopping")
         master.close()
 
     # ---- teardown ----

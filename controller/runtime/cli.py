@@ -5,10 +5,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from controller.runtime.process_cli import add_run_options, config_from_args, register_process
+from v15hil.json_text import json_text
 
 __all__ = ["register"]
 
@@ -27,7 +27,7 @@ def _run(args) -> int:
     if show:
         sys.stderr.write("\n")
     if args.json:
-        print(json.dumps(summary if args.details else {k: summary[k] for k in (
+        print(json_text(summary if args.details else {k: summary[k] for k in (
             "duration_s", "cycles", "missed_cycles", "stale_setpoints", "jitter_ms", "energy_J",
             "faults", "recording")}))
     elif not args.quiet:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+from v15hil.json_text import json_text
 
 __all__ = ["register"]
 
@@ -68,7 +69,7 @@ def _validate(args) -> int:
         sys.stderr.write("\n")
     d = result.as_dict()
     if args.json:
-        print(json.dumps(d))
+        print(json_text(d))
     else:
         print_validation(d)
     return 1 if d["faults"] else 0

@@ -24,7 +24,6 @@ admissibility).
 from __future__ import annotations
 
 import datetime
-import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -32,6 +31,7 @@ from pathlib import Path
 from typing import Callable
 
 from planner.validation.plan_rows import PROFILES, PlannedRow, plan_rows
+from v15hil.json_text import json_text
 
 __all__ = ["Report", "add_report_arguments", "build_report", "run_report_command"]
 
@@ -164,7 +164,7 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     report.wall_s = time.perf_counter() - t0
     # a report run again over the same files goes beside the earlier one
     _fresh(out / "report.md").write_text(report.markdown() + "\n")
-    _fresh(out / "report.json").write_text(json.dumps(report.as_dict(), indent=1))
+    _fresh(out / "report.json").write_text(json_text(report.as_dict(), indent=1))
     return report
 
 
@@ -211,7 +211,7 @@ def run_report_command(args) -> int:
     report = build_report(out, args.profile, args.truth, args.engine, args.workers, args.reuse,
                           not args.no_plots, progress_printer(args.quiet or args.json))
     if args.json:
-        print(json.dumps(report.as_dict()))
+        print(json_text(report.as_dict()))
     else:
         print(report.markdown())
         print(f"\nsetpoints, recordings, plots and the table: {out}/")
