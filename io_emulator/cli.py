@@ -19,13 +19,24 @@ __all__ = ["register"]
 
 
 def _read_script(path: str) -> tuple[str, str]:
+    from io_emulator.script import MAX_TEXT
+
     if path == "-":
-        return sys.stdin.read(), "<stdin>"
-    p = Path(path)
+        data, source = sys.stdin.buffer.read(MAX_TEXT + 1), "<stdin>"
+    else:
+        p = source = Path(path)
+        try:
+            if p.stat().st_size > MAX_TEXT:
+                raise UserError(f"{p}: more than {MAX_TEXT} bytes, too long for a script")
+            data = p.read_bytes()
+        except OSError as exc:
+            raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
+    if len(data) > MAX_TEXT:
+        raise UserError(f"{source}: more than {MAX_TEXT} bytes, too long for a script")
     try:
-        return p.read_text(), str(p)
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
+        return data.decode("utf-8"), str(source)
+    except UnicodeDecodeError:
+        raise UserError(f"{source}: not a text file (not UTF-8)") from None
 
 
 def _format(record: dict) -> str:
@@ -74,12 +85,17 @@ def _map(args) -> int:
 
 def _serve(args) -> int:
     from io_emulator.server import serve
-    from io_emulator.zenoh_config import check_endpoint
+    from io_emulator.zenoh_config import check_channel, check_endpoint, check_listen_free
 
     for e in args.listen + args.connect:
         check_endpoint(e)
     if not args.listen and not args.connect:
         raise UserError("serve: give --listen tcp/127.0.0.1:PORT (or --connect)")
+    if not 0 <= args.node <= 127:
+        raise UserError(f"--node {args.node}: a CAN node number is 0..127")
+    check_channel(args.channel)
+    for e in args.listen:
+        check_listen_free(e, f"--listen {e}")
     print(json.dumps({"serving": args.channel, "listen": args.listen, "connect": args.connect}),
           flush=True)
     try:

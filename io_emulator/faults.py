@@ -52,21 +52,46 @@ def _card(v):
     return v
 
 
-def _real(v):
+# the bound of every number of a fault (docs/faults.md, "bounds")
+MAX_VOLTS = 100.0           # V: value_V, offset_V, sigma_V (the RTI-600 reads +-10 V)
+MAX_VOLTS_PER_S = 1000.0    # V/s: rate_V_per_s
+MAX_FORCE_N = 1.0e4         # N: sigma_N
+MAX_TORQUE_NM = 1.0e3       # N m: sigma_Nm
+MAX_MS = 10**9              # ms: start_ms, duration_ms, delay_ms (about 11.6 days)
+MAX_EVERY = 10**9
+MAX_TEXT = 1024 * 1024      # characters of a fault file
+MAX_FAULTS = 10_000
+
+
+def _real(v, bound: float = MAX_VOLTS, unit: str = "V"):
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ValueError("a finite number")
+    if abs(v) > bound:
+        raise ValueError(f"a number within +-{bound:g} {unit}")
     return float(v)
 
 
-def _nonneg(v):
-    v = _real(v)
+def _nonneg(v, bound: float = MAX_VOLTS, unit: str = "V"):
+    v = _real(v, bound, unit)
     if v < 0:
         raise ValueError("a number >= 0")
     return v
 
 
+def _rate(v):
+    return _real(v, MAX_VOLTS_PER_S, "V/s")
+
+
+def _sigma_N(v):
+    return _nonneg(v, MAX_FORCE_N, "N")
+
+
+def _sigma_Nm(v):
+    return _nonneg(v, MAX_TORQUE_NM, "N m")
+
+
 def _fraction(v):
-    v = _real(v)
+    v = _real(v, 1.0, "")
     if not 0.0 <= v <= 1.0:
         raise ValueError("a fraction in [0, 1]")
     return v
@@ -79,19 +104,19 @@ def _count(v):
 
 
 def _every(v):
-    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-        raise ValueError("an integer >= 1")
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_EVERY:
+        raise ValueError(f"an integer in 1..{MAX_EVERY}")
     return v
 
 
 def _ms(v):
-    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-        raise ValueError("whole milliseconds >= 0")
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_MS:
+        raise ValueError(f"whole milliseconds in 0..{MAX_MS}")
     return v
 
 
 def _input(v):
-    if v not in INPUT_BITS:
+    if not isinstance(v, str) or v not in INPUT_BITS:
         raise ValueError(f"one of {', '.join(INPUT_BITS)}")
     return v
 
@@ -110,7 +135,7 @@ FAULT_KINDS: dict[str, tuple[dict[str, Any], dict[str, tuple[Any, Any]], str]] =
                    "an RTI-600 channel reads offset_V too high"),
     "adc_noise": ({"channel": _channel, "sigma_V": _nonneg}, {},
                   "Gaussian noise of sigma_V on every conversion of a channel"),
-    "adc_drift": ({"channel": _channel, "rate_V_per_s": _real}, {},
+    "adc_drift": ({"channel": _channel, "rate_V_per_s": _rate}, {},
                   "an offset growing at rate_V_per_s from the fault's start"),
     "encoder_missing": ({"joint": _joint, "fraction": _fraction}, {},
                         "the joint's counter misses this fraction of its pulses (lost for good)"),
@@ -124,7 +149,7 @@ FAULT_KINDS: dict[str, tuple[dict[str, Any], dict[str, tuple[Any, Any]], str]] =
                   "responses held back for delay_ms of virtual time"),
     "binary_input": ({"name": _input}, {"value": (_level, True)},
                      "a binary input forced to value"),
-    "force_noise": ({"sigma_N": _nonneg}, {"sigma_Nm": (_nonneg, None)},
+    "force_noise": ({"sigma_N": _sigma_N}, {"sigma_Nm": (_sigma_Nm, None)},
                     "force-sensor noise level (standard deviation, N and N m)"),
 }
 COMMON = ("kind", "start_ms", "duration_ms")
@@ -155,11 +180,13 @@ class FaultSpec:
         if not isinstance(snippet, dict):
             raise UserError(f"fault: expected a table of parameters, got {snippet!r}")
         kind = snippet.get("kind")
-        if kind not in FAULT_KINDS:
+        if not isinstance(kind, str) or kind not in FAULT_KINDS:
             raise UserError(f"fault kind {kind!r} unknown; known: {', '.join(FAULT_KINDS)}")
         required, optional, _ = FAULT_KINDS[kind]
         unknown = [k for k in snippet if k not in COMMON and k not in required
                    and k not in optional]
+        if unknown and not isinstance(unknown[0], str):
+            raise UserError(f"fault {kind}: a parameter name must be a word, got {unknown[0]!r}")
         if unknown:
             allowed = list(required) + list(optional) + ["start_ms", "duration_ms"]
             raise UserError(f"fault {kind}: unknown parameter {unknown[0]!r}; "
@@ -211,11 +238,20 @@ def parse_faults(obj) -> list[FaultSpec]:
     text; all are validated before any is returned."""
     if isinstance(obj, str):
         text = obj.strip()
+        if len(text) > MAX_TEXT:
+            raise UserError(f"fault description: {len(text)} characters, more than "
+                            f"{MAX_TEXT}")
+        if not text:
+            raise UserError("fault description: empty (expected a list of faults)")
         try:
             obj = json.loads(text)
+        except RecursionError:
+            raise UserError("fault description: JSON nested too deeply") from None
         except json.JSONDecodeError as json_exc:
             try:
                 obj = tomllib.loads(text)
+            except RecursionError:
+                raise UserError("fault description: TOML nested too deeply") from None
             except tomllib.TOMLDecodeError as toml_exc:
                 raise UserError(f"fault description: not valid JSON ({json_exc}) or TOML "
                                 f"({toml_exc})") from None
@@ -228,6 +264,8 @@ def parse_faults(obj) -> list[FaultSpec]:
         obj = [obj]
     if not isinstance(obj, (list, tuple)):
         raise UserError(f"fault description: expected a list of faults, got {type(obj).__name__}")
+    if len(obj) > MAX_FAULTS:
+        raise UserError(f"fault description: {len(obj)} faults, more than {MAX_FAULTS}")
     specs = []
     for i, snippet in enumerate(obj):
         try:
@@ -241,9 +279,16 @@ def load_faults(path: str | Path) -> list[FaultSpec]:
     """Specs from a .toml or .json file (``[[fault]]`` tables or a JSON list)."""
     p = Path(path)
     try:
-        text = p.read_text()
+        size = p.stat().st_size
+        if size > MAX_TEXT:
+            raise UserError(f"{p}: {size} bytes, more than a fault file may hold ({MAX_TEXT})")
+        text = p.read_bytes().decode("utf-8")
     except OSError as exc:
         raise UserError(f"{p}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not a text file (not UTF-8)") from None
+    if not text.strip():
+        raise UserError(f"{p}: empty (expected [[fault]] tables or a JSON list of faults)")
     try:
         return parse_faults(text)
     except UserError as exc:

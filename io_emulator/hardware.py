@@ -42,6 +42,7 @@ from io_emulator.reis_io_card import ReisIoCard
 from io_emulator.registers import Register, RegisterMap, Window
 from io_emulator.rti600 import Rti600
 from plant_fmu.parameters import Robot, load_robot
+from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N
 from v15hil.errors import UserError
 
 __all__ = ["HardwareEmulator"]
@@ -250,9 +251,15 @@ class HardwareEmulator:
         """External force on the tool point (N, base frame): the plant's
         ``force_ext`` from the next step; the force sensor measures it together
         with the plant's contact and hanging-mass forces."""
-        f = tuple(float(x) for x in force)
+        try:
+            f = tuple(float(x) for x in force)
+        except (TypeError, ValueError):
+            raise UserError(f"tool force: expected three finite numbers (N), got {force!r}") from None
         if len(f) != 3 or not all(math.isfinite(x) for x in f):
             raise UserError(f"tool force: expected three finite numbers (N), got {force!r}")
+        if max(abs(x) for x in f) > MAX_TOOL_FORCE_N:
+            raise UserError(f"tool force: {list(f)} N: a component beyond +-{MAX_TOOL_FORCE_N:g} N "
+                            "(the plant's force_ext bound)")
         self._tool_force = f
 
     def set_hand_controller(self, volts: Sequence[float]) -> None:

@@ -32,6 +32,12 @@ from v15hil.errors import UserError
 __all__ = ["Command", "parse_script", "run_script"]
 
 ARITY = {"write": 3, "read": 2, "advance": 1, "set-input": 2, "set-force": 3}
+# bounds (docs/io_script.md, "bounds")
+MAX_ADVANCE_MS = 600_000        # one advance line: 10 min of virtual time
+MAX_TOTAL_MS = 3_600_000        # a whole script: 1 h of virtual time
+MAX_LINES = 100_000
+MAX_TEXT = 4 * 1024 * 1024      # characters
+VALUE_RANGE = (-(1 << 15), (1 << 16) - 1)    # a 16-bit register, signed or unsigned
 
 
 @dataclass(frozen=True)
@@ -96,11 +102,17 @@ def _parse_line(words: list[str]) -> tuple:
             raise ValueError(f"width {a[1]} is not 8 or 16")
         if op == "read":
             return (addr, width)
-        return (addr, width, _int(a[2], "value"))
+        value = _int(a[2], "value")
+        lo, hi = VALUE_RANGE if width == 16 else (-(1 << 7), (1 << 8) - 1)
+        if not lo <= value <= hi:
+            raise ValueError(f"value {a[2]} does not fit {width} bits ({lo}..{hi})")
+        return (addr, width, value)
     if op == "advance":
         ms = _int(a[0], "milliseconds")
         if ms < 0:
             raise ValueError(f"advance {ms}: cannot go back in time")
+        if ms > MAX_ADVANCE_MS:
+            raise ValueError(f"advance {ms}: more than {MAX_ADVANCE_MS} ms in one line")
         return (ms,)
     if op == "set-input":
         if a[0] not in INPUT_BITS:
@@ -115,13 +127,25 @@ def _parse_line(words: list[str]) -> tuple:
         raise ValueError(f"set-force: {' '.join(a)} are not three numbers (N)") from None
     if not all(math.isfinite(x) for x in f):
         raise ValueError("set-force: forces must be finite")
+    from io_emulator.hardware import MAX_TOOL_FORCE_N
+
+    if max(abs(x) for x in f) > MAX_TOOL_FORCE_N:
+        raise ValueError(f"set-force: {' '.join(a)}: a force beyond +-{MAX_TOOL_FORCE_N:g} N")
     return f
 
 
 def parse_script(text: str, source: str = "<script>") -> list[Command]:
     """Commands of a script; the first bad line is a UserError naming it."""
+    if len(text) > MAX_TEXT:
+        raise UserError(f"{source}: {len(text)} characters, more than a script may hold "
+                        f"({MAX_TEXT})")
+    if "\x00" in text:
+        raise UserError(f"{source}: not a text file (holds NUL bytes)")
     commands = []
+    total_ms = 0
     for n, raw in enumerate(text.splitlines(), start=1):
+        if n > MAX_LINES:
+            raise UserError(f"{source}:{n}: more than {MAX_LINES} lines")
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
@@ -130,6 +154,11 @@ def parse_script(text: str, source: str = "<script>") -> list[Command]:
             args = _parse_line(words)
         except ValueError as exc:
             raise UserError(f"{source}:{n}: {exc}") from None
+        if words[0] == "advance":
+            total_ms += args[0]
+            if total_ms > MAX_TOTAL_MS:
+                raise UserError(f"{source}:{n}: the script's advances add up to more than "
+                                f"{MAX_TOTAL_MS} ms")
         commands.append(Command(n, words[0], args))
     return commands
 

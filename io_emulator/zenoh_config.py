@@ -69,6 +69,33 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def check_listen_free(endpoint: str, what: str = "") -> str:
+    """The endpoint if its loopback port can be listened on now, else a
+    UserError naming the port (a Zenoh session would fail with a traceback)."""
+    m = _ENDPOINT.match(check_endpoint(endpoint))
+    port = int(m.group(1))
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise UserError(f"{what + ': ' if what else ''}port {port} on 127.0.0.1 is not free "
+                            f"({exc.strerror}); choose another") from None
+    return endpoint
+
+
+def check_channel(channel: str) -> str:
+    """A Zenoh key prefix of a CAN bus: words separated by '/', no wildcard
+    or special character (``*``, ``$``, ``?``, ``#``), else a UserError."""
+    c = str(channel)
+    words = c.split("/")
+    if (not c or len(c) > 200 or any(not w for w in words)
+            or any(ch in c for ch in "*$?#") or not c.isprintable() or " " in c):
+        raise UserError(f"channel {channel!r}: expected words separated by '/' (like v15/can0), "
+                        "without wildcards (* $ ? #), spaces or empty parts")
+    return c
+
+
 def router_from_env() -> str | None:
     """The router endpoint of ``V15_ZENOH_ROUTER`` (checked), or None."""
     value = os.environ.get(ROUTER_ENV, "").strip()

@@ -32,6 +32,9 @@ __all__ = ["Plant", "PlantError", "PlantOutputs", "Probe", "RawFmi2"]
 
 _REAL_OUTPUTS = [v.name for v in real_variables() if v.causality == "output"]
 _BOOL_OUTPUTS = ["overcurrent", "brake_engaged"]
+# plant input bounds (docs/plant_fmu.md): a larger value is refused before it reaches the FMU
+FORCE_EXT_MAX_N = 1000.0      # |force_ext| per component: a hard push, twice the drives' hold
+SERVO_VOLTAGE_MAX_V = 100.0   # |servo_voltage|: the amplifier clips its input at v_in_max
 
 
 class PlantError(RuntimeError):
@@ -211,11 +214,24 @@ class Plant:
         servo_enable: bool | None = None,
         force_ext: Sequence[float] | None = None,
     ) -> None:
-        """Set the amplifier inputs (V), servo power and the tool-point force (N)."""
+        """Set the amplifier inputs (V), servo power and the tool-point force (N);
+        a value not finite or beyond its bound (FORCE_EXT_MAX_N,
+        SERVO_VOLTAGE_MAX_V) is refused with PlantError, the inputs unchanged."""
         if servo_voltage is not None:
-            self._in_buf[0:3] = [float(x) for x in servo_voltage]
+            v = [float(x) for x in servo_voltage]
+            if not (abs(v[0]) <= SERVO_VOLTAGE_MAX_V and abs(v[1]) <= SERVO_VOLTAGE_MAX_V
+                    and abs(v[2]) <= SERVO_VOLTAGE_MAX_V):
+                raise PlantError(f"servo_voltage {v} V: not finite or beyond "
+                                 f"+-{SERVO_VOLTAGE_MAX_V:g} V")
         if force_ext is not None:
-            self._in_buf[3:6] = [float(x) for x in force_ext]
+            f = [float(x) for x in force_ext]
+            if not (abs(f[0]) <= FORCE_EXT_MAX_N and abs(f[1]) <= FORCE_EXT_MAX_N
+                    and abs(f[2]) <= FORCE_EXT_MAX_N):
+                raise PlantError(f"force_ext {f} N: not finite or beyond "
+                                 f"+-{FORCE_EXT_MAX_N:g} N")
+            self._in_buf[3:6] = f
+        if servo_voltage is not None:
+            self._in_buf[0:3] = v
         status = self._fmu.fmi2SetReal(self._fmu.component, self._in_vr, 6, self._in_buf)
         self._check("fmi2SetReal", status)
         if servo_enable is not None and bool(servo_enable) != self._servo_enable:

@@ -45,6 +45,23 @@ def _default_out() -> Path:
     return out
 
 
+def _check_runs(scenarios, out: Path) -> None:
+    """Every scenario's run prepared as it will be (its setpoint file read and
+    checked, its planner built) before any runs: a scenario that cannot load
+    is bad input (exit 2), not a failed scenario."""
+    from controller.fault_scenarios.runner import run_config
+    from controller.runtime.run import prepare
+
+    for s in scenarios:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            prepare(run_config(s, out))
+        except UserError as exc:
+            raise UserError(f"scenario {s.name}: {exc}") from None
+        except OSError as exc:
+            raise UserError(f"scenario {s.name}: {out}: {exc.strerror}") from None
+
+
 def _run(args) -> int:
     from controller.fault_scenarios.runner import ScenarioResult, run_scenario
     from controller.fault_scenarios.scenario import catalogue_names, find_scenarios
@@ -62,6 +79,7 @@ def _run(args) -> int:
     if kept:
         raise UserError(f"{out}: already holds the recordings of {', '.join(kept)}; choose "
                         "another --out (nothing recorded is overwritten)")
+    _check_runs(scenarios, out)
     show = not args.json and not args.quiet
     results = []
     for k, s in enumerate(scenarios):

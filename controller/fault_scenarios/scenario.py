@@ -237,10 +237,15 @@ def parse_scenario(doc: dict, source: str = "<scenario>", folder: Path | None = 
                     folder or Path("."))
 
 
+MAX_TEXT = 1024 * 1024      # bytes of a scenario file
+
+
 def load_scenario(path) -> Scenario:
     """Read and check a scenario file."""
     p = Path(path)
     try:
+        if p.is_file() and p.stat().st_size > MAX_TEXT:
+            raise ScenarioError(f"{p}: more than {MAX_TEXT} bytes, too long for a scenario file")
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"{p}: no such scenario file") from None
@@ -252,6 +257,8 @@ def load_scenario(path) -> Scenario:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{p.name}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(f"{p.name}: not valid TOML (nested too deeply)") from None
     return parse_scenario(doc, p.name, p.parent)
 
 

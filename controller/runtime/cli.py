@@ -13,6 +13,18 @@ from v15hil.json_text import json_text
 __all__ = ["register"]
 
 
+def _check_ports_free(cfg) -> None:
+    """Every port the run's processes will listen on is free (a port in use
+    is one line naming it, not a child's traceback)."""
+    from dataclasses import fields
+
+    from io_emulator.zenoh_config import check_listen_free, loopback_endpoint
+
+    for f in fields(cfg.ports):
+        port = getattr(cfg.ports, f.name)
+        check_listen_free(loopback_endpoint(port), f"the {f.name.replace('_', ' ')} session")
+
+
 def _run(args) -> int:
     from controller.impedance.cli import scenario_command
 
@@ -21,6 +33,7 @@ def _run(args) -> int:
     from controller.runtime.run import Run, progress_line, run_with_signals
 
     cfg = config_from_args(args, supervised=True)     # --param checked before anything starts
+    _check_ports_free(cfg)
     run = Run(cfg, record=args.record, overwrite=args.overwrite)
     show = not args.json and not args.quiet and sys.stderr.isatty()
     summary = run_with_signals(run, progress_line if show else None)

@@ -20,12 +20,13 @@ import time
 import numpy as np
 import pytest
 
-from .conftest import Q_START, alive, descendants, read
+from .conftest import Q_START, _cmdline, alive, descendants, read, started_by
 
 V15 = [sys.executable, "-m", "v15hil.cli"]
 FINAL = re.compile(r"v15 hardware: final state at t = (\d+) ms: servo power (on|off), "
                    r"brakes (on|released|unknown)")
-SINE = ["--planner", "sinewave", "--set", "amplitude=[0.1,0.05,0.05]", "--set", "frequency=0.5"]
+# lockstep: a loaded machine slows the run but cannot trip the watchdog before the stop
+SINE = ["--lockstep", "--duration", "600", "--planner", "sinewave", "--set", "amplitude=[0.1,0.05,0.05]", "--set", "frequency=0.5"]
 
 
 def test_the_emulators_safe_stop_cuts_power_and_locks_it_out():
@@ -92,10 +93,14 @@ def _check_safe(rec, stderr: str, how: str, children: set[int]) -> None:
         assert not last["servo_powered"] and last["brake_engaged"], last
         events = rec.of("hardware/events")
         assert any(e["kind"] == "power" and not e["servo_powered"] for e in events)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and any(alive(c) for c in children):
-        time.sleep(0.1)
-    assert not any(alive(c) for c in children), "a process outlived the run"
+    # every process of the run ends by itself (a generous bound: a loaded machine)
+    mine = os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" (", 1)[0]
+    deadline = time.monotonic() + 60
+    left = {c for c in children if alive(c)} | started_by(mine)
+    while left and time.monotonic() < deadline:
+        time.sleep(0.2)
+        left = {c for c in children if alive(c)} | started_by(mine)
+    assert not left, f"processes outlived the run: {[(c, _cmdline(c)) for c in sorted(left)]}"
 
 
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGKILL"])

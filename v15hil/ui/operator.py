@@ -26,6 +26,7 @@ command's error. Each command answers ``{"ok": true, ...}`` or
 from __future__ import annotations
 
 import csv
+import logging
 import signal
 import threading
 import time
@@ -34,6 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from v15hil.errors import UserError
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Operator", "SETPOINT_SUFFIXES", "running_impedance"]
 
@@ -118,7 +121,7 @@ class Operator:
         if not isinstance(msg, dict):
             return self._refuse("a command must be a JSON object")
         action = msg.get("action")
-        if action not in self.ACTIONS:
+        if not isinstance(action, str) or action not in self.ACTIONS:
             return self._refuse(f"unknown action {action!r}; known: {', '.join(self.ACTIONS)}")
         if not self.bridge.connected:
             return self._refuse(f"{action}: the system is not running ({self.bridge.system_text})")
@@ -126,6 +129,10 @@ class Operator:
             out = getattr(self, f"_{action}")(msg)
         except UserError as exc:
             return self._refuse(f"{action}: {exc}")
+        except (TypeError, ValueError, OverflowError, RecursionError) as exc:
+            # a value of a shape no check foresaw: refused, and logged for the record
+            log.warning("%s: refused a malformed value: %s: %s", action, type(exc).__name__, exc)
+            return self._refuse(f"{action}: a value is malformed ({type(exc).__name__})")
         out.setdefault("ok", True)
         if not out["ok"]:
             with self._lock:
@@ -303,6 +310,10 @@ class Operator:
                 raise UserError(f"setpoint file {choice!r}: choose one of the files under "
                                 f"{self.setpoints_dir} ({len(self.setpoint_files())} found)")
             request["setpoints"] = str((self.setpoints_dir / choice).resolve())
+            # the one rule of a valid trajectory, before CPU_1 is asked (it checks again)
+            from controller.processes.cpu1.file_planner import load_setpoint_file
+
+            load_setpoint_file(request["setpoints"], self.bridge.robot)
         reply = self._send_user(request)
         self.bridge.note("ui", "planner", f"switching to the {name} planner"
                          + (f" ({msg.get('setpoints')})" if name == "file" else ""))

@@ -21,6 +21,7 @@ import asyncio
 import hmac
 import ipaddress
 import json
+import logging
 import secrets
 from pathlib import Path
 
@@ -32,6 +33,7 @@ from v15hil.errors import UserError
 __all__ = ["STATIC", "UiServer", "check_bind", "make_app", "make_info", "new_token"]
 
 STATIC = Path(__file__).with_name("static")
+log = logging.getLogger(__name__)
 PUSH_S = 0.1
 TOKEN_HEADER = "X-V15-Token"
 TOKEN_COOKIE = "v15_token"
@@ -132,7 +134,13 @@ class UiServer:
         if origin is not None and (req.method != "GET" or req.path == "/ws"):
             if origin not in {f"http://{h}" for h in self._allowed_hosts()}:
                 return web.Response(status=403, text=f"origin {origin} not allowed\n")
-        resp = await handler(req)
+        try:
+            resp = await handler(req)
+        except (ValueError, RecursionError, UnicodeError, OverflowError) as exc:
+            # bad input reaching a handler (a NUL in a path, a number out of range):
+            # the request is refused, never a server error
+            log.info("refused %s %r: %s", req.method, req.path, exc)
+            resp = web.Response(status=400, text=f"bad request: {type(exc).__name__}\n")
         resp.headers["Content-Security-Policy"] = CSP
         resp.headers["X-Content-Type-Options"] = "nosniff"
         resp.headers["Cache-Control"] = "no-store"
@@ -146,7 +154,7 @@ class UiServer:
         return web.FileResponse(STATIC / "index.html")
 
     async def static(self, req: web.Request) -> web.StreamResponse:
-        name = req.match_info["name"]
+        name = _file_name(req.match_info["name"])
         path = (STATIC / name).resolve()
         if path.parent != STATIC.resolve() or not path.is_file():
             raise web.HTTPNotFound(text=f"no file {name!r}\n")
@@ -178,13 +186,16 @@ class UiServer:
             msg = await req.json()
         except (ValueError, UnicodeDecodeError):
             return web.json_response({"ok": False, "error": "the body is not JSON"}, status=400)
+        except RecursionError:
+            return web.json_response({"ok": False, "error": "the body is nested too deeply"},
+                                     status=400)
         reply = await asyncio.to_thread(self.operator.handle, msg)
         if not reply.get("ok"):
             self.bridge.note("ui", "refused", str(reply.get("error")))
         return web.json_response(plain(reply))
 
     async def data(self, req: web.Request) -> web.StreamResponse:
-        name = req.match_info["name"]
+        name = _file_name(req.match_info["name"])
         d = self.operator.data_dir.resolve()
         path = (d / name).resolve()
         if path.parent != d or not path.is_file():
@@ -242,6 +253,14 @@ class UiServer:
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
+
+
+def _file_name(name: str) -> str:
+    """A file name of a request path, or 400: no NUL or control character,
+    at most 255 characters."""
+    if not name or len(name) > 255 or not name.isprintable():
+        raise web.HTTPBadRequest(text="bad file name\n")
+    return name
 
 
 def make_app(bridge, operator, host="127.0.0.1", port=0, token=None) -> web.Application:

@@ -11,6 +11,7 @@ know).
 
 from __future__ import annotations
 
+import sys
 import threading
 from typing import Callable
 
@@ -56,6 +57,7 @@ class DeviceServer:
         self.area: dict | None = None      # the shared data area while open
         self.looping = False
         self.samples = 0
+        self.lost_samples = 0        # loop ticks whose register exchange failed
         self._lock = threading.RLock()
         self._listeners: list[Callable[[dict], None]] = []
         self.data_pub = node.counted(node.layout.device_data(self.name), "data")
@@ -142,7 +144,24 @@ class DeviceServer:
 
     def _loop_tick(self, t_ms: int) -> None:
         if self.is_open:
-            rec = self.sample()
+            from io_emulator.registers import BusError
+
+            try:
+                rec = self.sample()
+            except BusError as exc:
+                # the hardware refused or went away (a transaction timeout):
+                # counted, reported once and every 1000th time, never a traceback
+                self.lost_samples += 1
+                if self.lost_samples == 1 or self.lost_samples % 1000 == 0:
+                    text = (f"cpu0 {self.name}: loop sample lost ({exc}); "
+                            f"{self.lost_samples} lost so far")
+                    print(f"v15 {text}", file=sys.stderr, flush=True)
+                    try:
+                        self.node.event("device_lost", text, device=self.name,
+                                        lost=self.lost_samples)
+                    except Exception as err:  # noqa: BLE001 - the session may be closing
+                        print(f"v15 cpu0: event not sent ({err})", file=sys.stderr)
+                return
             self.data_pub.put(dict(rec))
 
     def start_loop(self, period_ms: int | None = None) -> None:
