@@ -64,7 +64,13 @@ MAX_FAULTS = 10_000
 
 
 def _real(v, bound: float = MAX_VOLTS, unit: str = "V"):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError("a finite number")
+    try:
+        finite = math.isfinite(v)
+    except OverflowError:
+        finite = False
+    if not finite:
         raise ValueError("a finite number")
     if abs(v) > bound:
         raise ValueError(f"a number within +-{bound:g} {unit}")

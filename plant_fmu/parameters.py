@@ -51,7 +51,7 @@ def _array(table: dict, key: str, shape: tuple[int, ...], where: str) -> np.ndar
         raise ParameterError(f"{where}.{key}: missing")
     try:
         value = np.asarray(table[key], dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ParameterError(f"{where}.{key}: not numeric ({exc})") from None
     if value.shape != shape:
         raise ParameterError(f"{where}.{key}: expected shape {shape}, got {value.shape}")
@@ -67,6 +67,12 @@ def _scalar(table: dict, key: str, where: str, *, minimum: float | None = None) 
     value = table[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"{where}.{key}: expected a number, got {value!r}")
+    try:
+        finite = bool(np.isfinite(float(value)))
+    except OverflowError:
+        finite = False
+    if not finite:
+        raise ParameterError(f"{where}.{key}: {value!r} is not a finite number")
     if minimum is not None and value < minimum:
         raise ParameterError(f"{where}.{key}: {value} is below {minimum}")
     return float(value)
@@ -253,7 +259,13 @@ def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
     """A three-joint robot called ``name``: robot ``base``'s table with
     ``overrides`` laid over it as robots.toml's own ``base`` does (a truth
     plant of planner/validation); ParameterError names what is wrong."""
-    return _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
+    try:
+        return _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
+    except (AttributeError, TypeError, ValueError, OverflowError, np.linalg.LinAlgError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        # a table of the wrong shape (a list for a table, a string for a number)
+        raise ParameterError(f"robots.{name}: malformed ({type(exc).__name__}: {exc})") from None
 
 
 def _build_robot(name: str, t: dict) -> Robot:

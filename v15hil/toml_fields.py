@@ -23,6 +23,14 @@ import math
 __all__ = ["Fields"]
 
 
+def _finite(v) -> bool:
+    """A finite number that converts to a float (a 400-digit integer does not)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 class Fields:
     """One table ``t`` of the file ``source``, known as ``where`` in messages;
     errors are raised as ``error`` (a :class:`~v15hil.errors.UserError`
@@ -65,7 +73,7 @@ class Fields:
         v, present = self._given(key, default)
         if not present:
             return v
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
             self.fail(key, f"expected a finite number, got {v!r}")
         if positive and v <= 0:
             self.fail(key, f"must be positive, got {v}")
@@ -108,7 +116,7 @@ class Fields:
         if not present:
             return v
         if not isinstance(v, list) or not all(
-                not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+                not isinstance(x, bool) and isinstance(x, (int, float)) and _finite(x)
                 for x in v):
             self.fail(key, f"expected a list of finite numbers, got {v!r}")
         if n is not None and len(v) != n:

@@ -96,9 +96,11 @@ class HardwareProcess:
         if self.final_state is not None:
             return self.final_state
         was = self.emu.servo_powered
-        # the plant runs on a few ms so that it shows the brakes (only when
-        # this cut the power: an orderly end, servo already off, adds nothing)
-        state = self.emu.safe_stop(settle_ms=5 if was else 0)
+        with self.emu.lock:
+            braked = self.emu._closed or bool(self.emu.plant.outputs().brake_engaged)
+        # the plant runs on a few ms so that it shows the brakes (when this cut
+        # the power, or the cut came after the plant's last step)
+        state = self.emu.safe_stop(settle_ms=5 if was or not braked else 0)
         state["cut_by_hardware"] = bool(was)
         self.final_state = state
         if was:
