@@ -43,7 +43,7 @@ def check_setpoint(setpoint: Sequence[float], joint_min=None, joint_max=None) ->
             return setpoint.copy()
     try:
         s = np.array(setpoint, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError, RecursionError):
         raise UserError(f"setpoint {setpoint!r} is not numeric") from None
     if s.shape != (3,):
         raise UserError(f"setpoint: expected 3 joint angles, got {s.size}")

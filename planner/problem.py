@@ -84,8 +84,8 @@ class _Fields(Fields):
             return v
         try:
             a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            self.fail(key, f"expected numbers, got {v!r}")
+        except (TypeError, ValueError, OverflowError, RecursionError):
+            self.fail(key, f"expected numbers, got {str(v)[:80]}")
         if a.ndim != len(shape) or any(s is not None and a.shape[i] != s
                                        for i, s in enumerate(shape)):
             self.fail(key, f"expected shape {_shape_text(shape)}, got {list(a.shape)}")

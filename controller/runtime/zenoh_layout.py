@@ -314,8 +314,8 @@ def as_vector(value, n: int, name: str) -> list[float]:
     """A list of n finite floats (a scalar is repeated), or UserError naming it."""
     try:
         a = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise UserError(f"{name}: {value!r} is not numeric") from None
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        raise UserError(f"{name}: {str(value)[:80]} is not numeric") from None
     if a.size == 1 and n > 1:
         a = np.full(n, float(a[0]))
     if a.size != n or not np.all(np.isfinite(a)):
