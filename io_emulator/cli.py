@@ -22,7 +22,10 @@ def _read_script(path: str) -> tuple[str, str]:
     from io_emulator.script import MAX_TEXT
 
     if path == "-":
-        data, source = sys.stdin.buffer.read(MAX_TEXT + 1), "<stdin>"
+        stream = getattr(sys.stdin, "buffer", None)      # text only when replaced (tests)
+        data = stream.read(MAX_TEXT + 1) if stream is not None else \
+            sys.stdin.read(MAX_TEXT + 1).encode("utf-8", "surrogatepass")
+        source = "<stdin>"
     else:
         p = source = Path(path)
         try:
