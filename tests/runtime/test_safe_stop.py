@@ -103,14 +103,17 @@ def _check_safe(rec, stderr: str, how: str, children: set[int]) -> None:
     assert not left, f"processes outlived the run: {[(c, _cmdline(c)) for c in sorted(left)]}"
 
 
-@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGKILL"])
-def test_stopping_v15_run_leaves_the_robot_safe(tmp_path, how):
+@pytest.mark.parametrize("how, mode", [("SIGTERM", "lockstep"), ("SIGINT", "lockstep"),
+                                       ("SIGKILL", "lockstep"), ("SIGKILL", "realtime")])
+def test_stopping_v15_run_leaves_the_robot_safe(tmp_path, how, mode):
     out = tmp_path / "run.mcap"
-    p = subprocess.Popen(V15 + ["run", *SINE, "--record", str(out)], stdout=subprocess.PIPE,
+    args = SINE if mode == "lockstep" else SINE[3:]
+    p = subprocess.Popen(V15 + ["run", *args, "--record", str(out)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         rec = _wait_recording(out, 100)
-        assert rec.of("hardware/plant")[-1]["servo_powered"]       # moving, powered
+        if mode == "lockstep":      # real time on a loaded machine may have faulted already
+            assert rec.of("hardware/plant")[-1]["servo_powered"]   # moving, powered
         children = descendants(p.pid)
         assert len(children) >= 4
         _stop(p, how)
