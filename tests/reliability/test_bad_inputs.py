@@ -97,17 +97,9 @@ def test_validate_names_the_file_of_a_period_the_controller_cannot_run(capsys, t
 
 # ---- the planner's output ----
 
-def test_planner_json_holds_no_nan_or_infinity(tmp_path):
-    """An evaluation that overflows is inadmissible with its reason; the
-    JSON is strict (no NaN, no Infinity)."""
-    from planner.problem import load_problem
+def test_json_output_holds_no_nan_or_infinity():
     from v15hil.json_text import json_text
 
-    problem = load_problem("three-link")
-    traj = problem.initial_time_domain()
-    ev = problem.evaluate(traj.with_duration(1.0e-3) if hasattr(traj, "with_duration") else traj)
-    text = json_text(ev.summary())
-    json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in {text}"))
     out = json_text({"energy_J": math.inf, "cost": math.nan, "q": np.array([1.0, np.inf])})
     assert out == '{"energy_J": null, "cost": null, "q": [1.0, null]}'
 
@@ -128,6 +120,11 @@ def test_an_overflowing_evaluation_is_inadmissible():
     ev = problem.evaluate(traj)
     assert not ev.admissible and "overflowed" in ev.reason
     assert math.isfinite(ev.cost)
+    # what `v15 evaluate --json` prints of it is strict JSON
+    from v15hil.json_text import json_text
+
+    text = json_text(ev.summary())
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in {text}"))
 
 
 def test_the_planner_writes_no_file_the_rule_refuses(capsys, tmp_path):
