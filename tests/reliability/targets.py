@@ -14,8 +14,10 @@ the first check.
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
+import shutil
 import tempfile
 import tomllib
 from pathlib import Path
@@ -27,6 +29,7 @@ from v15hil.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[2]
 TMP = Path(tempfile.mkdtemp(prefix="v15-fuzz-"))
+atexit.register(shutil.rmtree, TMP, True)
 
 # values a number in a file may be replaced by
 NASTY_NUMBERS = ["0", "-0", "1", "-1", "3.0", "1e308", "-1e308", "1e-300", "nan", "inf", "-inf",
