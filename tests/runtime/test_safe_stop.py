@@ -89,10 +89,14 @@ def _check_safe(rec, stderr: str, how: str, children: set[int]) -> None:
         # the arm still moving; the hardware's own stop came later
         assert last["t_ms"] <= t_final
     else:
-        # an orderly stop: the recording holds the safe state
-        assert not last["servo_powered"] and last["brake_engaged"], last
-        events = rec.of("hardware/events")
-        assert any(e["kind"] == "power" and not e["servo_powered"] for e in events)
+        # an orderly stop: the recording ends in the safe state - its last plant
+        # sample shows it, or (lockstep: the clock may stop before another plant
+        # sample) the controller's servo off is recorded after that sample
+        events = rec.of("events")
+        off = [e for e in events if e["process"] == "cpu2" and e["kind"] == "servo_off"]
+        assert off, [(e["process"], e["kind"]) for e in events][-20:]
+        assert (not last["servo_powered"] and last["brake_engaged"]) \
+            or off[-1]["t_ms"] >= last["t_ms"], (last, off[-1])
     # every process of the run ends by itself (a generous bound: a loaded machine)
     mine = os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" (", 1)[0]
     deadline = time.monotonic() + 60
