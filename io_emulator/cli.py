@@ -19,13 +19,27 @@ __all__ = ["register"]
 
 
 def _read_script(path: str) -> tuple[str, str]:
+    from io_emulator.script import MAX_TEXT
+
     if path == "-":
-        return sys.stdin.read(), "<stdin>"
-    p = Path(path)
+        stream = getattr(sys.stdin, "buffer", None)      # text only when replaced (tests)
+        data = stream.read(MAX_TEXT + 1) if stream is not None else \
+            sys.stdin.read(MAX_TEXT + 1).encode("utf-8", "surrogatepass")
+        source = "<stdin>"
+    else:
+        p = source = Path(path)
+        try:
+            if p.stat().st_size > MAX_TEXT:
+                raise UserError(f"{p}: more than {MAX_TEXT} bytes, too long for a script")
+            data = p.read_bytes()
+        except OSError as exc:
+            raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
+    if len(data) > MAX_TEXT:
+        raise UserError(f"{source}: more than {MAX_TEXT} bytes, too long for a script")
     try:
-        return p.read_text(), str(p)
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
+        return data.decode("utf-8"), str(source)
+    except UnicodeDecodeError:
+        raise UserError(f"{source}: not a text file (not UTF-8)") from None
 
 
 def _format(record: dict) -> str:
@@ -76,7 +90,8 @@ def _serve(args) -> int:
     import os
 
     from io_emulator.server import serve
-    from io_emulator.zenoh_config import ROUTER_ENV, check_endpoint, check_router_endpoint
+    from io_emulator.zenoh_config import (ROUTER_ENV, check_channel, check_endpoint,
+                                          check_listen_free, check_router_endpoint)
 
     listen = [check_endpoint(e) for e in args.listen]
     connect = [check_endpoint(e) for e in args.connect]
@@ -91,6 +106,11 @@ def _serve(args) -> int:
     if router is None and not listen and not connect:
         raise UserError("serve: give --listen tcp/127.0.0.1:PORT (or --connect, or "
                         "--zenoh-router tcp/HOST:PORT)")
+    if not 0 <= args.node <= 127:
+        raise UserError(f"--node {args.node}: a CAN node number is 0..127")
+    check_channel(args.channel)
+    for e in listen:
+        check_listen_free(e, f"--listen {e}")
     print(json.dumps({"serving": args.channel, "listen": listen, "connect": connect,
                       "router": router, "relay": args.relay}), flush=True)
     try:

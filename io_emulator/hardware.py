@@ -42,6 +42,7 @@ from io_emulator.reis_io_card import ReisIoCard
 from io_emulator.registers import Register, RegisterMap, Window
 from io_emulator.rti600 import Rti600
 from plant_fmu.parameters import Robot, load_robot
+from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N
 from v15hil.errors import UserError
 
 __all__ = ["HardwareEmulator"]
@@ -250,9 +251,15 @@ class HardwareEmulator:
         """External force on the tool point (N, base frame): the plant's
         ``force_ext`` from the next step; the force sensor measures it together
         with the plant's contact and hanging-mass forces."""
-        f = tuple(float(x) for x in force)
+        try:
+            f = tuple(float(x) for x in force)
+        except (TypeError, ValueError):
+            raise UserError(f"tool force: expected three finite numbers (N), got {force!r}") from None
         if len(f) != 3 or not all(math.isfinite(x) for x in f):
             raise UserError(f"tool force: expected three finite numbers (N), got {force!r}")
+        if max(abs(x) for x in f) > MAX_TOOL_FORCE_N:
+            raise UserError(f"tool force: {list(f)} N: a component beyond +-{MAX_TOOL_FORCE_N:g} N "
+                            "(the plant's force_ext bound)")
         self._tool_force = f
 
     def set_hand_controller(self, volts: Sequence[float]) -> None:
@@ -367,6 +374,27 @@ class HardwareEmulator:
             j = s.params["joint"] - 1
             enc = card.encoders[j]
             enc.miss(s.params["fraction"] * (enc.counts(after[j]) - enc.counts(before[j])))
+
+    # ---- the hardware's own safe stop ----
+
+    def safe_stop(self, settle_ms: int = 5) -> dict:
+        """Servo power off and the brakes on, by the hardware itself (its
+        supervisor or controller is gone, or it is told to stop): both
+        cards' relays open and stay open (``locked_out``: a controller still
+        writing cannot close them again), the plant is advanced ``settle_ms``
+        so that its outputs show it; the final state. Idempotent; a closed
+        emulator reports what it last had."""
+        with self.lock:
+            for card in self.cards:
+                card.cut_power()
+                card.locked_out = True
+            if not self._closed and settle_ms > 0:
+                self.advance(int(settle_ms) // self.step_ms * self.step_ms or self.step_ms)
+            o = self._plant.outputs() if not self._closed else None
+            return {"t_ms": self.time_ms, "servo_powered": self.servo_powered,
+                    "brake_engaged": None if o is None else bool(o.brake_engaged),
+                    "q": None if o is None else [float(x) for x in o.q],
+                    "qd": None if o is None else [float(x) for x in o.qd]}
 
     # ---- lifecycle ----
 

@@ -21,9 +21,9 @@ model and executed: the before/after table.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
+from v15hil.json_text import json_text
 
 __all__ = ["register", "run_demo"]
 
@@ -64,7 +64,7 @@ def _cmd(args) -> int:
         d = report.as_dict()
         if loop is not None:
             d["loop"] = loop.as_dict()
-        print(json.dumps(d))
+        print(json_text(d))
         return 0
     print()
     print(report.markdown())

@@ -8,11 +8,11 @@ unknown name, a malformed scenario file: nothing runs)."""
 from __future__ import annotations
 
 import datetime
-import json
 import sys
 from pathlib import Path
 
 from v15hil.errors import UserError
+from v15hil.json_text import json_text
 
 __all__ = ["faults_table", "register"]
 
@@ -45,6 +45,23 @@ def _default_out() -> Path:
     return out
 
 
+def _check_runs(scenarios, out: Path) -> None:
+    """Every scenario's run prepared as it will be (its setpoint file read and
+    checked, its planner built) before any runs: a scenario that cannot load
+    is bad input (exit 2), not a failed scenario."""
+    from controller.fault_scenarios.runner import run_config
+    from controller.runtime.run import prepare
+
+    for s in scenarios:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            prepare(run_config(s, out))
+        except UserError as exc:
+            raise UserError(f"scenario {s.name}: {exc}") from None
+        except OSError as exc:
+            raise UserError(f"scenario {s.name}: {out}: {exc.strerror}") from None
+
+
 def _run(args) -> int:
     from controller.fault_scenarios.runner import ScenarioResult, run_scenario
     from controller.fault_scenarios.scenario import catalogue_names, find_scenarios
@@ -62,6 +79,7 @@ def _run(args) -> int:
     if kept:
         raise UserError(f"{out}: already holds the recordings of {', '.join(kept)}; choose "
                         "another --out (nothing recorded is overwritten)")
+    _check_runs(scenarios, out)
     show = not args.json and not args.quiet
     results = []
     for k, s in enumerate(scenarios):
@@ -84,11 +102,11 @@ def _run(args) -> int:
                     print(f"      failed {c['name']}: {c['detail']}", file=sys.stderr)
             if d["error"]:
                 print(f"      error: {d['error']}", file=sys.stderr)
-    (out / "faults.json").write_text(json.dumps({"scenarios": results}, indent=1))
+    (out / "faults.json").write_text(json_text({"scenarios": results}, indent=1))
     table = faults_table(results)
     (out / "faults.md").write_text(table + "\n")
     if args.json:
-        print(json.dumps({"scenarios": results, "recordings": str(out)}))
+        print(json_text({"scenarios": results, "recordings": str(out)}))
     else:
         print(table)
         print(f"\nrecordings and results: {out}/")

@@ -5,12 +5,24 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from controller.runtime.process_cli import add_run_options, config_from_args, register_process
+from v15hil.json_text import json_text
 
 __all__ = ["register"]
+
+
+def _check_ports_free(cfg) -> None:
+    """Every port the run's processes will listen on is free (a port in use
+    is one line naming it, not a child's traceback)."""
+    from dataclasses import fields
+
+    from io_emulator.zenoh_config import check_listen_free, loopback_endpoint
+
+    for f in fields(cfg.ports):
+        port = getattr(cfg.ports, f.name)
+        check_listen_free(loopback_endpoint(port), f"the {f.name.replace('_', ' ')} session")
 
 
 def _run(args) -> int:
@@ -21,13 +33,14 @@ def _run(args) -> int:
     from controller.runtime.run import Run, progress_line, run_with_signals
 
     cfg = config_from_args(args, supervised=True)     # --param checked before anything starts
+    _check_ports_free(cfg)
     run = Run(cfg, record=args.record, overwrite=args.overwrite)
     show = not args.json and not args.quiet and sys.stderr.isatty()
     summary = run_with_signals(run, progress_line if show else None)
     if show:
         sys.stderr.write("\n")
     if args.json:
-        print(json.dumps(summary if args.details else {k: summary[k] for k in (
+        print(json_text(summary if args.details else {k: summary[k] for k in (
             "duration_s", "cycles", "missed_cycles", "stale_setpoints", "jitter_ms", "energy_J",
             "faults", "recording")}))
     elif not args.quiet:
