@@ -13,7 +13,7 @@
 Medians of ``--runs`` (default 3). Usage:
 
     .venv/bin/python benchmarks/bench_collocation.py [--runs 3] [--skip-v15] [--mdp]
-        [--skip-three-link] [--skip-powell] [--convergence] [--json FILE]
+        [--skip-three-link] [--skip-powell] [--skip-improved-friction] [--convergence] [--json FILE]
 """
 
 from __future__ import annotations
@@ -115,6 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-v15", action="store_true")
     ap.add_argument("--skip-three-link", action="store_true")
     ap.add_argument("--skip-powell", action="store_true")
+    ap.add_argument("--skip-improved-friction", action="store_true")
     ap.add_argument("--mdp", action="store_true",
                     help="also run the MDP on the improved-friction model (minutes)")
     ap.add_argument("--convergence", action="store_true",
@@ -143,6 +144,7 @@ def main(argv=None) -> int:
         res["met"] = (res["median"]["energy_J"] <= 520.0 and res["median"]["wall_s"] <= 60.0
                       and res["median"]["all_admissible"])
         out["v15-pick-place"] = res
+    if not args.skip_v15 and not args.skip_improved_friction:
         name = "v15-pick-place-improved-friction"
         res = _collocation(name, args.runs)
         if args.mdp:

@@ -31,8 +31,8 @@ the mesh limit is reached. Dwells: :func:`snap_dwells`.
 
 Closed-loop problems (the V15): the NLP uses the same robot's open-loop
 (inverse-dynamics) model; every solve is judged in the closed-loop
-evaluator, and the best is polished there by Powell over a C2 spline fitted
-to it (``polish``).
+evaluator, and the best is polished there by Powell over smooth bumps added
+to its joints (``polish``, :func:`bump_trajectory`).
 
 A solver failure ends in one line on the log and the best admissible
 trajectory met (the start at worst), never a traceback.
@@ -48,10 +48,11 @@ import numpy as np
 
 from planner.evaluation import Evaluator
 from planner.optimizer import MethodError, Optimizer, Result
-from planner.splines import c1_cubic, c2_cubic
+from planner.splines import c1_cubic
 from planner.trajectory import TimeDomainTrajectory
 
-__all__ = ["Collocation", "CollocationResult", "snap_dwells", "warm_start_trajectory"]
+__all__ = ["Collocation", "CollocationResult", "bump_trajectory", "snap_dwells",
+           "warm_start_trajectory"]
 
 log = logging.getLogger(__name__)
 
@@ -168,9 +169,10 @@ class Collocation(Optimizer):
     :param max_iter: IPOPT iterations per solve.
     :param warm_start: a setpoint file to start from (else the problem's
         initial trajectory).
-    :param polish: closed-loop problems: Powell evaluations over a C2 spline
-        fitted to the open-loop optimum (0: none).
-    :param polish_knots: interior knots of that spline.
+    :param polish: closed-loop problems: Powell evaluations polishing the
+        open-loop optimum in the closed loop (0: none).
+    :param polish_bumps: smooth bumps per moving joint that polish varies.
+    :param polish_step: their amplitude per unit of Powell's variable (rad).
     :param closed_loop_mesh: mesh limit of closed-loop problems (each of
         their evaluations is a 20 s closed-loop run).
     :param closed_loop_eps: the smallest friction smoothing of closed-loop
@@ -182,7 +184,8 @@ class Collocation(Optimizer):
 
     def __init__(self, mesh: int | None = None, max_mesh: int = 64, rel_tol: float = 1e-3,
                  eps_schedule=(1.0, 0.3, 0.1), margin: float = 0.003, max_iter: int = 600,
-                 warm_start=None, polish: int = 300, polish_knots: int = 7,
+                 warm_start=None, polish: int = 650, polish_bumps: int = 5,
+                 polish_step: float = 0.3,
                  closed_loop_mesh: int = 32, closed_loop_eps: float = 0.3,
                  max_evaluations: int | None = None) -> None:
         if mesh is not None and (mesh < 2 or max_mesh < mesh):
@@ -197,7 +200,10 @@ class Collocation(Optimizer):
         self.max_iter = int(max_iter)
         self.warm_start = warm_start
         self.polish = int(polish)
-        self.polish_knots = int(polish_knots)
+        self.polish_bumps = int(polish_bumps)
+        self.polish_step = float(polish_step)
+        if self.polish_bumps < 1:
+            raise MethodError("collocation: polish needs at least one bump per joint")
         self.closed_loop_mesh = int(closed_loop_mesh)
         self.closed_loop_eps = float(closed_loop_eps)
         self.max_evaluations = max_evaluations
@@ -468,21 +474,61 @@ class Collocation(Optimizer):
         return eps * np.abs(np.diag(np.asarray(robot.drives.motor_to_joint, float)))
 
     def _polish(self, problem, ev, trajectory):
-        """Powell over a C2 spline fitted to the open-loop optimum, in the
-        problem's own (closed-loop) model."""
-        from planner.optimizer import Powell
+        """The open-loop optimum polished in the problem's own (closed-loop)
+        model: Powell over smooth bumps added to each moving joint
+        (:func:`bump_trajectory`), from the optimum itself (zero bumps), so
+        the polish can only improve on it. (A C2 spline fitted to the optimum
+        and polished instead starts far above it: 802 J on 9 knots, 629 J on
+        17 against the optimum's 568 J, and its Powell never got back.)"""
+        from scipy.optimize import minimize
 
-        n = self.polish_knots + 2
-        tau = np.linspace(0.0, 1.0, n)
-        T = trajectory.duration
-        q = trajectory.sample(tau * T).q
-        fit = TimeDomainTrajectory(c2_cubic(tau, q, T * problem.qd_start, T * problem.qd_end), T)
-        candidates = [(ev.evaluate(trajectory), trajectory), (ev.evaluate(fit), fit)]
+        start = ev.evaluate(trajectory)
+        moving = [j for j in range(problem.n_joints)
+                  if np.ptp(trajectory.spline.values[:, j]) > 0.0]
         budget = self.polish if self.max_evaluations is None else min(
             self.polish, max(0, self.max_evaluations - ev.evaluations))
-        if budget > 0:
-            r = Powell(max_evaluations=budget, refine=False).run(
-                problem, representation="c2", evaluator=ev, initial=fit)
-            candidates.append((r.best, r.trajectory))
-        ok = [c for c in candidates if c[0].admissible] or candidates
-        return min(ok, key=lambda c: c[0].cost)[::-1]
+        if budget <= 0 or not moving or not hasattr(trajectory, "spline"):
+            return trajectory, start
+        K = self.polish_bumps
+        best = [start, trajectory]
+
+        def cost(x):
+            c = np.zeros((problem.n_joints, K))
+            c[moving] = np.asarray(x).reshape(len(moving), K) * self.polish_step
+            traj = bump_trajectory(trajectory, c)
+            e = ev.evaluate(traj)
+            if e.admissible and e.cost < best[0].cost:
+                best[:] = [e, traj]
+            return e.cost
+
+        counted = ev.evaluations
+
+        class _Spent(Exception):
+            pass
+
+        def limited(x):
+            if ev.evaluations - counted >= budget:
+                raise _Spent
+            return cost(x)
+
+        try:
+            minimize(limited, np.zeros(len(moving) * K), method="Powell",
+                     options={"maxfev": budget, "xtol": 1e-2, "ftol": 1e-4})
+        except _Spent:
+            log.debug("collocation: closed-loop polish used its %d evaluations", budget)
+        return best[1], best[0]
+
+
+def bump_trajectory(trajectory: TimeDomainTrajectory, c: np.ndarray) -> TimeDomainTrajectory:
+    """The trajectory plus, per joint j, sum_k c[j, k] sin^2(pi k tau) at its
+    knots (values and slopes): smooth bumps that vanish with their slopes at
+    both ends, so the end states stay exact; zero bumps give the trajectory
+    itself."""
+    sp = trajectory.spline
+    tau = np.asarray(sp.tau, float)
+    k = np.arange(1, c.shape[1] + 1)
+    arg = np.pi * np.outer(tau, k)
+    B = np.sin(arg) ** 2
+    dB = 2.0 * np.pi * k * np.sin(arg) * np.cos(arg)
+    return TimeDomainTrajectory(c1_cubic(tau, sp.values + B @ c.T, sp.slopes + dB @ c.T),
+                                trajectory.duration)

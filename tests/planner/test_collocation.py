@@ -15,7 +15,7 @@ import pytest
 
 from plant_fmu.parameters import load_robot
 from plant_fmu.pinocchio_model import PinocchioArm
-from planner.collocation import Collocation, _Model, snap_dwells
+from planner.collocation import Collocation, _Model, bump_trajectory, snap_dwells
 from planner.collocation_dynamics import SymbolicDrives, rnea_function, rpy_rotation
 from planner.drive_model import DriveModel
 from planner.problem import load_problem
@@ -77,6 +77,25 @@ def test_snap_dwells_makes_slow_runs_rests():
     _, _, runs = snap_dwells(np.array([[0.0, 0.5, 1.0]]), np.array([[0.0, 0.0, 0.0]]) + [[1, 0, 1]],
                              1e-3, [0.0], [1.0])
     assert runs == 0
+
+
+def test_bumps_keep_the_end_states_and_vanish_at_zero():
+    from planner.splines import c1_cubic
+    from planner.trajectory import TimeDomainTrajectory
+
+    tau = np.linspace(0.0, 1.0, 9)
+    q = np.column_stack([np.sin(tau), tau ** 2])
+    base = TimeDomainTrajectory(c1_cubic(tau, q, np.column_stack([np.cos(tau), 2 * tau])), 4.0)
+    same = bump_trajectory(base, np.zeros((2, 3)))
+    t = np.linspace(0.0, 4.0, 41)
+    np.testing.assert_allclose(same.sample(t).q, base.sample(t).q, atol=1e-15)
+    bumped = bump_trajectory(base, np.array([[0.1, -0.05, 0.02], [0.0, 0.0, 0.3]]))
+    ends = np.array([0.0, 4.0])
+    np.testing.assert_allclose(bumped.sample(ends).q, base.sample(ends).q, atol=1e-15)
+    np.testing.assert_allclose(bumped.sample(ends).qd, base.sample(ends).qd, atol=1e-15)
+    # in the middle of the motion the first bump is its full height, the others zero
+    mid = bumped.sample([2.0]).q - base.sample([2.0]).q
+    np.testing.assert_allclose(mid[0], [0.1 + 0.02, 0.3], atol=1e-12)
 
 
 def test_single_link_min_energy_reaches_the_bang_coast_bang_bound():
