@@ -49,7 +49,8 @@ def _collocation(name: str, runs: int) -> dict:
                      "open_loop_energy_J": r.open_loop_energy_J,
                      "duration_s": r.trajectory.duration, "wall_s": wall,
                      "mesh_points": r.solver["mesh_points"],
-                     "iterations": r.solver["iterations"], "stopped": r.stopped,
+                     "iterations": r.solver["iterations"], "evaluations": r.evaluations,
+                     "stopped": r.stopped,
                      "refinements": [(f["intervals"], f["eps"], f["energy_J"],
                                       f["evaluated_energy_J"], f["status"])
                                      for f in r.refinements]})
