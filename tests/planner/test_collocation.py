@@ -98,6 +98,28 @@ def test_bumps_keep_the_end_states_and_vanish_at_zero():
     np.testing.assert_allclose(mid[0], [0.1 + 0.02, 0.3], atol=1e-12)
 
 
+def test_polish_never_loses_and_keeps_the_end_states():
+    # the closed-loop polish's search, on the three-link's own (fast) model,
+    # from a coarse C1 trajectory through the plain cubic's samples
+    from planner.evaluation import Evaluator
+    from planner.splines import c1_cubic
+    from planner.trajectory import TimeDomainTrajectory
+
+    p = load_problem("three-link")
+    cubic = p.initial_time_domain()
+    tau = np.linspace(0.0, 1.0, 9)
+    s = cubic.sample(tau * cubic.duration)
+    start = TimeDomainTrajectory(c1_cubic(tau, s.q, s.qd * cubic.duration), cubic.duration)
+    ev = Evaluator(p)
+    before = ev.evaluate(start)
+    traj, after = Collocation(polish=60, polish_bumps=2)._polish(p, ev, start)
+    assert after.admissible and after.cost < before.cost
+    assert ev.evaluations <= 1 + 60 + 1
+    ends = traj.sample([0.0, traj.duration])
+    np.testing.assert_allclose(ends.q, [p.q_start, p.q_end], atol=1e-12)
+    np.testing.assert_allclose(ends.qd, [p.qd_start, p.qd_end], atol=1e-12)
+
+
 def test_single_link_min_energy_reaches_the_bang_coast_bang_bound():
     """B2 energy = the peak kinetic energy; with 30 N m and t_p = 1 s the
     optimum accelerates at the limit, coasts, brakes at the limit:
