@@ -13,7 +13,7 @@
 Medians of ``--runs`` (default 3). Usage:
 
     .venv/bin/python benchmarks/bench_collocation.py [--runs 3] [--skip-v15] [--mdp]
-        [--skip-three-link] [--skip-powell] [--convergence] [--json FILE]
+        [--skip-three-link] [--skip-powell] [--skip-improved-friction] [--convergence] [--json FILE]
 """
 
 from __future__ import annotations
@@ -49,7 +49,8 @@ def _collocation(name: str, runs: int) -> dict:
                      "open_loop_energy_J": r.open_loop_energy_J,
                      "duration_s": r.trajectory.duration, "wall_s": wall,
                      "mesh_points": r.solver["mesh_points"],
-                     "iterations": r.solver["iterations"], "stopped": r.stopped,
+                     "iterations": r.solver["iterations"], "evaluations": r.evaluations,
+                     "stopped": r.stopped,
                      "refinements": [(f["intervals"], f["eps"], f["energy_J"],
                                       f["evaluated_energy_J"], f["status"])
                                      for f in r.refinements]})
@@ -115,6 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-v15", action="store_true")
     ap.add_argument("--skip-three-link", action="store_true")
     ap.add_argument("--skip-powell", action="store_true")
+    ap.add_argument("--skip-improved-friction", action="store_true")
     ap.add_argument("--mdp", action="store_true",
                     help="also run the MDP on the improved-friction model (minutes)")
     ap.add_argument("--convergence", action="store_true",
@@ -143,6 +145,7 @@ def main(argv=None) -> int:
         res["met"] = (res["median"]["energy_J"] <= 520.0 and res["median"]["wall_s"] <= 60.0
                       and res["median"]["all_admissible"])
         out["v15-pick-place"] = res
+    if not args.skip_v15 and not args.skip_improved_friction:
         name = "v15-pick-place-improved-friction"
         res = _collocation(name, args.runs)
         if args.mdp:
