@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from v15hil.errors import UserError
+from v15hil.text_file import decode_text
 
 __all__ = ["register"]
 
@@ -34,12 +35,7 @@ def _read_script(path: str) -> tuple[str, str]:
             data = p.read_bytes()
         except OSError as exc:
             raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
-    if len(data) > MAX_TEXT:
-        raise UserError(f"{source}: more than {MAX_TEXT} bytes, too long for a script")
-    try:
-        return data.decode("utf-8"), str(source)
-    except UnicodeDecodeError:
-        raise UserError(f"{source}: not a text file (not UTF-8)") from None
+    return decode_text(data, source, MAX_TEXT, "a script"), str(source)
 
 
 def _format(record: dict) -> str:

@@ -24,6 +24,7 @@ from typing import Any, Iterable
 
 from io_emulator.binary_io import INPUT_BITS
 from v15hil.errors import UserError
+from v15hil.text_file import read_text_file
 
 __all__ = ["FAULT_KINDS", "FaultSchedule", "FaultSpec", "load_faults", "parse_faults"]
 
@@ -284,15 +285,7 @@ def parse_faults(obj) -> list[FaultSpec]:
 def load_faults(path: str | Path) -> list[FaultSpec]:
     """Specs from a .toml or .json file (``[[fault]]`` tables or a JSON list)."""
     p = Path(path)
-    try:
-        size = p.stat().st_size
-        if size > MAX_TEXT:
-            raise UserError(f"{p}: {size} bytes, more than a fault file may hold ({MAX_TEXT})")
-        text = p.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{p}: not a text file (not UTF-8)") from None
+    text = read_text_file(p, MAX_TEXT, "a fault file")
     if not text.strip():
         raise UserError(f"{p}: empty (expected [[fault]] tables or a JSON list of faults)")
     try:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from planner.drive_model import DriveModel
 from plant_fmu.parameters import Robot, inertia_matrix
 
 __all__ = ["SymbolicDrives", "rnea_function", "rnea_symbolic", "rpy_rotation", "smooth_sign"]
@@ -107,19 +108,13 @@ def smooth_sign(x, eps: float):
     return x / ca.sqrt(x * x + eps * eps)
 
 
-class SymbolicDrives:
-    """plant.md's drive equations on one sample, symbolically (see
-    :mod:`planner.drive_model` for the numeric original)."""
+class SymbolicDrives(DriveModel):
+    """plant.md's drive equations on one sample, symbolically: the numeric
+    :class:`planner.drive_model.DriveModel`'s figures, with casadi
+    expressions in place of its sampled arrays."""
 
     def __init__(self, robot: Robot) -> None:
-        d = robot.drives
-        self.amplifier = d.amplifier
-        self.T = np.asarray(d.motor_to_joint, float)
-        self.Tinv = np.linalg.inv(self.T)
-        self.J_a = np.asarray(d.J_a, float)
-        self.K_m = np.asarray(d.K_m, float)
-        self.R = np.asarray(d.R_a, float) + np.asarray(d.R_Tr, float)
-        self.E = float(d.V_cc)
+        super().__init__(robot)
         self.tau_mu, self.K_f, self.K_f2 = (np.asarray(v, float) for v in robot.friction.active())
 
     def motor(self, qd, qdd, tau_joint, eps: float):

@@ -27,6 +27,7 @@ from planner.penalties import Penalties
 from planner.splines import KINDS, build_spline
 from planner.trajectory import TimeDomainTrajectory
 from v15hil.errors import UserError
+from v15hil.text_file import read_text_file
 from v15hil.toml_fields import Fields
 
 __all__ = [
@@ -359,16 +360,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
         path = builtin
     if not path.is_file():
         raise ProblemError(f"problem file {str(path)!r} does not exist")
-    try:
-        size = path.stat().st_size
-        if size > MAX_TEXT:
-            raise ProblemError(f"{path}: {size} bytes, more than a problem file may hold "
-                               f"({MAX_TEXT})")
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise ProblemError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise ProblemError(f"{path}: not a text file (not UTF-8)") from None
+    text = read_text_file(path, MAX_TEXT, "a problem file", ProblemError)
     return parse_problem(text, str(path))
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from planner.follow_limits import CONTROLLER_PERIOD_S, follow_limits
 from v15hil.errors import UserError
+from v15hil.text_file import read_text_file
 
 __all__ = [
     "FORMAT",
@@ -242,18 +243,7 @@ def read_setpoints(path, robot: str | None = None,
         :mod:`planner.follow_limits` at the shorter of it and the file's period.
     """
     path = Path(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_BYTES:
-            raise SetpointFileError(f"{path}: {size} bytes, more than a setpoint file may hold "
-                                    f"({MAX_BYTES} bytes)")
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise SetpointFileError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise SetpointFileError(f"{path}: not a text file (not UTF-8)") from None
-    if "\x00" in text:
-        raise SetpointFileError(f"{path}: not a text file (holds NUL bytes)")
+    text = read_text_file(path, MAX_BYTES, "a setpoint file", SetpointFileError)
     lines = text.splitlines()
     head, first_data = [], len(lines)
     for n, line in enumerate(lines):

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from v15hil.errors import UserError
+from v15hil.text_file import read_text_file
 from v15hil.toml_fields import Fields
 
 __all__ = ["ACTIONS", "CATALOGUE", "DETECTORS", "Injection", "SAFE_STATES", "Scenario",
@@ -243,16 +244,9 @@ MAX_TEXT = 1024 * 1024      # bytes of a scenario file
 def load_scenario(path) -> Scenario:
     """Read and check a scenario file."""
     p = Path(path)
-    try:
-        if p.is_file() and p.stat().st_size > MAX_TEXT:
-            raise ScenarioError(f"{p}: more than {MAX_TEXT} bytes, too long for a scenario file")
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{p}: no such scenario file") from None
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{p}: not a text file") from None
+    if not p.exists():
+        raise ScenarioError(f"{p}: no such scenario file")
+    text = read_text_file(p, MAX_TEXT, "a scenario file", ScenarioError)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -3,8 +3,9 @@
 
 from __future__ import annotations
 
-import json
 import sys
+
+from v15hil.json_text import json_text
 
 __all__ = ["print_identification", "register"]
 
@@ -54,7 +55,7 @@ def _identify(args) -> int:
 
         ident.plots = [str(p) for p in identification_plots(ident, args.plot)]
     if args.json:
-        print(json.dumps(ident.as_dict()))
+        print(json_text(ident.as_dict()))
     else:
         print_identification(ident)
     return 0

@@ -37,10 +37,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from v15hil.errors import UserError
+from v15hil.text_file import read_text_file
 
 __all__ = ["NOMINAL_ROBOT", "TRUTHS", "Truth", "load_truth"]
 
 NOMINAL_ROBOT = "v15"
+MAX_TEXT = 1024 * 1024          # bytes of a truth or robot file
 TRUTHS = {"nominal": "v15", "mismatch": "v15-mismatch"}
 # tables of a truth file: what the plant FMU takes (not the I/O hardware or postures)
 PLANT_TABLES = ("kinematics", "links", "drives", "amplifier", "friction", "simulation")
@@ -110,11 +112,9 @@ def _from_file(path: Path) -> Truth:
     from plant_fmu import parameters as P
 
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UserError(f"truth file {path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"truth file {path}: not a text file") from None
+        doc = tomllib.loads(read_text_file(path, MAX_TEXT, "a truth file"))
+    except UserError as exc:
+        raise UserError(f"truth file {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"truth file {path}: not valid TOML ({exc})") from None
     base_name = doc.get("base", NOMINAL_ROBOT)
