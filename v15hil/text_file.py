@@ -30,8 +30,6 @@ def read_text_file(path, max_bytes: int, what: str, error: type[UserError] = Use
         if size > max_bytes:
             raise error(f"{p}: {size} bytes, more than {what} may hold ({max_bytes})")
         data = p.read_bytes()
-    except FileNotFoundError:
-        raise error(f"{p}: no such file") from None
     except OSError as exc:
         raise error(f"{p}: cannot read ({exc.strerror})") from None
     return decode_text(data, p, max_bytes, what, error)
