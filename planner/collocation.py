@@ -31,8 +31,10 @@ the mesh limit is reached. Dwells: :func:`snap_dwells`.
 
 Closed-loop problems (the V15): the NLP uses the same robot's open-loop
 (inverse-dynamics) model; every solve is judged in the closed-loop
-evaluator, and the best is polished there by Powell over smooth bumps added
-to its joints (``polish``, :func:`bump_trajectory`).
+evaluator, and the best is polished there by Powell in two stages: first a
+smooth time warp of each joint (``polish_warp`` evaluations,
+:func:`warp_trajectory`: when each joint's pulses happen), then smooth bumps
+added to its joints (the rest of ``polish``, :func:`bump_trajectory`).
 
 A solver failure ends in one line on the log and the best admissible
 trajectory met (the start at worst), never a traceback.
@@ -52,7 +54,7 @@ from planner.splines import c1_cubic
 from planner.trajectory import TimeDomainTrajectory
 
 __all__ = ["Collocation", "CollocationResult", "bump_trajectory", "snap_dwells",
-           "warm_start_trajectory"]
+           "warm_start_trajectory", "warp_trajectory"]
 
 log = logging.getLogger(__name__)
 
@@ -170,9 +172,13 @@ class Collocation(Optimizer):
     :param warm_start: a setpoint file to start from (else the problem's
         initial trajectory).
     :param polish: closed-loop problems: Powell evaluations polishing the
-        open-loop optimum in the closed loop (0: none).
+        open-loop optimum in the closed loop (0: none), both stages.
+    :param polish_warp: of these, the evaluations of the first stage, the
+        time warp of each moving joint (0: bumps only).
     :param polish_bumps: smooth bumps per moving joint that polish varies.
     :param polish_step: their amplitude per unit of Powell's variable (rad).
+    :param polish_warp_step: the warp's amplitude per unit of Powell's
+        variable (each term's share of d(warped time)/d(time) - 1).
     :param closed_loop_mesh: mesh limit of closed-loop problems (each of
         their evaluations is a 20 s closed-loop run).
     :param closed_loop_eps: the smallest friction smoothing of closed-loop
@@ -184,8 +190,9 @@ class Collocation(Optimizer):
 
     def __init__(self, mesh: int | None = None, max_mesh: int = 64, rel_tol: float = 1e-3,
                  eps_schedule=(1.0, 0.3, 0.1), margin: float = 0.003, max_iter: int = 600,
-                 warm_start=None, polish: int = 650, polish_bumps: int = 5,
-                 polish_step: float = 0.3,
+                 warm_start=None, polish: int = 900, polish_warp: int = 350,
+                 polish_bumps: int = 5,
+                 polish_step: float = 0.3, polish_warp_step: float = 0.2,
                  closed_loop_mesh: int = 32, closed_loop_eps: float = 0.3,
                  max_evaluations: int | None = None) -> None:
         if mesh is not None and (mesh < 2 or max_mesh < mesh):
@@ -200,8 +207,10 @@ class Collocation(Optimizer):
         self.max_iter = int(max_iter)
         self.warm_start = warm_start
         self.polish = int(polish)
+        self.polish_warp = max(0, min(int(polish_warp), self.polish))
         self.polish_bumps = int(polish_bumps)
         self.polish_step = float(polish_step)
+        self.polish_warp_step = float(polish_warp_step)
         if self.polish_bumps < 1:
             raise MethodError("collocation: polish needs at least one bump per joint")
         self.closed_loop_mesh = int(closed_loop_mesh)
@@ -475,47 +484,70 @@ class Collocation(Optimizer):
 
     def _polish(self, problem, ev, trajectory):
         """The open-loop optimum polished in the problem's own (closed-loop)
-        model: Powell over smooth bumps added to each moving joint
-        (:func:`bump_trajectory`), from the optimum itself (zero bumps), so
-        the polish can only improve on it. (A C2 spline fitted to the optimum
-        and polished instead starts far above it: 802 J on 9 knots, 629 J on
-        17 against the optimum's 568 J, and its Powell never got back.)"""
+        model, from the optimum itself (zero warp, zero bumps), so the polish
+        can only improve on it: Powell over a smooth time warp of each moving
+        joint (:func:`warp_trajectory`), then Powell over smooth bumps added
+        to each moving joint (:func:`bump_trajectory`). On the V15 the warp
+        alone took 568 J to 539 J, the bumps alone to 534 J, the two in turn
+        to 517 J in 900 evaluations (512 J in 1300). (A C2 spline fitted to
+        the optimum and polished instead starts far above it: 802 J on 9
+        knots, 629 J on 17 against the optimum's 568 J, and its Powell never
+        got back.)"""
         from scipy.optimize import minimize
 
         start = ev.evaluate(trajectory)
+        if not hasattr(trajectory, "spline"):
+            return trajectory, start
         moving = [j for j in range(problem.n_joints)
                   if np.ptp(trajectory.spline.values[:, j]) > 0.0]
         budget = self.polish if self.max_evaluations is None else min(
             self.polish, max(0, self.max_evaluations - ev.evaluations))
-        if budget <= 0 or not moving or not hasattr(trajectory, "spline"):
+        if budget <= 0 or not moving:
             return trajectory, start
         K = self.polish_bumps
         best = [start, trajectory]
+        warp_budget = min(self.polish_warp, budget)
+        refused = 1e3 * max(abs(start.cost), 1.0)
 
-        def cost(x):
+        def warped(base, x):
+            a = np.zeros((problem.n_joints, K))
+            a[moving] = np.asarray(x).reshape(len(moving), K) * self.polish_warp_step
+            return warp_trajectory(base, a)
+
+        def bumped(base, x):
             c = np.zeros((problem.n_joints, K))
             c[moving] = np.asarray(x).reshape(len(moving), K) * self.polish_step
-            traj = bump_trajectory(trajectory, c)
-            e = ev.evaluate(traj)
-            if e.admissible and e.cost < best[0].cost:
-                best[:] = [e, traj]
-            return e.cost
+            return bump_trajectory(base, c)
 
-        counted = ev.evaluations
+        for make, stage_budget in ((warped, warp_budget), (bumped, budget - warp_budget)):
+            if stage_budget <= 0:
+                continue
+            base = best[1]
+            counted = ev.evaluations
 
-        class _Spent(Exception):
-            pass
+            def cost(x, make=make, base=base):
+                traj = make(base, x)
+                if traj is None:        # a warp that turns time back: worse than any
+                    return refused      # (a finite figure: Powell's line search subtracts)
+                e = ev.evaluate(traj)
+                if e.admissible and e.cost < best[0].cost:
+                    best[:] = [e, traj]
+                return e.cost
 
-        def limited(x):
-            if ev.evaluations - counted >= budget:
-                raise _Spent
-            return cost(x)
+            class _Spent(Exception):
+                pass
 
-        try:
-            minimize(limited, np.zeros(len(moving) * K), method="Powell",
-                     options={"maxfev": budget, "xtol": 1e-2, "ftol": 1e-4})
-        except _Spent:
-            log.debug("collocation: closed-loop polish used its %d evaluations", budget)
+            def limited(x, cost=cost, counted=counted, stage_budget=stage_budget):
+                if ev.evaluations - counted >= stage_budget:
+                    raise _Spent
+                return cost(x)
+
+            try:
+                minimize(limited, np.zeros(len(moving) * K), method="Powell",
+                         options={"maxfev": stage_budget, "xtol": 1e-2, "ftol": 1e-4})
+            except _Spent:
+                log.debug("collocation: a closed-loop polish stage used its %d evaluations",
+                          stage_budget)
         return best[1], best[0]
 
 
@@ -532,3 +564,29 @@ def bump_trajectory(trajectory: TimeDomainTrajectory, c: np.ndarray) -> TimeDoma
     dB = 2.0 * np.pi * k * np.sin(arg) * np.cos(arg)
     return TimeDomainTrajectory(c1_cubic(tau, sp.values + B @ c.T, sp.slopes + dB @ c.T),
                                 trajectory.duration)
+
+
+def warp_trajectory(trajectory: TimeDomainTrajectory, a: np.ndarray):
+    """Per joint j, the trajectory's joint j at warped scaled time
+    w(tau) = tau + sum_k a[j, k] sin(pi k tau) / (pi k), sampled at its
+    knots (values and slopes): the same path, its pulses moved earlier or
+    later. w(0) = 0 and w(1) = 1 keep the end angles, the end slopes are
+    kept as they are (the end speeds stay exact); zero warp gives the
+    trajectory itself. None when w is not increasing (dw/dtau <= 0.05 at a
+    knot): time would turn back."""
+    sp = trajectory.spline
+    tau = np.asarray(sp.tau, float)
+    T = float(trajectory.duration)
+    k = np.arange(1, a.shape[1] + 1)
+    w = tau[:, None] + np.sin(np.pi * np.outer(tau, k)) @ (a / (np.pi * k)).T
+    dw = 1.0 + np.cos(np.pi * np.outer(tau, k)) @ a.T
+    values, slopes = sp.values.copy(), sp.slopes.copy()
+    for j in range(a.shape[0]):
+        if not np.any(a[j]):
+            continue
+        if np.any(dw[:, j] <= 0.05):
+            return None
+        s = trajectory.sample(np.clip(w[:, j], 0.0, 1.0) * T)
+        values[1:-1, j] = s.q[1:-1, j]
+        slopes[1:-1, j] = s.qd[1:-1, j] * T * dw[1:-1, j]
+    return TimeDomainTrajectory(c1_cubic(tau, values, slopes), trajectory.duration)

@@ -15,7 +15,8 @@ import pytest
 
 from plant_fmu.parameters import load_robot
 from plant_fmu.pinocchio_model import PinocchioArm
-from planner.collocation import Collocation, _Model, bump_trajectory, snap_dwells
+from planner.collocation import (Collocation, _Model, bump_trajectory, snap_dwells,
+                                 warp_trajectory)
 from planner.collocation_dynamics import SymbolicDrives, rnea_function, rpy_rotation
 from planner.drive_model import DriveModel
 from planner.problem import load_problem
@@ -98,6 +99,35 @@ def test_bumps_keep_the_end_states_and_vanish_at_zero():
     np.testing.assert_allclose(mid[0], [0.1 + 0.02, 0.3], atol=1e-12)
 
 
+def test_warp_moves_the_path_in_time_and_keeps_the_end_states():
+    from planner.splines import c1_cubic
+    from planner.trajectory import TimeDomainTrajectory
+
+    tau = np.linspace(0.0, 1.0, 9)
+    q = np.column_stack([np.sin(tau), tau ** 2])
+    base = TimeDomainTrajectory(c1_cubic(tau, q, np.column_stack([np.cos(tau), 2 * tau])), 4.0)
+    t = np.linspace(0.0, 4.0, 41)
+    same = warp_trajectory(base, np.zeros((2, 3)))
+    np.testing.assert_allclose(same.sample(t).q, base.sample(t).q, atol=1e-15)
+    a = np.array([[0.4, 0.0, 0.0], [0.0, -0.3, 0.1]])
+    warped = warp_trajectory(base, a)
+    ends = np.array([0.0, 4.0])
+    np.testing.assert_allclose(warped.sample(ends).q, base.sample(ends).q, atol=1e-15)
+    np.testing.assert_allclose(warped.sample(ends).qd, base.sample(ends).qd, atol=1e-15)
+    # at the middle knot joint 1 is where the base is at w(0.5) = 0.5 + 0.4 / pi,
+    # at speed qd(w) dw/dtau (cos(pi/2) = 0: dw/dtau = 1)
+    w = 0.5 + 0.4 / np.pi
+    at = base.sample([w * 4.0])
+    got = warped.sample([2.0])
+    np.testing.assert_allclose(got.q[0, 0], at.q[0, 0], atol=1e-12)
+    np.testing.assert_allclose(got.qd[0, 0], at.qd[0, 0], atol=1e-12)
+    # the path itself is kept: every angle of the warped joint is one of the base's
+    assert base.sample(t).q[:, 0].min() - 1e-9 <= warped.sample(t).q[:, 0].min()
+    assert warped.sample(t).q[:, 0].max() <= base.sample(t).q[:, 0].max() + 1e-9
+    # a warp turning time back is refused
+    assert warp_trajectory(base, np.array([[-1.5, 0.0, 0.0], [0.0, 0.0, 0.0]])) is None
+
+
 def test_polish_never_loses_and_keeps_the_end_states():
     # the closed-loop polish's search, on the three-link's own (fast) model,
     # from a coarse C1 trajectory through the plain cubic's samples
@@ -112,7 +142,7 @@ def test_polish_never_loses_and_keeps_the_end_states():
     start = TimeDomainTrajectory(c1_cubic(tau, s.q, s.qd * cubic.duration), cubic.duration)
     ev = Evaluator(p)
     before = ev.evaluate(start)
-    traj, after = Collocation(polish=60, polish_bumps=2)._polish(p, ev, start)
+    traj, after = Collocation(polish=60, polish_warp=30, polish_bumps=2)._polish(p, ev, start)
     assert after.admissible and after.cost < before.cost
     assert ev.evaluations <= 1 + 60 + 1
     ends = traj.sample([0.0, traj.duration])
