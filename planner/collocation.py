@@ -379,7 +379,10 @@ class Collocation(Optimizer):
             if single:   # no friction to smooth
                 schedule = self.eps_schedule[-1:]
             done_here = None
-            for eps in schedule:
+            schedule = list(schedule)
+            retried = False
+            while schedule:
+                eps = schedule.pop(0)
                 raw, snapped, fig = self._solve(problem, N, eps, guess, rests=bool(refinements))
                 if not fig["success"] and refinements:
                     # the small barrier of a warm start can stall: once more, cold
@@ -417,6 +420,14 @@ class Collocation(Optimizer):
                     failures.append(f"IPOPT ended with {fig['status']} on {N} intervals "
                                     f"(eps {eps:g})")
                     log.warning("collocation: %s", failures[-1])
+                    coarser = [e for e in self.eps_schedule if e > eps]
+                    if coarser and not retried:
+                        # once more with the next coarser friction smoothing (on the
+                        # improved-friction V15, 32 intervals stall at 0.3, converge at 1)
+                        retried = True
+                        schedule = [min(coarser)]
+                        log.info("collocation: %d intervals again with eps %g", N, min(coarser))
+                        continue
                     break   # the rest of the schedule would start from a failed solve
                 guess, eps_final, done_here = traj, eps, fig
                 if evaluation.admissible and evaluation.cost < best[0].cost:

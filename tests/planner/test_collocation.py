@@ -198,6 +198,27 @@ def test_solver_failure_keeps_the_best_admissible_trajectory(caplog):
     assert r.summary()["solver"]["status"] != "Solve_Succeeded"
 
 
+def test_a_stalled_solve_is_solved_again_with_coarser_smoothing(monkeypatch):
+    # the real solves, the one at eps 0.3 reported as IPOPT's iteration limit
+    real = Collocation._solve
+
+    def stalling(self, problem, N, eps, guess, rests=False, warm=True):
+        raw, snapped, fig = real(self, problem, N, eps, guess, rests=rests, warm=warm)
+        if eps == 0.3:
+            fig = dict(fig, status="Maximum_Iterations_Exceeded", success=False)
+        return raw, snapped, fig
+
+    monkeypatch.setattr(Collocation, "_solve", stalling)
+    p = load_problem("three-link")
+    r = Collocation(mesh=12, max_mesh=12, eps_schedule=(1.0, 0.3)).run(p)
+    s = r.summary()
+    assert [(f["eps"], f["success"]) for f in s["refinements"]] == [
+        (1.0, True), (0.3, False), (1.0, True)]
+    assert s["solver"]["status"] == "Solve_Succeeded"
+    assert "IPOPT ended with Maximum_Iterations_Exceeded on 12 intervals (eps 0.3)" in r.stopped
+    assert r.best.admissible and r.best.result.energy_J < 125.0
+
+
 def test_model_refuses_other_energy_measures():
     from planner.optimizer import MethodError
     from planner.problem import parse_problem
