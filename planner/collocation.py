@@ -372,6 +372,7 @@ class Collocation(Optimizer):
         eps_final = None
         converged = False
         failures = []
+        solved = {}   # eps: its last successful solve
         while True:
             schedule = self.eps_schedule if eps_final is None else (eps_final,)
             if closed and eps_final is None:
@@ -426,10 +427,13 @@ class Collocation(Optimizer):
                         # improved-friction V15, 32 intervals stall at 0.3, converge at 1)
                         retried = True
                         schedule = [min(coarser)]
+                        # from that smoothing's own last solve, if there was one
+                        guess = solved.get(min(coarser), guess)
                         log.info("collocation: %d intervals again with eps %g", N, min(coarser))
                         continue
                     break   # the rest of the schedule would start from a failed solve
                 guess, eps_final, done_here = traj, eps, fig
+                solved[eps] = traj
                 if evaluation.admissible and evaluation.cost < best[0].cost:
                     best = (evaluation, traj)
                     open_loop = fig["energy_J"]
