@@ -36,7 +36,9 @@ smooth time warp of each joint (``polish_warp`` evaluations,
 :func:`warp_trajectory`: when each joint's pulses happen), then smooth bumps
 added to its joints (the rest of ``polish``, :func:`bump_trajectory`).
 
-A solver failure ends in one line on the log and the best admissible
+A solve that fails is solved once more with the next coarser friction
+smoothing of ``eps_schedule``, from that smoothing's own last solve; a
+solver failure ends in one line on the log and the best admissible
 trajectory met (the start at worst), never a traceback.
 """
 
