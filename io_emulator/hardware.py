@@ -278,6 +278,12 @@ class HardwareEmulator:
         """Card 0's amplifiers (joints 1-3) have power."""
         return self.cards[0].powered
 
+    @property
+    def brake_engaged(self) -> bool | None:
+        """The plant's brakes hold (None once the emulator is closed)."""
+        with self.lock:
+            return None if self._closed else bool(self._plant.outputs().brake_engaged)
+
     # ---- faults ----
 
     def apply_faults(self, specs: Iterable) -> list[FaultSpec]:
@@ -392,7 +398,7 @@ class HardwareEmulator:
                 self.advance(int(settle_ms) // self.step_ms * self.step_ms or self.step_ms)
             o = self._plant.outputs() if not self._closed else None
             return {"t_ms": self.time_ms, "servo_powered": self.servo_powered,
-                    "brake_engaged": None if o is None else bool(o.brake_engaged),
+                    "brake_engaged": self.brake_engaged,
                     "q": None if o is None else [float(x) for x in o.q],
                     "qd": None if o is None else [float(x) for x in o.qd]}
 

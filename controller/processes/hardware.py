@@ -96,8 +96,7 @@ class HardwareProcess:
         if self.final_state is not None:
             return self.final_state
         was = self.emu.servo_powered
-        with self.emu.lock:
-            braked = self.emu._closed or bool(self.emu.plant.outputs().brake_engaged)
+        braked = self.emu.brake_engaged is not False      # None: closed, nothing to settle
         # the plant runs on a few ms so that it shows the brakes (when this cut
         # the power, or the cut came after the plant's last step)
         state = self.emu.safe_stop(settle_ms=5 if was or not braked else 0)
