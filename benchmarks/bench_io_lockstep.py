@@ -27,10 +27,10 @@ BUDGET_S = 0.5
 
 
 def emulator_run() -> float:
-    from io_emulator import addresses as A
-    from io_emulator.client import RegisterClient
+    from hil_interface import addresses as A
+    from hil_interface.client import RegisterClient
     from io_emulator.hardware import HardwareEmulator
-    from io_emulator.transports.inprocess import InProcessTransport
+    from hil_interface.transports.inprocess import InProcessTransport
 
     with HardwareEmulator() as hw:
         client = RegisterClient(InProcessTransport(hw))

@@ -56,7 +56,7 @@ def _measure(client, ops, n: int) -> dict:
 
 
 def cycle_ops():
-    from io_emulator import addresses as A
+    from hil_interface import addresses as A
 
     return ([("r", A.ENCODER[i], 16) for i in range(3)] + [("r", A.STATUS_CARD0, 8)]
             + [("w", A.SERVO_DRIVER[i], 16, 0) for i in range(3)]
@@ -64,11 +64,11 @@ def cycle_ops():
 
 
 def one_run(cycles: int, warmup: int) -> dict:
-    from io_emulator import addresses as A
-    from io_emulator.client import RegisterClient
-    from io_emulator.transports.can_bus import CanTransport
-    from io_emulator.transports.zenoh_can import ZenohCanBus
-    from io_emulator.zenoh_config import free_port, loopback_endpoint
+    from hil_interface import addresses as A
+    from hil_interface.client import RegisterClient
+    from hil_interface.transports.can_bus import CanTransport
+    from hil_interface.transports.zenoh_can import ZenohCanBus
+    from hil_interface.zenoh_config import free_port, loopback_endpoint
 
     ctx = mp.get_context("spawn")
     endpoint = loopback_endpoint(free_port())
@@ -99,9 +99,9 @@ def one_run(cycles: int, warmup: int) -> dict:
 
 
 def inprocess_cycle(cycles: int) -> dict:
-    from io_emulator.client import RegisterClient
+    from hil_interface.client import RegisterClient
     from io_emulator.hardware import HardwareEmulator
-    from io_emulator.transports.inprocess import InProcessTransport
+    from hil_interface.transports.inprocess import InProcessTransport
 
     with HardwareEmulator() as hw:
         return _measure(RegisterClient(InProcessTransport(hw)), cycle_ops(), cycles)

@@ -3,13 +3,13 @@
 
 Timed per run (fresh runner each run, construction not timed), medians over
 the runs:
-- lockstep (in-process transport): controller.lockstep.LockstepRunner.run on
+- lockstep (in-process transport): station.in_process.LockstepRunner.run on
   the sinewave test of the original (all three joints moving), homing skipped;
 - lockstep (virtual CAN): the same over python-can's virtual bus (informative);
 - baseline, bare plant: the same 20 s stepped by the Plant alone, one doStep
   per 10 ms with its input set (2000 x set_inputs + step), measured in the
   same run - the floor any closed loop on this FMU has;
-- baseline, direct closed loop: controller.timing.direct_closed_loop, the PI
+- baseline, direct closed loop: station.timing.direct_closed_loop, the PI
   law on the bare Plant (the planner's model), which the lockstep run
   reproduces bit for bit.
 
@@ -86,10 +86,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
-    from controller.lockstep import LockstepRunner
+    from station.in_process import LockstepRunner
     from controller.pi_law import PiLaw
-    from controller.timing import direct_closed_loop
-    from plant_fmu.parameters import load_robot
+    from station.timing import direct_closed_loop
+    from robot_model.parameters import load_robot
     from plant_fmu.plant import Plant
 
     q0 = np.asarray(load_robot("v15").postures["pick_place_start"], dtype=float)

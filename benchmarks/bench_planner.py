@@ -13,7 +13,7 @@ run, so that the ratio does not depend on the machine):
   baseline: the bare plant FMU stepped over the same 2000 periods with
   constant inputs through the Python wrapper (the plant's own cost plus one
   wrapper call per period). Also timed: the reference Python loop
-  (controller.timing.direct_closed_loop with compiled=False) on the same
+  (station.timing.direct_closed_loop with compiled=False) on the same
   setpoints, whose energy must equal the evaluation's bit for bit.
 
 Powell runs (knot refinement, the problems' own tolerances): three-link with
@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from common import median_time as _median_time  # noqa: E402
-from controller import direct_loop  # noqa: E402
+from station import direct_loop  # noqa: E402
 from planner.optimizer import Powell  # noqa: E402
 from planner.problem import load_problem, parse_problem  # noqa: E402
 

@@ -24,8 +24,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from common import median_time, report  # noqa: E402
 
-from controller.recording.mcap_reader import read_recording  # noqa: E402
-from controller.recording.mcap_writer import RecordingWriter  # noqa: E402
+from station.recording.mcap_reader import read_recording  # noqa: E402
+from station.recording.mcap_writer import RecordingWriter  # noqa: E402
 
 RUN_S = 60
 

@@ -14,7 +14,7 @@
    Zenoh sessions included) and the clock master's own time from its first
    tick to its last, each the median over ``--runs`` runs, and as the
    baseline measured in the same run the single-process lockstep runner of
-   controller/lockstep.py on the same setpoints (in-process transport and
+   station/in_process.py on the same setpoints (in-process transport and
    python-can's virtual bus). Target: >= 10x real time. Where the wall time
    of a lockstep tick goes (the clock master waiting for the tasks,
    advancing the plant, publishing) is reported too.
@@ -46,8 +46,8 @@ def probe(seconds: float, nice: int, rt_priority: int, out) -> None:
     clock, in a process of its own; what it misses, the machine missed."""
     import threading
 
-    from controller.runtime.pacing import RealtimeScheduler, Task, set_priority
-    from v15hil.child_process import die_with_parent
+    from runtime.pacing import RealtimeScheduler, Task, set_priority
+    from v15base.child_process import die_with_parent
 
     die_with_parent()
     set_priority(nice, rt_priority)
@@ -67,9 +67,9 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
     ``with_probe`` the bare 1 kHz probe's stats (``probe``), run alongside."""
     import multiprocessing
 
-    from controller.runtime.run import Run
-    from controller.runtime.run_config import Ports, RunConfig
-    from controller.runtime.zenoh_layout import request
+    from station.run import Run
+    from runtime.run_config import Ports, RunConfig
+    from runtime.zenoh_layout import request
 
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
                     planner_params=SINE, nice=nice, rt_priority=rt_priority)
@@ -119,7 +119,7 @@ def baseline(seconds: float, transport: str) -> float:
     import numpy as np
 
     from controller import signals as S
-    from controller.lockstep import LockstepRunner
+    from station.in_process import LockstepRunner
 
     n = int(round(seconds * 100))
     with LockstepRunner(transport=transport) as r:

@@ -21,7 +21,7 @@ One cycle, in this order (docs/controller.md, "the control cycle"):
 
 A fatal error seen in step 1-3 opens the relays in step 6 of the same cycle.
 
-A cycle wired to the emulated hardware: controller.lockstep.
+A cycle wired to the emulated hardware: station.in_process.
 """
 
 from __future__ import annotations
@@ -40,10 +40,10 @@ from controller.setpoint_buffer import SetpointBuffer
 from controller.software_encoder import SoftwareEncoder, max_counts_per_cycle
 from controller.status_bits import INPUT_BYTES, IoBits, encode_outputs
 from controller.switch import ControllerSwitch
-from io_emulator import addresses as A
-from io_emulator.client import TransactionTimeout
-from io_emulator.registers import BusError
-from v15hil.errors import UserError
+from hil_interface import addresses as A
+from hil_interface.client import TransactionTimeout
+from hil_interface.registers import BusError
+from v15base.errors import UserError
 
 __all__ = ["CycleResult", "ControlCycle", "period_bounds_ms"]
 
@@ -92,7 +92,7 @@ class ControlCycle:
         cycle (counted in ``lost_transactions``); still lost, it is a fatal
         error like a refused access.
     :param step_guard: refuse a new setpoint that steps further from the
-        last one than the joints can follow in one cycle (planner.follow_limits):
+        last one than the joints can follow in one cycle (controller.follow_limits):
         the SETPOINT_STEP fault, the last good setpoint held. Always on in
         CPU_2; off only for a bench characterisation of the bare loop's step
         response. Laws whose command passes through their own target dynamics
@@ -105,7 +105,7 @@ class ControlCycle:
                  enable_settle_cycles: int = 2, jump_margin: float = 1.5,
                  switch_hold_cycles: int = 2, messages: OperatorMessages | None = None,
                  can_retries: int = 5, step_guard: bool = True) -> None:
-        from plant_fmu.parameters import load_robot
+        from robot_model.parameters import load_robot
 
         self.client = client
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
@@ -162,9 +162,9 @@ class ControlCycle:
     # ---- configuration ----
 
     def _set_follow_limits(self) -> None:
-        """The step rule (planner.follow_limits) at the controller period: the
+        """The step rule (controller.follow_limits) at the controller period: the
         largest setpoint change per cycle the joints can follow."""
-        from planner.follow_limits import follow_limits
+        from controller.follow_limits import follow_limits
 
         lim = follow_limits(self.robot, self.period_ms / 1000.0)
         self.follow = lim

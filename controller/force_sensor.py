@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["BIAS_SAMPLES", "TOOLS", "ForceArea", "ForceChain", "ForceSample", "apply_tool",
            "check_transform", "read_raw", "start_conversion", "stop_conversion"]
@@ -69,7 +69,7 @@ def check_transform(matrix) -> np.ndarray:
 # ---- the board, through the register protocol ----
 
 def _checked(results) -> list:
-    from io_emulator.registers import BusError
+    from hil_interface.registers import BusError
 
     for r in results:
         if isinstance(r, BusError):
@@ -79,14 +79,14 @@ def _checked(results) -> list:
 
 def start_conversion(client) -> None:
     """Read AD_Start: the board converts the eight channels continuously."""
-    from io_emulator import addresses as A
+    from hil_interface import addresses as A
 
     _checked(client.transact([("r", A.AD_START, 16)]))
 
 
 def stop_conversion(client) -> None:
     """Read AD_Stop."""
-    from io_emulator import addresses as A
+    from hil_interface import addresses as A
 
     _checked(client.transact([("r", A.AD_STOP, 16)]))
 
@@ -94,7 +94,7 @@ def stop_conversion(client) -> None:
 def read_raw(client) -> list[int]:
     """The eight raw values (signed), taken under RD_Start / RD_Stop in one
     transaction; a refused access raises its BusError."""
-    from io_emulator import addresses as A
+    from hil_interface import addresses as A
 
     ops = ([("r", A.RD_START, 16)] + [("r", a, 16) for a in A.FORCE_DATA_WORDS]
            + [("r", A.RD_STOP, 16)])

@@ -35,7 +35,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["HomingCommand", "HomingSpeeds", "JointHoming", "Phase"]
 

@@ -57,7 +57,7 @@ class JointAngles:
 
     @classmethod
     def for_robot(cls, robot="v15") -> "JointAngles":
-        from plant_fmu.parameters import load_robot
+        from robot_model.parameters import load_robot
 
         r = load_robot(robot) if isinstance(robot, str) else robot
         return cls(r.drives.motor_to_joint, encoder_counts_per_rev(r))

@@ -32,9 +32,9 @@ from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
-__all__ = ["ControllerLaw", "HoldState", "law_devices", "law_names", "law_parameters",
+__all__ = ["ControllerLaw", "HoldState", "check_law", "law_devices", "law_names", "law_parameters",
            "make_law", "register_law"]
 
 
@@ -115,6 +115,14 @@ def law_parameters(name: str, period_s: float = 0.010, settings: dict | None = N
                             f"{', '.join(sorted(settings))})")
         return base
     return builder(float(period_s), settings, base)
+
+
+def check_law(config) -> None:
+    """A run configuration's law (``controller``) and its ``controller_params``
+    are known and valid: checked before any process starts (a UserError naming
+    the bad one)."""
+    law_parameters(config.controller, config.controller_period_ms / 1000.0,
+                   config.controller_params)
 
 
 def law_devices(law) -> tuple[str, ...]:

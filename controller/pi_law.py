@@ -35,7 +35,7 @@ from typing import Sequence
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["PiGains", "PiLaw", "servo_direction_matrix"]
 
@@ -131,7 +131,7 @@ class PiLaw:
 
     @classmethod
     def for_robot(cls, robot="v15", gains: PiGains | None = None) -> "PiLaw":
-        from plant_fmu.parameters import load_robot
+        from robot_model.parameters import load_robot
 
         r = load_robot(robot) if isinstance(robot, str) else robot
         return cls(servo_direction_matrix(r.drives.motor_to_joint), gains)

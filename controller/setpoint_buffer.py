@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["SetpointBuffer", "check_setpoint"]
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["hold", "ramp", "sinewave", "step"]
 

@@ -3,7 +3,7 @@ status registers and the latched binary inputs decoded into named flags, and
 the binary outputs the controller sets encoded into their bytes.
 
 Bit assignments are io.md's, as the I/O emulator declares them
-(:mod:`io_emulator.binary_io`, :mod:`io_emulator.addresses`).
+(:mod:`hil_interface.binary_io`, :mod:`hil_interface.addresses`).
 
 >>> bits = IoBits.decode(status=(0x00, 0x08), inputs={0x00FC0201: 0x41, 0x00FC0202: 0, 0x00FC0203: 0})
 >>> bits.watchdog_expired, bits.inputs["emergency_stop"], bits.inputs["error_acknowledge"]
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from controller.faults import Fault
-from io_emulator.addresses import STATUS_INTERFACE_FAILURE, STATUS_WATCHDOG
-from io_emulator.binary_io import INPUT_BITS, OUTPUT_BITS
+from hil_interface.addresses import STATUS_INTERFACE_FAILURE, STATUS_WATCHDOG
+from hil_interface.binary_io import INPUT_BITS, OUTPUT_BITS
 
 __all__ = ["INPUT_BYTES", "OUTPUT_BYTES", "IoBits", "encode_outputs"]
 

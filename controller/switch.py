@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.law import ControllerLaw, HoldState
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["ControllerSwitch"]
 

@@ -13,8 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from v15hil.errors import UserError
-from v15hil.text_file import decode_text
+from v15base.errors import UserError
+from v15base.text_file import decode_text
 
 __all__ = ["register"]
 
@@ -86,7 +86,7 @@ def _serve(args) -> int:
     import os
 
     from io_emulator.server import serve
-    from io_emulator.zenoh_config import (ROUTER_ENV, check_channel, check_endpoint,
+    from hil_interface.zenoh_config import (ROUTER_ENV, check_channel, check_endpoint,
                                           check_listen_free, check_router_endpoint)
 
     listen = [check_endpoint(e) for e in args.listen]

@@ -10,7 +10,7 @@ emulator's virtual time. docs/faults.md lists every kind.
 >>> FaultSpec.parse({"kind": "adc_offset", "channel": 3})
 Traceback (most recent call last):
 ...
-v15hil.errors.UserError: fault adc_offset: missing parameter 'offset_V'
+v15base.errors.UserError: fault adc_offset: missing parameter 'offset_V'
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from io_emulator.binary_io import INPUT_BITS
-from v15hil.errors import UserError
-from v15hil.text_file import read_text_file
+from hil_interface.binary_io import INPUT_BITS
+from v15base.errors import UserError
+from v15base.text_file import read_text_file
 
 __all__ = ["FAULT_KINDS", "FaultSchedule", "FaultSpec", "load_faults", "parse_faults"]
 

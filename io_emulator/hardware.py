@@ -18,7 +18,7 @@ observed between samples is stepped at the plant rate: while a home latch is
 armed (the reference pulse is caught at the plant step in which the motor
 passes it) and while an encoder misses counts.
 
->>> from io_emulator.addresses import SERVO_ENABLE_CARD0, WATCHDOG_CARD0
+>>> from hil_interface.addresses import SERVO_ENABLE_CARD0, WATCHDOG_CARD0
 >>> with HardwareEmulator() as hw:
 ...     hw.write(WATCHDOG_CARD0, 8, 0xFF); hw.write(SERVO_ENABLE_CARD0, 8, 1)
 ...     hw.advance(10); hw.servo_powered
@@ -33,17 +33,17 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from io_emulator import addresses as A
-from io_emulator.binary_io import BinaryInputs, BinaryOutputs
+from hil_interface import addresses as A
+from hil_interface.binary_io import BinaryInputs, BinaryOutputs
 from io_emulator.faults import FaultSchedule, FaultSpec, parse_faults
 from io_emulator.force_board import ForceBoard
 from io_emulator.io_parameters import IoParameters, load_io
 from io_emulator.reis_io_card import ReisIoCard
-from io_emulator.registers import Register, RegisterMap, Window
+from hil_interface.registers import Register, RegisterMap, Window
 from io_emulator.rti600 import Rti600
-from plant_fmu.parameters import Robot, load_robot
+from robot_model.parameters import Robot, load_robot
 from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["HardwareEmulator"]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from io_emulator.registers import BusError, BusErrorCode
+from hil_interface.registers import BusError, BusErrorCode
 
 __all__ = ["HomeSwitches"]
 

@@ -1,5 +1,5 @@
 """The I/O facts of a robot, read from its ``[robots.NAME.io]`` table of
-plant_fmu/robots.toml (the one home of every robot parameter).
+robot_model/robots.toml (the one home of every robot parameter).
 
 >>> io = load_io("v15")
 >>> io.K_DAC, io.encoder_counts_per_rev
@@ -16,7 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from plant_fmu.parameters import ParameterError, robot_section
+from robot_model.parameters import ParameterError, robot_section
 
 __all__ = ["IoParameters", "load_io"]
 

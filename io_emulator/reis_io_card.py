@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from io_emulator import addresses as A
-from io_emulator.binary_io import LATCHED_BYTES, OUTPUT_BYTES, BinaryInputs, BinaryOutputs
+from hil_interface import addresses as A
+from hil_interface.binary_io import LATCHED_BYTES, OUTPUT_BYTES, BinaryInputs, BinaryOutputs
 from io_emulator.encoder import EncoderCounter
 from io_emulator.homing import HomeSwitches
-from io_emulator.registers import Register, signed
+from hil_interface.registers import Register, signed
 from io_emulator.watchdog import Watchdog
 
 if TYPE_CHECKING:

@@ -22,8 +22,8 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from io_emulator.addresses import RTI600_BUSY
-from io_emulator.registers import BusError, BusErrorCode
+from hil_interface.addresses import RTI600_BUSY
+from hil_interface.registers import BusError, BusErrorCode
 
 __all__ = ["Rti600", "code", "volts"]
 

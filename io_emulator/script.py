@@ -24,10 +24,10 @@ import math
 from dataclasses import dataclass
 from typing import Iterator
 
-from io_emulator.binary_io import INPUT_BITS
+from hil_interface.binary_io import INPUT_BITS
 from io_emulator.faults import FaultSpec
-from io_emulator.registers import ADDRESS_MAX, BusError
-from v15hil.errors import UserError
+from hil_interface.registers import ADDRESS_MAX, BusError
+from v15base.errors import UserError
 
 __all__ = ["Command", "parse_script", "run_script"]
 

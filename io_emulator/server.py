@@ -1,12 +1,12 @@
 """Serves a :class:`~io_emulator.hardware.HardwareEmulator` on a python-can bus
-with the register protocol of :mod:`io_emulator.protocol`.
+with the register protocol of :mod:`hil_interface.protocol`.
 
 Two ways to run it:
 
 - lockstep (no threads, deterministic): the loop that owns the emulator calls
   :meth:`CanRegisterServer.serve_pending` (all queued request frames, then the
   delayed responses now due) - e.g. as the ``pump`` of a
-  :class:`~io_emulator.transports.can_bus.CanTransport`;
+  :class:`~hil_interface.transports.can_bus.CanTransport`;
 - thread mode (a real-time process): :meth:`CanRegisterServer.start` serves
   frames in a background thread, each transaction under the emulator's lock.
 
@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import can
 
-from io_emulator import protocol as P
-from io_emulator.registers import BusError, BusErrorCode
-from io_emulator.transports.zenoh_can import F_ERROR, F_EXTENDED, F_REMOTE, frame_flags
+from hil_interface import protocol as P
+from hil_interface.registers import BusError, BusErrorCode
+from hil_interface.transports.zenoh_can import F_ERROR, F_EXTENDED, F_REMOTE, frame_flags
 
 __all__ = ["CanRegisterServer", "ServerStats", "main", "serve"]
 
@@ -275,7 +275,7 @@ def serve(channel: str, listen=(), connect=(), robot: str = "v15", seed: int = 0
     import time
 
     from io_emulator.hardware import HardwareEmulator
-    from io_emulator.transports.zenoh_can import ZenohCanBus
+    from hil_interface.transports.zenoh_can import ZenohCanBus
 
     stop = stop or threading.Event()
     with HardwareEmulator(robot, seed=seed) as emu, \

@@ -24,8 +24,8 @@ import time
 
 from planner.methods import METHOD_NAMES, PARALLEL_METHODS, make_method
 from planner.splines import KINDS
-from v15hil.errors import UserError
-from v15hil.json_text import json_text
+from v15base.errors import UserError
+from v15base.json_text import json_text
 
 __all__ = ["register"]
 
@@ -122,7 +122,7 @@ def _run_with(args, problem, method, parallel, label, representation=None):
 
 
 def _plan(args) -> int:
-    from planner.setpoint_file import write_setpoints
+    from controller.setpoint_file import write_setpoints
 
     if args.representation is not None and args.method != "powell":
         raise UserError(f"--representation applies to --method powell only; {args.method} "

@@ -82,7 +82,7 @@ class CollocationResult(Result):
 def warm_start_trajectory(path, problem) -> TimeDomainTrajectory:
     """A setpoint file (any method's result) as a C1 cubic through its
     samples, checked against the problem's robot and end states."""
-    from planner.setpoint_file import read_setpoints
+    from controller.setpoint_file import read_setpoints
 
     sp = read_setpoints(path, problem.robot_name)
     if sp.q.shape[1] != problem.n_joints:
@@ -138,7 +138,7 @@ class _Model:
     def __init__(self, problem, eps: float) -> None:
         import casadi as ca
 
-        from plant_fmu.parameters import SingleLinkArm
+        from robot_model.parameters import SingleLinkArm
 
         robot = problem.robot
         J = problem.n_joints
@@ -492,7 +492,7 @@ class Collocation(Optimizer):
     def _dwell_tolerance(problem, eps: float):
         """Joint speed below which a run of mesh nodes is a dwell: eps (motor
         rad/s) through each joint's own gear ratio; None for the single link."""
-        from plant_fmu.parameters import SingleLinkArm
+        from robot_model.parameters import SingleLinkArm
 
         robot = problem.robot
         if isinstance(robot, SingleLinkArm):

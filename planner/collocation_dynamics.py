@@ -13,7 +13,7 @@ collocation method's NLP.
   sign (used only to evaluate, never inside the NLP).
 
 >>> import numpy as np
->>> from plant_fmu.parameters import load_robot
+>>> from robot_model.parameters import load_robot
 >>> f = rnea_function(load_robot("three-link"))
 >>> float(np.abs(np.asarray(f(np.zeros(3), np.zeros(3), np.zeros(3)))).max())
 0.0
@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from planner.drive_model import DriveModel
-from plant_fmu.parameters import Robot, inertia_matrix
+from robot_model.parameters import Robot, inertia_matrix
 
 __all__ = ["SymbolicDrives", "rnea_function", "rnea_symbolic", "rpy_rotation", "smooth_sign"]
 

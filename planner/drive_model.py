@@ -22,7 +22,7 @@ whose acceleration jumps there, integrates the jump exactly):
 - ``quiescent``: V_cc * I_quiescent per drive over the motion (separate; not in
   ``supply``, as in the FMU's ``energy_total``).
 
->>> from plant_fmu.parameters import load_robot
+>>> from robot_model.parameters import load_robot
 >>> import numpy as np
 >>> dm = DriveModel(load_robot("v15"))
 >>> r = dm.run(np.array([0.0, 1.0]), np.zeros((2, 3)), np.zeros((2, 3)), np.full((2, 3), 0.0))
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant_fmu.parameters import Robot
+from robot_model.parameters import Robot
 
 __all__ = ["DriveModel", "DriveRun", "MEASURES", "trapezoid"]
 

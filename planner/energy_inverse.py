@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from plant_fmu.parameters import Robot, load_robot
-from plant_fmu.pinocchio_model import PinocchioArm
+from robot_model.parameters import Robot, load_robot
+from robot_model.pinocchio_model import PinocchioArm
 from planner.drive_model import MEASURES, DriveModel
 from planner.energy import EnergyResult
 from planner.trajectory import integration_samples

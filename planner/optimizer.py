@@ -30,7 +30,7 @@ from scipy.optimize import minimize
 from planner.evaluation import Evaluator
 from planner.splines import KINDS
 from planner.variables import TimeDomainVariables
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["KnotRefinementOptimizer", "Level", "METHODS", "MethodError", "Optimizer", "Powell",
            "Result"]

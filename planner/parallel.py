@@ -33,8 +33,8 @@ from dataclasses import dataclass
 from functools import cached_property, partial
 from multiprocessing import get_context
 
-from v15hil.child_process import die_with_parent
-from v15hil.errors import UserError
+from v15base.child_process import die_with_parent
+from v15base.errors import UserError
 
 __all__ = [
     "EXECUTORS",

@@ -20,15 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_fmu.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
+from robot_model.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
 from planner.bspline import PhaseCurve, PhaseTrajectory
 from planner.energy import LIMITED_QUANTITIES, EnergyResult
 from planner.penalties import Penalties
 from planner.splines import KINDS, build_spline
 from planner.trajectory import TimeDomainTrajectory
-from v15hil.errors import UserError
-from v15hil.text_file import read_text_file
-from v15hil.toml_fields import Fields
+from v15base.errors import UserError
+from v15base.text_file import read_text_file
+from v15base.toml_fields import Fields
 
 __all__ = [
     "BUILTIN_DIR",

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["controller_robot", "resolve_robot"]
 
@@ -24,7 +24,7 @@ def resolve_robot(spec, relative_to=None):
     """The Robot of a name of robots.toml or of a robot file (a path; relative
     to the folder ``relative_to`` if given and the path is relative). The
     file is read again when it changes. UserError names what is wrong."""
-    from plant_fmu.parameters import load_robot, robot_names
+    from robot_model.parameters import load_robot, robot_names
 
     spec = str(spec)
     if spec in robot_names():

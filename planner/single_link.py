@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plant_fmu.parameters import SingleLinkArm, load_robot
+from robot_model.parameters import SingleLinkArm, load_robot
 from planner.drive_model import trapezoid
 from planner.energy import EnergyResult
 from planner.trajectory import integration_samples

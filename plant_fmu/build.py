@@ -23,7 +23,7 @@ import fmpy
 
 from plant_fmu import generate
 from plant_fmu.fmu_documentation import markdown_html
-from plant_fmu.parameters import ROBOTS_TOML
+from robot_model.parameters import ROBOTS_TOML
 
 __all__ = ["BuildError", "build_dir", "build_fmu", "c_compiler", "fmi_headers", "fmu_path"]
 

@@ -35,8 +35,8 @@ def register(sub) -> None:
 def _urdf(args) -> int:
     from pathlib import Path
 
-    from plant_fmu.urdf import urdf
-    from v15hil.errors import UserError
+    from robot_model.urdf import urdf
+    from v15base.errors import UserError
 
     text = urdf(args.robot)
     if args.out:

@@ -25,7 +25,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2False, fmi2True
 
 from plant_fmu.build import fmu_path
-from plant_fmu.parameters import Robot, load_robot
+from robot_model.parameters import Robot, load_robot
 from plant_fmu.variables import bool_variables, parameter_values, real_variables
 
 __all__ = ["Plant", "PlantError", "PlantOutputs", "Probe", "RawFmi2"]
@@ -70,7 +70,7 @@ class PlantOutputs:
 @dataclass(frozen=True)
 class RawFmi2:
     """The instance's fmi2 entry points and input buffers, for a master loop
-    in compiled code (controller/direct_loop.py) that steps the FMU without a
+    in compiled code (station/direct_loop.py) that steps the FMU without a
     Python call per cycle. Addresses are plain ints; the buffers are the
     Plant's own, so inputs written through them are what ``set_inputs`` keeps.
     """

@@ -7,10 +7,14 @@ import doctest
 import importlib
 import importlib.util
 import pkgutil
+import tomllib
+from pathlib import Path
 
 import pytest
 
-PACKAGES = ("controller", "io_emulator", "planner", "plant_fmu", "v15hil")
+# every top-level package of the tree: the layers of pyproject.toml's import contracts
+PACKAGES = tuple(tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+                 ["tool"]["importlinter"]["root_packages"])
 
 
 def _modules() -> list[str]:

@@ -14,12 +14,12 @@ __all__ = ["main"]
 COMMAND_MODULES = (
     "plant_fmu.cli",
     "io_emulator.cli",
-    "controller.cli",
-    "controller.runtime.cli",
+    "station.control_cli",
+    "v15hil.run_cli",
     "planner.cli",
     "planner.validation.cli",
     "planner.identify.cli",
-    "controller.fault_scenarios.cli",
+    "experiments.fault_scenarios.cli",
     "v15hil.demo",
     "v15hil.ui.cli",
 )
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         return 0
     except Exception as exc:  # noqa: BLE001 - one clear line for the user, not a traceback
-        from v15hil.errors import UserError
+        from v15base.errors import UserError
 
         if isinstance(exc, UserError):
             print(f"v15: error: {exc}", file=sys.stderr)

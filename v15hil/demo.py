@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from v15hil.json_text import json_text
+from v15base.json_text import json_text
 
 __all__ = ["register", "run_demo"]
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["AdaptationParameters", "DampingAdaptation"]
 

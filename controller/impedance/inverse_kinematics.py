@@ -26,13 +26,13 @@ from typing import Sequence
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["PositionIK"]
 
 
 class PositionIK:
-    """:param arm: a :class:`plant_fmu.pinocchio_model.PinocchioArm`.
+    """:param arm: a :class:`robot_model.pinocchio_model.PinocchioArm`.
     :param joint_min, joint_max: joint range (rad).
     :param sigma_min: singular value (m/rad) below which damping sets in.
     :param damping_max: damping at a singular posture (m/rad).
@@ -63,8 +63,8 @@ class PositionIK:
 
     @classmethod
     def for_robot(cls, robot="v15", arm=None, **options) -> "PositionIK":
-        from plant_fmu.parameters import load_robot
-        from plant_fmu.pinocchio_model import PinocchioArm
+        from robot_model.parameters import load_robot
+        from robot_model.pinocchio_model import PinocchioArm
 
         r = load_robot(robot) if isinstance(robot, str) else robot
         arm = arm or PinocchioArm(r)

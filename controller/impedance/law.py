@@ -50,7 +50,7 @@ from controller.impedance.model import ImpedanceModel
 from controller.impedance.parameters import ImpedanceParameters
 from controller.law import HoldState
 from controller.pi_law import PiLaw
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["ImpedanceLaw", "ImpedanceState"]
 
@@ -86,15 +86,15 @@ class ImpedanceLaw:
 
     name = "impedance"
     # the command is the equilibrium of the target impedance, not a position
-    # the drives track: CPU_2's step guard (planner.follow_limits) leaves it alone
+    # the drives track: CPU_2's step guard (controller.follow_limits) leaves it alone
     filters_setpoint = True
     devices = ("force",)      # CPU_0 devices the law reads (opened by the CPU_2 process)
 
     def __init__(self, robot="v15", parameters: ImpedanceParameters | None = None,
                  force=None, arm=None, device=None) -> None:
         from controller.hardware_parameters import hardware_parameters
-        from plant_fmu.parameters import load_robot
-        from plant_fmu.pinocchio_model import PinocchioArm
+        from robot_model.parameters import load_robot
+        from robot_model.pinocchio_model import PinocchioArm
 
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.arm = arm or PinocchioArm(self.robot)

@@ -29,7 +29,7 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["INTEGRATORS", "ImpedanceModel", "discretise", "euler_stable"]
 

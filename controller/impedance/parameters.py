@@ -28,7 +28,7 @@ import numpy as np
 from controller.impedance.adaptation import AdaptationParameters
 from controller.impedance.model import INTEGRATORS, euler_stable
 from controller.pi_law import PiGains
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["AXES", "COMMAND_VELOCITY", "ImpedanceParameters", "PARAMETER_NAMES", "parameters_with",
            "parse_flag"]

@@ -6,7 +6,7 @@ hardware: ``hardware`` (emulated I/O cards and plant, the 1 ms time stamp),
 __all__ = ["PROCESS_MAINS", "process_main"]
 
 PROCESS_MAINS = {
-    "hardware": "controller.processes.hardware:main",
+    "hardware": "io_emulator.process:main",
     "cpu0": "controller.processes.cpu0.process:main",
     "cpu1": "controller.processes.cpu1.process:main",
     "cpu2": "controller.processes.cpu2:main",

@@ -49,10 +49,10 @@ import numpy as np
 
 from controller.law import law_devices
 from controller.processes.devices import DeviceControl
-from controller.runtime.node import Node
-from controller.runtime.pacing import Task
-from controller.runtime.run_config import RunConfig
-from v15hil.errors import UserError
+from runtime.node import Node
+from runtime.pacing import Task
+from runtime.run_config import RunConfig
+from v15base.errors import UserError
 
 __all__ = ["Cpu2Process", "describe_parameters", "main"]
 
@@ -70,9 +70,9 @@ class Cpu2Process:
         from controller.control_cycle import ControlCycle
         from controller.force_sensor import ForceArea
         from controller.master import OperatorMessages
-        from io_emulator.client import RegisterClient
-        from io_emulator.transports.can_bus import CanTransport
-        from io_emulator.transports.zenoh_can import ZenohCanBus
+        from hil_interface.client import RegisterClient
+        from hil_interface.transports.can_bus import CanTransport
+        from hil_interface.transports.zenoh_can import ZenohCanBus
 
         self.node = node
         cfg = self.config = node.config
@@ -366,8 +366,8 @@ class Cpu2Process:
 
     def servo_off(self, msg: dict | None = None) -> dict:
         """Stop the controller and open the servo enable relays (drivers 0)."""
-        from io_emulator import addresses as A
-        from io_emulator.registers import BusError
+        from hil_interface import addresses as A
+        from hil_interface.registers import BusError
 
         with self._lock:
             first = not self.stopped

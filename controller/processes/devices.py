@@ -5,14 +5,14 @@ device again (LOOPREAD off, CLOSE)."""
 
 from __future__ import annotations
 
-from controller.runtime.zenoh_layout import Layout, RequestFailed, request
+from runtime.zenoh_layout import Layout, RequestFailed, request
 
 __all__ = ["DeviceControl"]
 
 
 class DeviceControl:
     """CPU_0 device requests over ``session``; a refused one raises
-    :class:`~controller.runtime.zenoh_layout.RequestFailed` naming the device
+    :class:`~runtime.zenoh_layout.RequestFailed` naming the device
     and the request."""
 
     def __init__(self, session, layout: Layout, period_ms: int, timeout_s: float = 5.0) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from v15hil.json_text import json_text
+from v15base.json_text import json_text
 
 __all__ = ["print_identification", "register"]
 
@@ -42,7 +42,7 @@ def print_identification(ident, out=None) -> None:
 def _identify(args) -> int:
     from planner.identify.identify import identify
     from planner.validation.report import progress_printer
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     if args.from_ and args.truth is not None:
         raise UserError("--from fits recordings that exist: it takes no --truth")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["EXCITATIONS", "Excitation", "excitation_setpoints", "select_excitations",
            "write_excitation"]
@@ -114,7 +114,7 @@ def select_excitations(names=None) -> list[Excitation]:
 
 def write_excitation(ex: Excitation, path, period: float = 0.01) -> Path:
     """The excitation as a setpoint file (docs/setpoint_files.md)."""
-    from planner.setpoint_file import write_setpoints
+    from controller.setpoint_file import write_setpoints
 
     t, q = excitation_setpoints(ex, period)
     write_setpoints(path, t, q, header={

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["ADC_NOISE_V", "Identification", "identify", "noise_faults"]
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["MEASURED_TOPICS", "Measured", "read_measured"]
 
@@ -46,7 +46,7 @@ def _topic(rec, suffix: str) -> list[dict]:
 def read_measured(path, name: str | None = None) -> Measured:
     """The controller-side channels of a recording (UserError naming the file
     if it has none)."""
-    from controller.recording.mcap_reader import read_recording
+    from station.recording.mcap_reader import read_recording
 
     p = Path(path)
     if not p.exists():

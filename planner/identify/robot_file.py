@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["robot_toml", "truth_toml", "write_robot_file"]
 
@@ -34,7 +34,7 @@ def _rows(rows) -> str:
 
 def robot_toml(fit, base: str = "v15", description: str = "") -> str:
     """The robot file's text for a :class:`planner.identify.fit.FitResult`."""
-    from plant_fmu.parameters import robot_table
+    from robot_model.parameters import robot_table
     from planner.identify.fit import Z95
 
     b = robot_table(base)
@@ -94,7 +94,7 @@ def truth_toml(tau_mu, K_f, K_f2, mass_3: float, com_3: float, base: str = "v15"
                description: str = "") -> str:
     """A truth file with the improved friction model's figures and link 3's
     mass and mass centre (for studies and tests of the identification)."""
-    from plant_fmu.parameters import robot_table
+    from robot_model.parameters import robot_table
 
     b = robot_table(base)
     mass = list(b["links"]["mass"])

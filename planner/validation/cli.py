@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
-from v15hil.json_text import json_text
+from v15base.json_text import json_text
 
 __all__ = ["register"]
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from planner.validation.run_data import RunData, from_recording
 from planner.validation.truth import Truth, load_truth
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["ENGINES", "Execution", "execute", "load_setpoints"]
 
@@ -45,7 +45,7 @@ class Execution:
     window of virtual time in which the file's lines were applied."""
 
     path: str
-    setpoints: object               # planner.setpoint_file.SetpointFile
+    setpoints: object               # controller.setpoint_file.SetpointFile
     truth: Truth
     engine: str
     mode: str
@@ -127,7 +127,7 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
                             f"({period_ms} ms), not every {sample_period_ms} ms")
         summary = _run_inprocess(sp, period_ms, truth, record, seed, faults, progress)
         mode = "lockstep"
-    from controller.recording.mcap_reader import read_recording
+    from station.recording.mcap_reader import read_recording
 
     data = from_recording(read_recording(record))
     if not len(data.cycles.t_ms):
@@ -144,8 +144,8 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
 
 def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed, faults,
                    progress) -> dict:
-    from controller.runtime.run import Run
-    from controller.runtime.run_config import Ports, RunConfig
+    from station.run import Run
+    from runtime.run_config import Ports, RunConfig
 
     # to the end of the file's span and two cycles more (its last samples)
     duration_s = round(((len(sp.t) + 2) * period_ms + period_ms // 2) / 1000.0, 3)
@@ -180,10 +180,10 @@ def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed
 
 
 def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict:
-    from controller.lockstep import LockstepRunner
+    from station.in_process import LockstepRunner
     from controller.master import Mode
-    from controller.recording.mcap_writer import RecordingWriter
-    from controller.runtime.zenoh_layout import encode
+    from station.recording.mcap_writer import RecordingWriter
+    from runtime.zenoh_layout import encode
     from planner.validation.measurement import Scaling, code_volts, read_motor_channels
     from plant_fmu.plant import Plant
 

@@ -102,7 +102,7 @@ class Scaling:
     @lru_cache(maxsize=None)
     def for_robot(cls, robot: str = "v15") -> "Scaling":
         from io_emulator.io_parameters import load_io
-        from plant_fmu.parameters import load_robot
+        from robot_model.parameters import load_robot
 
         r = load_robot(robot)
         io = load_io(robot)

@@ -123,7 +123,7 @@ def _start(plan: RowPlan, done: dict):
 def write_row(path: Path, problem, trajectory, evaluation, method: str, representation: str,
               evaluations: int, label: str) -> None:
     """The row's setpoint file, its header as ``v15 plan --out`` writes it."""
-    from planner.setpoint_file import write_setpoints
+    from controller.setpoint_file import write_setpoints
 
     period = problem.energy.period
     sp = trajectory.setpoints(period)
@@ -141,7 +141,7 @@ def write_row(path: Path, problem, trajectory, evaluation, method: str, represen
 
 
 def _reused(path: Path, key: str, label: str) -> PlannedRow | None:
-    from planner.setpoint_file import read_setpoints
+    from controller.setpoint_file import read_setpoints
 
     if not path.exists():
         return None
@@ -165,7 +165,7 @@ def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
     from planner.evaluation import Evaluator
     from planner.parallel import open_executor
     from planner.problem import load_problem
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     if profile not in PROFILES:
         raise UserError(f"profile {profile!r}: expected one of {', '.join(PROFILES)}")

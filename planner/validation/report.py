@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Callable
 
 from planner.validation.plan_rows import PROFILES, PlannedRow, plan_rows
-from v15hil.json_text import json_text
+from v15base.json_text import json_text
 
 __all__ = ["Report", "add_report_arguments", "build_report", "run_report_command"]
 
@@ -168,7 +168,7 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     from planner.validation.truth import load_truth
     from planner.validation.validate import validate
 
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -220,7 +220,7 @@ def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, wor
     """Identify on the report's truth, predict its rows on the identified
     model, plan and execute the phase-space row on it."""
     from planner.identify.identify import identify
-    from planner.setpoint_file import read_setpoints
+    from controller.setpoint_file import read_setpoints
     from planner.validation.prediction import predicted_energy
 
     folder = out / "identify"

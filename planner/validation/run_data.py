@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.validation.measurement import ControllerCycles, MotorSamples, Scaling, volts_to_code
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["RunData", "load_run_data", "from_recording"]
 
@@ -77,7 +77,7 @@ def _gaps(rec) -> int:
 
 
 def from_recording(rec, robot: str = "v15") -> RunData:
-    """The arrays of a read recording (controller.recording.mcap_reader)."""
+    """The arrays of a read recording (station.recording.mcap_reader)."""
     scaling = Scaling.for_robot(robot)
     state = rec.of("cpu2/state")
     state.sort(key=lambda m: m["t_ms"])
@@ -120,7 +120,7 @@ def from_recording(rec, robot: str = "v15") -> RunData:
 
 def load_run_data(path, robot: str = "v15") -> RunData:
     """Read a recording file into arrays (UserError if it is not one)."""
-    from controller.recording.mcap_reader import read_recording
+    from station.recording.mcap_reader import read_recording
 
     p = Path(path)
     if not p.exists():

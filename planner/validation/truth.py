@@ -36,8 +36,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from v15hil.errors import UserError
-from v15hil.text_file import read_text_file
+from v15base.errors import UserError
+from v15base.text_file import read_text_file
 
 __all__ = ["NOMINAL_ROBOT", "TRUTHS", "Truth", "load_truth"]
 
@@ -70,7 +70,7 @@ class Truth:
 def _fmu_differences(robot) -> dict:
     """FMU parameters of ``robot`` that differ from the nominal robot's (the
     start posture is the run's, not the robot's)."""
-    from plant_fmu.parameters import load_robot
+    from robot_model.parameters import load_robot
     from plant_fmu.variables import parameter_values, variable_table
 
     zero = (0.0, 0.0, 0.0)
@@ -109,7 +109,7 @@ def _check_table(source: str, table: dict, base: dict) -> None:
 
 
 def _from_file(path: Path) -> Truth:
-    from plant_fmu import parameters as P
+    from robot_model import parameters as P
 
     try:
         doc = tomllib.loads(read_text_file(path, MAX_TEXT, "a truth file"))
@@ -138,7 +138,7 @@ def _from_file(path: Path) -> Truth:
 def load_truth(spec: str) -> Truth:
     """``nominal``, ``mismatch`` or a TOML file (see the module text); a
     UserError names what is wrong."""
-    from plant_fmu.parameters import load_robot
+    from robot_model.parameters import load_robot
 
     if not isinstance(spec, str) or not spec:
         raise UserError(f"truth {spec!r}: expected nominal, mismatch or a file")

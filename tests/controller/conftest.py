@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from controller.hardware_parameters import hardware_parameters
-from plant_fmu.parameters import load_robot
+from robot_model.parameters import load_robot
 
 ROBOT = load_robot("v15")
 IO = hardware_parameters("v15")
@@ -21,7 +21,7 @@ SPEED_PER_COUNT = IO.K_DAC / ROBOT.amplifier.K_tach * T_DIAG
 @pytest.fixture
 def runner():
     """make(**kwargs) -> LockstepRunner, closed after the test."""
-    from controller.lockstep import LockstepRunner
+    from station.in_process import LockstepRunner
 
     made = []
 

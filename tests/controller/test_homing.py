@@ -67,7 +67,7 @@ def test_no_edge_is_a_failure_after_max_travel():
 
 
 def test_bad_speeds_refused():
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     with pytest.raises(UserError, match="creep"):
         HomingSpeeds(creep=0.0).validated()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from controller.joint_angles import JointAngles
-from plant_fmu.parameters import load_robot
+from robot_model.parameters import load_robot
 
 
 def test_count_scale_is_io_md_figure():

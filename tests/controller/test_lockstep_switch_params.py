@@ -6,7 +6,7 @@ import pytest
 from controller.control_cycle import period_bounds_ms
 from controller.pi_law import PiGains, PiLaw
 from .conftest import COUNT, Q_START
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 
 class ColdStartPi(PiLaw):

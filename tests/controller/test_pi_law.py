@@ -6,7 +6,7 @@ import pytest
 
 from controller.law import ControllerLaw, HoldState, make_law
 from controller.pi_law import PiGains, PiLaw, servo_direction_matrix
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 IDENTITY = np.eye(3)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from controller.recorder import Recorder
+from station.recorder import Recorder
 
 
 def test_columns_grow_and_export():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from controller.setpoint_buffer import SetpointBuffer
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 
 def test_fresh_then_stale():

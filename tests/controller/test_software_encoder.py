@@ -6,7 +6,7 @@ import math
 import pytest
 
 from controller.software_encoder import SoftwareEncoder, max_counts_per_cycle, unwrap_difference
-from plant_fmu.parameters import load_robot
+from robot_model.parameters import load_robot
 
 
 @pytest.mark.parametrize("new, old, diff", [

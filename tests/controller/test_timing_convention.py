@@ -7,10 +7,10 @@ import pytest
 
 from controller import signals as S
 from controller.pi_law import PiLaw
-from controller.timing import direct_closed_loop
+from station.timing import direct_closed_loop
 from plant_fmu.plant import Plant
 from .conftest import Q_START
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 
 def pick_place_like(n=400):

@@ -8,14 +8,14 @@ import time
 
 import pytest
 
-from tests.runtime.conftest import descendants
+from tests.runs.conftest import descendants
 
 
 @pytest.fixture(scope="session")
 def catalogue_results(tmp_path_factory):
     """name -> (ScenarioResult, its dict) for every catalogue scenario."""
-    from controller.fault_scenarios.runner import run_scenario
-    from controller.fault_scenarios.scenario import find_scenarios
+    from experiments.fault_scenarios.runner import run_scenario
+    from experiments.fault_scenarios.scenario import find_scenarios
 
     before = descendants()
     out = tmp_path_factory.mktemp("faults")

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from controller.fault_scenarios.scenario import catalogue_names
-from controller.recording.mcap_reader import read_recording
-from controller.runtime.run_config import RunConfig
+from experiments.fault_scenarios.scenario import catalogue_names
+from station.recording.mcap_reader import read_recording
+from runtime.run_config import RunConfig
 from io_emulator.io_parameters import load_io
 
 IO = load_io("v15")

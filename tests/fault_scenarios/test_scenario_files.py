@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from controller.fault_scenarios.scenario import (CATALOGUE, ScenarioError, catalogue_names,
+from experiments.fault_scenarios.scenario import (CATALOGUE, ScenarioError, catalogue_names,
                                                  find_scenarios, load_scenario)
 from v15hil.cli import main as v15
 

@@ -14,7 +14,7 @@ import shutil
 import numpy as np
 import pytest
 
-from plant_fmu.parameters import load_robot
+from robot_model.parameters import load_robot
 from planner.identify.fit import Z95
 from planner.identify.identify import ADC_NOISE_V, identify
 from planner.identify.robot_file import truth_toml
@@ -69,8 +69,8 @@ def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_p
     """Recordings cut down to CPU_0's A/D samples and CPU_2's cycles (no plant
     topic, no run settings naming the truth), the truth file deleted: the
     fit gives the same figures."""
-    from controller.recording.mcap_reader import read_recording
-    from controller.recording.mcap_writer import RecordingWriter
+    from station.recording.mcap_reader import read_recording
+    from station.recording.mcap_writer import RecordingWriter
     from planner.identify.measured import MEASURED_TOPICS
 
     ident, truth, _ = mismatch_file
@@ -217,7 +217,7 @@ def test_validate_predicts_on_the_identified_robot(mismatch_file, tmp_path, caps
 def test_planning_on_the_identified_robot_in_worker_processes(mismatch_file, tmp_path):
     """The report's rows planned with --robot in two worker processes: every
     evaluation on the identified model (the row's energy is its prediction)."""
-    from planner.setpoint_file import read_setpoints
+    from controller.setpoint_file import read_setpoints
     from planner.validation.plan_rows import plan_rows
     from planner.validation.prediction import predicted_energy
 
@@ -248,7 +248,7 @@ def test_planning_on_the_identified_robot_in_worker_processes(mismatch_file, tmp
 
 
 def test_plan_on_the_identified_robot(mismatch_file, tmp_path, capsys):
-    from planner.setpoint_file import read_setpoints
+    from controller.setpoint_file import read_setpoints
     from planner.validation.prediction import predicted_energy
 
     ident, _, _ = mismatch_file

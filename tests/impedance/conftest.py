@@ -12,7 +12,7 @@ from scipy import signal
 
 from controller.hardware_parameters import hardware_parameters
 from controller.pi_law import PiGains
-from plant_fmu.parameters import load_robot
+from robot_model.parameters import load_robot
 
 ROBOT = load_robot("v15")
 IO = hardware_parameters("v15")
@@ -66,7 +66,7 @@ def ideal_chain(m, b, k, force, duration_s):
 @pytest.fixture(scope="module")
 def scenario():
     """scenario(name, **params) -> ScenarioResult, each distinct run once per module."""
-    from controller.impedance.scenarios import simulate
+    from experiments.impedance.scenarios import simulate
 
     cache = {}
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from controller.impedance.adaptation import AdaptationParameters, DampingAdaptation
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 P = AdaptationParameters(threshold_N=10.0, b_raise=3000.0, b_hold=1000.0, decay_s=1.0,
                          release_N=5.0, release_s=0.5)

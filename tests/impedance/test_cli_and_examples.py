@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 import controller.impedance
-from controller.impedance.cli import SCENARIO_HELP
-from controller.impedance.scenarios import SCENARIOS, run_scenario
+from experiments.impedance.cli import SCENARIO_HELP
+from experiments.impedance.scenarios import SCENARIOS, run_scenario
 from v15hil.cli import main
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 PACKAGE = Path(controller.impedance.__file__).parent
 MODULES = sorted(f"controller.impedance.{p.stem}" for p in PACKAGE.glob("*.py")

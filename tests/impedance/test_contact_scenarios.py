@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from controller.impedance.metrics import contact_episodes
+from experiments.impedance.metrics import contact_episodes
 from .conftest import model_step
 
 M, K = 20.0, 200.0

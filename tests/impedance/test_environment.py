@@ -4,8 +4,8 @@ the contact force at the FMU's 1 ms step."""
 import numpy as np
 import pytest
 
-from controller.impedance.environment import EnvironmentPlant
-from v15hil.errors import UserError
+from experiments.impedance.environment import EnvironmentPlant
+from v15base.errors import UserError
 
 
 def test_environment_survives_reset_and_contact_is_logged():

@@ -8,12 +8,12 @@ import pytest
 
 from controller.force_sensor import (BIAS_SAMPLES, ForceArea, ForceChain, apply_tool,
                                      check_transform, read_raw, start_conversion)
-from controller.impedance.force_loop import ForceLoop
-from io_emulator.client import RegisterClient
+from experiments.impedance.force_loop import ForceLoop
+from hil_interface.client import RegisterClient
 from io_emulator.hardware import HardwareEmulator
-from io_emulator.transports.inprocess import InProcessTransport
-from plant_fmu.pinocchio_model import PinocchioArm
-from v15hil.errors import UserError
+from hil_interface.transports.inprocess import InProcessTransport
+from robot_model.pinocchio_model import PinocchioArm
+from v15base.errors import UserError
 from .conftest import IO
 
 QUIET = [{"kind": "force_noise", "sigma_N": 0.0, "sigma_Nm": 0.0}]

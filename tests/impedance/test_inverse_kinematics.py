@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from controller.impedance.inverse_kinematics import PositionIK
-from v15hil.errors import UserError
+from v15base.errors import UserError
 from .conftest import ROBOT
 
 Q_WORK = np.array([0.7853, -0.7853, -1.0])

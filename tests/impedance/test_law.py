@@ -11,7 +11,7 @@ from controller.impedance.law import ImpedanceLaw
 from controller.impedance.parameters import ImpedanceParameters, parameters_with
 from controller.law import ControllerLaw, HoldState, make_law
 from controller.pi_law import PiLaw
-from v15hil.errors import UserError
+from v15base.errors import UserError
 from .conftest import PERIOD, model_step
 
 Q0 = np.array([0.7853, -0.7853, -1.0])

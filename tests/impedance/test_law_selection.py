@@ -9,15 +9,16 @@ import numpy as np
 import pytest
 
 from controller.force_sensor import ForceArea
-from controller.impedance.force_loop import ForceLoop
+from experiments.impedance.force_loop import ForceLoop
 from controller.impedance.parameters import ImpedanceParameters
 from controller.law import law_devices, law_parameters, make_law
 from controller.pi_law import PiGains
-from controller.runtime.run_config import Ports, RunConfig
-from io_emulator.client import RegisterClient
+from station.run import prepare
+from runtime.run_config import Ports, RunConfig
+from hil_interface.client import RegisterClient
 from io_emulator.hardware import HardwareEmulator
-from io_emulator.transports.inprocess import InProcessTransport
-from v15hil.errors import UserError
+from hil_interface.transports.inprocess import InProcessTransport
+from v15base.errors import UserError
 
 
 def test_settings_are_applied_on_top_of_the_running_parameters():
@@ -53,11 +54,13 @@ def test_bad_settings_are_refused_naming_them(name, settings, message):
 
 def test_a_run_is_refused_before_it_starts_for_a_bad_law():
     ports = Ports.from_base(20000)
+    # the run's configuration is checked and completed by station.run.prepare
+    # before any process starts
     with pytest.raises(UserError, match="unknown controller 'fuzzy'"):
-        RunConfig(ports=ports, controller="fuzzy")
+        prepare(RunConfig(ports=ports, controller="fuzzy"))
     with pytest.raises(UserError, match="impedance m"):
-        RunConfig(ports=ports, controller="impedance", controller_params={"m": 0})
-    cfg = RunConfig(ports=ports, controller="impedance", controller_params={"b": 900})
+        prepare(RunConfig(ports=ports, controller="impedance", controller_params={"m": 0}))
+    cfg = prepare(RunConfig(ports=ports, controller="impedance", controller_params={"b": 900}))
     assert cfg.describe()["controller_params"] == {"b": 900}
 
 
@@ -105,7 +108,7 @@ def test_a_one_period_old_force_makes_the_held_contact_hunt():
     k (surface - command) = 20 N; with the sample one period old (the
     four-process lockstep run) the joints' stick-slip turns into a hunt of
     twice the size or more - around the same mean."""
-    from controller.impedance.scenarios import simulate
+    from experiments.impedance.scenarios import simulate
 
     out = {}
     for delay in (0, 1):

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.impedance.metrics import (bounces, contact_episodes, final_value, fit_step_response,
+from experiments.impedance.metrics import (bounces, contact_episodes, final_value, fit_step_response,
                                           settling_time)
 from .conftest import model_step
 

@@ -8,7 +8,7 @@ import pytest
 
 from controller.impedance.model import ImpedanceModel, euler_stable
 from controller.impedance.parameters import ImpedanceParameters, parameters_with
-from v15hil.errors import UserError
+from v15base.errors import UserError
 from .conftest import PERIOD, model_step
 
 

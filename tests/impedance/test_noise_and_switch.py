@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy import linalg, signal
 
-from controller.impedance.environment import EnvironmentPlant
-from controller.impedance.force_loop import ForceLoop
+from experiments.impedance.environment import EnvironmentPlant
+from experiments.impedance.force_loop import ForceLoop
 from controller.impedance.law import ImpedanceLaw
-from controller.lockstep import LockstepRunner
+from station.in_process import LockstepRunner
 from controller.pi_law import PiGains, PiLaw
 from .conftest import IO, PERIOD
 
@@ -95,7 +95,7 @@ def test_switching_into_impedance_under_load_yields_smoothly():
     d, _ = jump_around(rec, k, half=3)
     steady, _ = jump_around(rec, 100, half=40)
     assert d <= steady + 2
-    from plant_fmu.pinocchio_model import PinocchioArm
+    from robot_model.pinocchio_model import PinocchioArm
 
     arm = PinocchioArm("v15")
     z = np.array([arm.tip_position(q)[2] for q in rec.q_measured])
@@ -111,7 +111,7 @@ def test_parameters_change_at_run_time_through_the_cycle():
     from dataclasses import replace
 
     from controller.impedance.parameters import ImpedanceParameters, parameters_with
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     plant = EnvironmentPlant("v15", Q0, {"hanging_mass": 25.0 / 9.81, "hanging_release_time": 1.0})
     p20 = parameters_with(ImpedanceParameters(), {"b": 20})

@@ -3,7 +3,7 @@
 import pytest
 
 from controller.impedance.parameters import PARAMETER_NAMES, ImpedanceParameters, parameters_with
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 BASE = ImpedanceParameters()
 

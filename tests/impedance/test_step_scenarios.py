@@ -22,7 +22,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.impedance.metrics import fit_step_response
+from experiments.impedance.metrics import fit_step_response
 from .conftest import damping_ratio, ideal_chain, natural_frequency_hz
 
 M, K, F = 20.0, 200.0, 25.0

@@ -10,7 +10,7 @@ import can.interfaces.virtual as virtual
 import pytest
 
 from io_emulator.hardware import HardwareEmulator
-from io_emulator.zenoh_config import free_port, loopback_endpoint
+from hil_interface.zenoh_config import free_port, loopback_endpoint
 
 
 @pytest.fixture
@@ -26,7 +26,7 @@ def endpoint() -> str:
 
 def powered(emu: HardwareEmulator) -> HardwareEmulator:
     """Reload the watchdog and close card 0's relays."""
-    from io_emulator import addresses as A
+    from hil_interface import addresses as A
 
     emu.write(A.WATCHDOG_CARD0, 8, 0xFF)
     emu.write(A.SERVO_ENABLE_CARD0, 8, 1)
@@ -35,7 +35,7 @@ def powered(emu: HardwareEmulator) -> HardwareEmulator:
 
 def run_powered(emu: HardwareEmulator, ms: int, period: int = 10) -> None:
     """Advance ``ms`` with the watchdog reloaded every ``period`` ms, as a controller does."""
-    from io_emulator import addresses as A
+    from hil_interface import addresses as A
 
     for _ in range(ms // period):
         emu.write(A.WATCHDOG_CARD0, 8, 0xFF)
@@ -44,7 +44,7 @@ def run_powered(emu: HardwareEmulator, ms: int, period: int = 10) -> None:
 
 @pytest.fixture(autouse=True)
 def no_leaks():
-    from io_emulator.transports.zenoh_can import ZenohCanBus
+    from hil_interface.transports.zenoh_can import ZenohCanBus
 
     channels = set(virtual.channels)
     sessions = ZenohCanBus.live()

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from io_emulator import addresses as A
-from io_emulator.registers import BusError
-from v15hil.errors import UserError
+from hil_interface import addresses as A
+from hil_interface.registers import BusError
+from v15base.errors import UserError
 
 # io.md: (byte, bit) of each named input / output
 INPUTS = {

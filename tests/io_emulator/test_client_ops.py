@@ -2,8 +2,8 @@
 
 import pytest
 
-from io_emulator.client import normalize_op
-from v15hil.errors import UserError
+from hil_interface.client import normalize_op
+from v15base.errors import UserError
 
 
 @pytest.mark.parametrize("op", [("w", 0x00FC0281, 8.0, 1), ("r", 0x00FC0000, 16.0),

@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from io_emulator import addresses as A
+from hil_interface import addresses as A
 from io_emulator.hardware import HardwareEmulator
-from io_emulator.registers import signed
-from plant_fmu.parameters import load_robot, robot_section
+from hil_interface.registers import signed
+from robot_model.parameters import load_robot, robot_section
 
 from .conftest import powered, run_powered
 

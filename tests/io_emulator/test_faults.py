@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from io_emulator import addresses as A
+from hil_interface import addresses as A
 from io_emulator.faults import FaultSpec, load_faults, parse_faults
 from io_emulator.hardware import HardwareEmulator
 from io_emulator.rti600 import code
-from plant_fmu.parameters import robot_section
-from v15hil.errors import UserError
+from robot_model.parameters import robot_section
+from v15base.errors import UserError
 
 from .conftest import powered, run_powered
 

@@ -8,12 +8,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from io_emulator import addresses as A
+from hil_interface import addresses as A
 from io_emulator.force_board import raw_to_wrench, wrench_to_raw
 from io_emulator.hardware import HardwareEmulator
 from io_emulator.io_parameters import load_io
-from io_emulator.registers import BusError, BusErrorCode, signed
-from plant_fmu.pinocchio_model import PinocchioArm
+from hil_interface.registers import BusError, BusErrorCode, signed
+from robot_model.pinocchio_model import PinocchioArm
 
 IO = load_io("v15")
 QUIET = [{"kind": "force_noise", "sigma_N": 0.0, "sigma_Nm": 0.0}]
@@ -149,7 +149,7 @@ def test_the_sensor_feels_the_plants_hanging_mass_until_its_release():
 
 def test_plant_overrides_need_our_own_plant():
     from plant_fmu.plant import Plant
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     with Plant() as plant:
         with pytest.raises(UserError, match="plant_overrides"):

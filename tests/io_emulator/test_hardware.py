@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from io_emulator import addresses as A
+from hil_interface import addresses as A
 from io_emulator.hardware import HardwareEmulator
 from io_emulator.io_parameters import load_io
-from plant_fmu.parameters import ParameterError
-from v15hil.errors import UserError
+from robot_model.parameters import ParameterError
+from v15base.errors import UserError
 
 
 def scripted(hw, step):

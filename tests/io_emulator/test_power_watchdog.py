@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from io_emulator import addresses as A
-from plant_fmu.parameters import robot_section
+from hil_interface import addresses as A
+from robot_model.parameters import robot_section
 
 from .conftest import powered, run_powered
 

@@ -6,8 +6,8 @@ import struct
 
 import pytest
 
-from io_emulator import protocol as P
-from io_emulator.registers import BusErrorCode
+from hil_interface import protocol as P
+from hil_interface.registers import BusErrorCode
 
 
 def test_identifier_layout():

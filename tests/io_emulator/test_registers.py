@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import pytest
 
-from io_emulator import addresses as A
-from io_emulator.registers import (BusError, BusErrorCode, Register, RegisterMap, check_value,
+from hil_interface import addresses as A
+from hil_interface.registers import (BusError, BusErrorCode, Register, RegisterMap, check_value,
                                    signed)
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
-# io.md's table, typed from the spec (not from io_emulator.addresses)
+# io.md's table, typed from the spec (not from hil_interface.addresses)
 IO_MD_ROWS = (
     [(0x00FC0180, 8, d) for d in "rw"] + [(0x00FC0188, 8, d) for d in "rw"]
     + [(0x00FC0281, 8, "w"), (0x00FC0289, 8, "w")]

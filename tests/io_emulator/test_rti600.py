@@ -8,9 +8,9 @@ import math
 
 import pytest
 
-from io_emulator import addresses as A
-from io_emulator.registers import BusError, BusErrorCode
-from plant_fmu.parameters import robot_section
+from hil_interface import addresses as A
+from hil_interface.registers import BusError, BusErrorCode
+from robot_model.parameters import robot_section
 
 from .conftest import powered, run_powered
 

@@ -12,7 +12,7 @@ import pytest
 
 from io_emulator.script import parse_script
 from v15hil.cli import main
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "files" / "io_scripts"
 

@@ -9,17 +9,17 @@ import time
 import can
 import pytest
 
-from io_emulator import addresses as A
-from io_emulator import protocol as P
-from io_emulator.client import RegisterClient, TransactionTimeout
+from hil_interface import addresses as A
+from hil_interface import protocol as P
+from hil_interface.client import RegisterClient, TransactionTimeout
 from io_emulator.hardware import HardwareEmulator
-from io_emulator.registers import BusError, BusErrorCode
+from hil_interface.registers import BusError, BusErrorCode
 from io_emulator.server import CanRegisterServer
-from io_emulator.transports.can_bus import CanTransport
-from io_emulator.transports.inprocess import InProcessTransport
-from io_emulator.transports.virtual_can import VirtualCanLink
-from io_emulator.transports.zenoh_can import ZenohCanBus
-from v15hil.errors import UserError
+from hil_interface.transports.can_bus import CanTransport
+from hil_interface.transports.inprocess import InProcessTransport
+from station.virtual_link import VirtualCanLink
+from hil_interface.transports.zenoh_can import ZenohCanBus
+from v15base.errors import UserError
 
 CYCLE = ([("r", A.ENCODER[i], 16) for i in range(3)] + [("r", A.STATUS_CARD0, 8)]
          + [("w", A.SERVO_DRIVER[i], 16, v) for i, v in enumerate((120, -80, 40))]

@@ -9,12 +9,12 @@ import time
 import can
 import pytest
 
-from io_emulator import addresses as A
-from io_emulator.client import RegisterClient
-from io_emulator.transports.can_bus import CanTransport
-from io_emulator.transports.zenoh_can import ZenohCanBus, decode_frame, encode_frame
-from io_emulator.zenoh_config import check_endpoint
-from v15hil.errors import UserError
+from hil_interface import addresses as A
+from hil_interface.client import RegisterClient
+from hil_interface.transports.can_bus import CanTransport
+from hil_interface.transports.zenoh_can import ZenohCanBus, decode_frame, encode_frame
+from hil_interface.zenoh_config import check_endpoint
+from v15base.errors import UserError
 
 
 @pytest.fixture

@@ -11,9 +11,9 @@ import time
 import can
 import pytest
 
-from io_emulator.transports.zenoh_can import ZenohCanBus, ZenohCanConfigError
-from io_emulator.zenoh_config import free_port
-from v15hil.errors import UserError
+from hil_interface.transports.zenoh_can import ZenohCanBus, ZenohCanConfigError
+from hil_interface.zenoh_config import free_port
+from v15base.errors import UserError
 
 
 def drain(bus, timeout=0.3):
@@ -92,7 +92,7 @@ def test_a_taken_port_and_a_missing_peer_are_errors_not_silence(caplog):
         ZenohCanBus(channel="t/alone", connect=[nobody], wait_for_peer_s=0.3)
     assert time.monotonic() - t0 < 5
     assert ZenohCanBus.live() == 0
-    with caplog.at_level(logging.WARNING, logger="io_emulator.transports.zenoh_can"):
+    with caplog.at_level(logging.WARNING, logger="hil_interface.transports.zenoh_can"):
         with ZenohCanBus(channel="t/alone", connect=[nobody]):
             time.sleep(1.3)
     assert any("no peer reachable" in r.getMessage() for r in caplog.records)
@@ -118,10 +118,10 @@ def test_io_serve_through_a_router_needs_no_listen_and_every_bus_sees_every_fram
     import sys
     from pathlib import Path
 
-    from io_emulator import addresses as A
-    from io_emulator.client import RegisterClient
-    from io_emulator.transports.can_bus import CanTransport
-    from io_emulator.zenoh_config import ROUTER_ENV, loopback_endpoint
+    from hil_interface import addresses as A
+    from hil_interface.client import RegisterClient
+    from hil_interface.transports.can_bus import CanTransport
+    from hil_interface.zenoh_config import ROUTER_ENV, loopback_endpoint
 
     v15 = [str(Path(sys.executable).with_name("v15"))]
     port = free_port()

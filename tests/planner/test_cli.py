@@ -6,7 +6,7 @@ import json
 import pytest
 
 from planner.cli import ProgressLine
-from planner.setpoint_file import read_setpoints
+from controller.setpoint_file import read_setpoints
 from v15hil.cli import main
 
 

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from plant_fmu.parameters import load_robot
-from plant_fmu.pinocchio_model import PinocchioArm
+from robot_model.parameters import load_robot
+from robot_model.pinocchio_model import PinocchioArm
 from planner.collocation import (Collocation, _Model, bump_trajectory, snap_dwells,
                                  warp_trajectory)
 from planner.collocation_dynamics import SymbolicDrives, rnea_function, rpy_rotation

@@ -57,10 +57,10 @@ def test_run_covers_the_motion_time(model):
     np.testing.assert_allclose(rows[-1], traj.sample([0.99]).q[0])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("controller.lockstep") is None,
-                    reason="controller/lockstep.py (the full lockstep runner) is absent")
+@pytest.mark.skipif(importlib.util.find_spec("station.in_process") is None,
+                    reason="station/in_process.py (the full lockstep runner) is absent")
 def test_agrees_with_the_full_lockstep_runner_on_the_v15_move(model):
-    from controller.lockstep import LockstepRunner
+    from station.in_process import LockstepRunner
 
     problem = load_problem("v15-pick-place")
     traj = problem.initial_time_domain()

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from plant_fmu.parameters import load_robot
-from plant_fmu.pinocchio_model import PinocchioArm
+from robot_model.parameters import load_robot
+from robot_model.pinocchio_model import PinocchioArm
 from planner.drive_model import DriveModel
 from planner.energy_inverse import InverseDynamicsModel
 from planner.splines import c2_cubic

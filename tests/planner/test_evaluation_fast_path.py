@@ -1,5 +1,5 @@
-"""The compiled closed loop (controller/direct_loop.py) against the Python
-loop of controller.timing.direct_closed_loop, the reference: the same run to
+"""The compiled closed loop (station/direct_loop.py) against the Python
+loop of station.timing.direct_closed_loop, the reference: the same run to
 the last bit, on the V15 move and where the PI law clips and holds its
 integral, and the same planner energies."""
 
@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 
 import planner.energy_closed_loop as ecl
-from controller import direct_loop
+from station import direct_loop
 from controller.pi_law import PiGains, PiLaw
-from controller.timing import direct_closed_loop
+from station.timing import direct_closed_loop
 from planner.energy_closed_loop import ClosedLoopModel
 from planner.problem import load_problem
 from planner.splines import c2_cubic
 from planner.trajectory import TimeDomainTrajectory
-from plant_fmu.parameters import load_robot
+from robot_model.parameters import load_robot
 from plant_fmu.plant import Plant
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 pytestmark = pytest.mark.skipif(not direct_loop.available(),
                                 reason="no C compiler for the compiled loop")

@@ -13,7 +13,7 @@ from planner.mdp_phase import MdpPhase
 from planner.mdp_time import MdpTime
 from planner.parallel import ExecutorError, SerialExecutor, evaluate_all, open_executor
 from planner.problem import load_problem
-from tests.runtime.conftest import alive, descendants
+from tests.runs.conftest import alive, descendants
 
 
 def fingerprint(result):

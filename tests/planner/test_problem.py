@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from planner.problem import ProblemError, builtin_problems, load_problem, parse_problem
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 GOOD = """
 [problem]

@@ -7,10 +7,10 @@ import os
 import numpy as np
 import pytest
 
-from plant_fmu.parameters import load_robot
-from planner.setpoint_file import (SetpointFileError, joint_step_limits, read_setpoints,
+from robot_model.parameters import load_robot
+from controller.setpoint_file import (SetpointFileError, joint_step_limits, read_setpoints,
                                    write_setpoints)
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 Q0 = np.array([0.7853, -0.7853, -0.524])
 

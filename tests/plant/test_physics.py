@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from plant_fmu.parameters import load_robot
-from plant_fmu.pinocchio_model import PinocchioArm
+from robot_model.parameters import load_robot
+from robot_model.pinocchio_model import PinocchioArm
 from plant_fmu.plant import Plant
 from plant_fmu.variables import parameter_values, real_variables
 

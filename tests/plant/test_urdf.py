@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from plant_fmu.pinocchio_model import PinocchioArm
-from plant_fmu.urdf import link_transforms, urdf
-from v15hil.errors import UserError
+from robot_model.pinocchio_model import PinocchioArm
+from robot_model.urdf import link_transforms, urdf
+from v15base.errors import UserError
 
 
 @pytest.mark.parametrize("robot", ["v15", "three-link"])

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from hypothesis import strategies as st
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[2]
 TMP = Path(tempfile.mkdtemp(prefix="v15-fuzz-"))
@@ -180,7 +180,7 @@ def problem_file(data) -> str:
 
 
 def _setpoint_seed() -> str:
-    from planner.setpoint_file import write_setpoints
+    from controller.setpoint_file import write_setpoints
 
     path = TMP / "seed.sp"
     t = np.arange(6) * 0.01
@@ -193,7 +193,7 @@ SETPOINTS = [_setpoint_seed()]
 
 
 def setpoint_file(data) -> str:
-    from planner.setpoint_file import read_setpoints
+    from controller.setpoint_file import read_setpoints
 
     return _refused(read_setpoints, _write(data, ".sp"))
 
@@ -244,13 +244,13 @@ SCENARIOS = [p.read_text() for p in
 
 
 def scenario_file(data) -> str:
-    from controller.fault_scenarios.scenario import load_scenario
+    from experiments.fault_scenarios.scenario import load_scenario
 
     return _refused(load_scenario, _write(data, ".toml"))
 
 
 def _robot_overrides():
-    from plant_fmu.parameters import robot_table
+    from robot_model.parameters import robot_table
 
     t = robot_table("v15")
     return [json.dumps({k: t[k] for k in ("links", "drives", "friction", "amplifier",
@@ -263,7 +263,7 @@ def _robot_overrides():
 def robot_table_fuzz(data) -> str:
     """A robot laid over the v15 (robots.toml's ``base``): overrides as JSON
     text (numbers, shapes, types mutated)."""
-    from plant_fmu.parameters import derived_robot
+    from robot_model.parameters import derived_robot
 
     try:
         overrides = json.loads(_text(data))
@@ -315,8 +315,8 @@ def register_request(data) -> str:
     """A register request as a client would send it (op tuple of any
     shape): refused by the client's check, or executed on the emulator;
     a request the emulator refuses leaves every register as it was."""
-    from io_emulator.client import normalize_op
-    from io_emulator.registers import BusError
+    from hil_interface.client import normalize_op
+    from hil_interface.registers import BusError
 
     try:
         op = json.loads(_text(data))
@@ -354,7 +354,7 @@ def can_frame(data) -> str:
     refused frame is answered with an error response and changes nothing."""
     import can
 
-    from io_emulator import protocol as P
+    from hil_interface import protocol as P
     from io_emulator.server import CanRegisterServer
 
     if isinstance(data, str):
@@ -401,7 +401,7 @@ def _bridge():
     operator needs it: the real Bridge, with only its Zenoh requests
     answered here (every request ok; what was asked is kept). No session:
     the actions that talk to processes directly (collect, scenario) refuse."""
-    from controller.runtime.zenoh_layout import Layout
+    from runtime.zenoh_layout import Layout
     from v15hil.ui.bridge import Bridge
 
     class UnitBridge(Bridge):
@@ -461,7 +461,7 @@ def ui_command(data) -> str:
 
 def frame_input(c) -> bytes:
     """A CAN frame record: 4 bytes arbitration id, 1 byte flags, the data."""
-    from io_emulator import protocol as P
+    from hil_interface import protocol as P
 
     if c.integer(0, 4) == 0:
         return c.binary(16)

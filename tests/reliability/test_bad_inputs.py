@@ -61,7 +61,7 @@ def test_bad_files_are_one_line_errors(capsys, args, words):
 
 def test_setpoint_files(capsys, tmp_path):
     from controller.processes.cpu1.file_planner import load_setpoint_file
-    from planner.setpoint_file import SetpointFileError, read_setpoints
+    from controller.setpoint_file import SetpointFileError, read_setpoints
 
     with pytest.raises(SetpointFileError, match=r"joints-float.sp: header: joints = 3.0 is not a whole"):
         read_setpoints(BAD / "joints-float.sp")
@@ -85,7 +85,7 @@ def test_setpoint_files(capsys, tmp_path):
 
 
 def test_validate_names_the_file_of_a_period_the_controller_cannot_run(capsys, tmp_path):
-    from planner.setpoint_file import write_setpoints
+    from controller.setpoint_file import write_setpoints
 
     path = tmp_path / "slow.sp"
     q = np.tile([0.7853, -0.7853, -0.524], (3, 1))
@@ -98,7 +98,7 @@ def test_validate_names_the_file_of_a_period_the_controller_cannot_run(capsys, t
 # ---- the planner's output ----
 
 def test_json_output_holds_no_nan_or_infinity():
-    from v15hil.json_text import json_text
+    from v15base.json_text import json_text
 
     out = json_text({"energy_J": math.inf, "cost": math.nan, "q": np.array([1.0, np.inf])})
     assert out == '{"energy_J": null, "cost": null, "q": [1.0, null]}'
@@ -121,7 +121,7 @@ def test_an_overflowing_evaluation_is_inadmissible():
     assert not ev.admissible and "overflowed" in ev.reason
     assert math.isfinite(ev.cost)
     # what `v15 evaluate --json` prints of it is strict JSON
-    from v15hil.json_text import json_text
+    from v15base.json_text import json_text
 
     text = json_text(ev.summary())
     json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in {text}"))
@@ -176,7 +176,7 @@ def test_v15_run_with_a_port_in_use_is_one_line(tmp_path):
 def test_tool_force_is_bounded_before_the_fmu():
     from io_emulator.hardware import HardwareEmulator
     from plant_fmu.plant import PlantError
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     with HardwareEmulator("v15") as hw:
         for f in ([1e308, 0, 0], [1e6, 0, 0], [0, 0, float("inf")]):
@@ -191,7 +191,7 @@ def test_tool_force_is_bounded_before_the_fmu():
 
 def test_world_requests_with_bad_values_are_refused():
     from io_emulator.faults import parse_faults
-    from v15hil.errors import UserError
+    from v15base.errors import UserError
 
     for bad in ('[{"kind": "force_noise", "sigma_N": 1e308}]',
                 '[{"kind": "adc_offset", "channel": 3, "offset_V": 1e6}]',
@@ -220,7 +220,7 @@ def ui_client():
     from v15hil.ui.operator import Operator
     from v15hil.ui.server import make_app
 
-    from io_emulator.zenoh_config import free_port
+    from hil_interface.zenoh_config import free_port
 
     bridge = _bridge()
     (TMP / "setpoints").mkdir(exist_ok=True)

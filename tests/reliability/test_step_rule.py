@@ -1,4 +1,4 @@
-"""The one rule for a trajectory the robot can follow (planner.follow_limits),
+"""The one rule for a trajectory the robot can follow (controller.follow_limits),
 wherever a trajectory enters: a long file period does not widen the step
 bound, the writer never writes what the reader refuses, and CPU_2 holds the
 last good setpoint and faults on a step it cannot follow whatever its
@@ -11,10 +11,10 @@ import pytest
 
 from controller import signals as S
 from controller.faults import Fault
-from controller.lockstep import LockstepRunner
+from station.in_process import LockstepRunner
 from controller.processes.cpu1.file_planner import load_setpoint_file
-from planner.follow_limits import follow_limits
-from planner.setpoint_file import SetpointFileError, read_setpoints, write_setpoints
+from controller.follow_limits import follow_limits
+from controller.setpoint_file import SetpointFileError, read_setpoints, write_setpoints
 
 Q0 = np.array([0.7853, -0.7853, -0.524])
 

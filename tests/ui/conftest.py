@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.runtime.conftest import alive, descendants  # noqa: F401 - for the tests
+from tests.runs.conftest import alive, descendants  # noqa: F401 - for the tests
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "test-artifacts" / "ui"
@@ -44,7 +44,7 @@ class UiProcess:
     """``v15 ui`` in a child process, stopped by its pid."""
 
     def __init__(self, tmp: Path, setpoints_dir: Path) -> None:
-        from io_emulator.zenoh_config import free_port
+        from hil_interface.zenoh_config import free_port
 
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}/"
@@ -93,7 +93,7 @@ class UiProcess:
 
 @pytest.fixture(scope="module")
 def ui_server(tmp_path_factory):
-    from controller.fault_scenarios.scenario import CATALOGUE
+    from experiments.fault_scenarios.scenario import CATALOGUE
 
     tmp = tmp_path_factory.mktemp("ui")
     setpoints = tmp / "setpoints"

@@ -73,7 +73,7 @@ def test_the_arm_view_shows_the_arm_where_pinocchio_puts_it(browser_page):
     angles is pinocchio's tool position of those angles, and it moves."""
     import json
 
-    from plant_fmu.pinocchio_model import PinocchioArm
+    from robot_model.pinocchio_model import PinocchioArm
 
     page = browser_page
     arm = PinocchioArm("v15")
@@ -352,7 +352,7 @@ def assert_stopped(ui_server, arm, hold_ms: float = 500):
 
 
 def test_hand_controller_joystick_moves_the_tool_and_centre_stops_it(browser_page, ui_server):
-    from plant_fmu.pinocchio_model import PinocchioArm
+    from robot_model.pinocchio_model import PinocchioArm
 
     arm = PinocchioArm("v15")
     page = browser_page
@@ -458,7 +458,7 @@ def test_fault_injection_interface_failure_is_detected_and_acknowledged(browser_
 
 
 def test_the_recording_holds_the_change_and_nothing_is_left_running(ui_server):
-    from controller.recording.mcap_reader import read_recording
+    from station.recording.mcap_reader import read_recording
 
     assert "t_ms" in changed, "the amplitude test did not run"
     kids = descendants(ui_server.proc.pid)

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from aiohttp.test_utils import TestClient, TestServer
 
-from controller.runtime.zenoh_layout import Layout
-from v15hil.errors import UserError
+from runtime.zenoh_layout import Layout
+from v15base.errors import UserError
 from v15hil.ui.bridge import Bridge
 from v15hil.ui.operator import Operator
 from v15hil.ui.server import UiServer, check_bind
@@ -176,7 +176,7 @@ def test_valid_impedance_changes_send_the_exact_requests(operator, impedance_ope
 
 
 def test_ui_starts_its_own_system_with_the_law_parameters_of_v15_run():
-    from controller.runtime.process_cli import config_from_args
+    from station.process_cli import config_from_args
     from v15hil.cli import build_parser
 
     argv = ["--controller", "impedance", "--param", "b=1000", "--param", "adaptation=true"]
@@ -193,7 +193,7 @@ def _client(server: UiServer):
 
 
 def test_host_origin_and_token_rules(tmp_path):
-    from io_emulator.zenoh_config import free_port
+    from hil_interface.zenoh_config import free_port
 
     async def main():
         port = free_port()

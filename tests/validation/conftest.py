@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant_fmu.parameters import load_robot
-from planner.setpoint_file import write_setpoints
+from robot_model.parameters import load_robot
+from controller.setpoint_file import write_setpoints
 
 ROBOT = load_robot("v15")
 Q_START = np.asarray(ROBOT.postures["pick_place_start"], dtype=float)

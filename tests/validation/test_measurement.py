@@ -68,7 +68,7 @@ def test_overcurrent_is_reaching_the_amplifier_limit():
 def constant_speed(tmp_path_factory):
     """Joint 1 accelerates in 0.5 s to 0.2 rad/s and turns at that speed;
     joints 2 and 3 hold (in-process engine, the RTI-600 sampled every cycle)."""
-    from planner.setpoint_file import write_setpoints
+    from controller.setpoint_file import write_setpoints
 
     v, ta, T = 0.2, 0.5, 3.0
     t = np.arange(int(round(T / PERIOD)) + 1) * PERIOD

@@ -46,8 +46,8 @@ def test_rows_in_order_with_the_issue_keys(report):
 
 
 def test_files_of_the_report(report):
-    from controller.recording.mcap_reader import read_recording
-    from planner.setpoint_file import read_setpoints
+    from station.recording.mcap_reader import read_recording
+    from controller.setpoint_file import read_setpoints
 
     r, out = report
     for key in ("initial", "time3", "time5", "phase"):

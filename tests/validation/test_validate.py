@@ -15,7 +15,7 @@ from planner.trajectory import TimeDomainTrajectory
 from planner.validation.truth import load_truth
 from planner.validation.validate import validate
 from v15hil.cli import main as v15
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 from .conftest import PERIOD, Q_START, cosine_move
 
@@ -78,7 +78,7 @@ def test_nominal_execution_reproduces_the_model_estimate(setpoint_file, tmp_path
 def test_four_processes_validate_json(setpoint_file, tmp_path, capsys):
     """The default engine: the four processes in lockstep; the JSON keys of
     the issue; the recording is kept and readable."""
-    from controller.recording.mcap_reader import read_recording
+    from station.recording.mcap_reader import read_recording
 
     t, q = cosine_move([0.3, -0.1, 0.1], 1.0, 0.3)
     path = setpoint_file(t, q, "p.sp", energy_estimate_J=150.0)

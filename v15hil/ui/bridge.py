@@ -8,7 +8,7 @@ Two ways to a run:
   connects to the four processes' ports N+1..N+4 and listens on none (the
   supervisor's port N may be taken by ``v15 run``);
 - **own** (:meth:`Bridge.own`): no run answers, so the server starts one
-  (:class:`controller.runtime.run.Run`: spawned processes, recorded, stopped in
+  (:class:`station.run.Run`: spawned processes, recorded, stopped in
   order - servo power off first - when the server stops) and uses the
   supervisor's session.
 
@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
+from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
                                              decode, request)
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["Bridge", "probe"]
 
@@ -45,7 +45,7 @@ def probe(ports, prefix: str, timeout_s: float = 1.5):
     answered), or None (the session closed)."""
     import zenoh
 
-    from io_emulator.zenoh_config import loopback_config
+    from hil_interface.zenoh_config import loopback_config
 
     session = zenoh.open(loopback_config([], ports.session("supervisor")[1]))
     deadline = time.monotonic() + timeout_s
@@ -124,7 +124,7 @@ class Bridge:
     @classmethod
     def own(cls, config, record: Path | None = None) -> "Bridge":
         """Start a run of ``config`` (in a thread: the page shows its start)."""
-        from controller.runtime.run import Run
+        from station.run import Run
 
         run = Run(config, record=record)
         cfg = run.config

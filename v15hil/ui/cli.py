@@ -16,7 +16,7 @@ import signal
 import sys
 from pathlib import Path
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["register", "serve"]
 
@@ -24,8 +24,8 @@ DEFAULT_PORT = 8047
 
 
 def _bridge(args):
-    from controller.runtime.process_cli import config_from_args
-    from controller.runtime.run_config import Ports
+    from station.process_cli import config_from_args
+    from runtime.run_config import Ports
     from v15hil.ui.bridge import Bridge, probe
 
     if args.system != "new":
@@ -80,7 +80,7 @@ def _ui(args) -> int:
 
 
 def register(sub) -> None:
-    from controller.runtime.process_cli import add_law_param_option, add_run_options
+    from station.process_cli import add_law_param_option, add_run_options
 
     p = sub.add_parser("ui", help="the operator interface as a local web page",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 log = logging.getLogger(__name__)
 
@@ -343,7 +343,7 @@ class Operator:
         return self._ask("hardware", self.bridge.layout.world, message)
 
     def _hand(self, msg: dict) -> dict:
-        from controller.runtime.zenoh_layout import as_vector
+        from runtime.zenoh_layout import as_vector
 
         axes = as_vector(msg.get("axes"), 6, "axes")
         bad = [i for i, a in enumerate(axes) if not -1.0 <= a <= 1.0]
@@ -354,7 +354,7 @@ class Operator:
         return {"ok": True, "axes": axes}
 
     def _input(self, msg: dict) -> dict:
-        from io_emulator.binary_io import input_name
+        from hil_interface.binary_io import input_name
 
         name = input_name(str(msg.get("name")))
         level = msg.get("level")
@@ -421,7 +421,7 @@ class Operator:
 
     def _collect(self, msg: dict) -> dict:
         """A data dump of the force sensor into a CSV file of the data folder."""
-        from controller.runtime.zenoh_layout import request_all
+        from runtime.zenoh_layout import request_all
 
         n, period = msg.get("n"), msg.get("period_ms", 10)
         if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_COLLECT:
@@ -460,7 +460,7 @@ class Operator:
     def _scenario(self, msg: dict) -> dict:
         """A catalogue scenario's injections, from now on: its onset
         SCENARIO_LEAD_MS after now, the others at their offsets from it."""
-        from controller.fault_scenarios.scenario import catalogue_names, find_scenarios
+        from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
         from io_emulator.faults import FaultSpec
 
         name = msg.get("name")

@@ -27,8 +27,8 @@ from pathlib import Path
 
 from aiohttp import WSMsgType, web
 
-from controller.runtime.zenoh_layout import plain
-from v15hil.errors import UserError
+from v15base.json_text import plain
+from v15base.errors import UserError
 
 __all__ = ["STATIC", "UiServer", "check_bind", "make_app", "make_info", "new_token"]
 
@@ -65,16 +65,16 @@ def check_bind(host: str, allow_remote: bool, token: str | None) -> str:
 
 def make_info(bridge, operator) -> dict:
     """What the page needs to build its panels (GET /api/info)."""
-    from controller.fault_scenarios.scenario import find_scenarios
+    from experiments.fault_scenarios.scenario import find_scenarios
     from controller.faults import Fault
     from dataclasses import asdict
 
     from controller.impedance.adaptation import AdaptationParameters
     from controller.law import law_names
     from controller.pi_law import PiGains
-    from io_emulator.binary_io import INPUT_BITS, OUTPUT_BITS
+    from hil_interface.binary_io import INPUT_BITS, OUTPUT_BITS
 
-    from plant_fmu.parameters import load_robot
+    from robot_model.parameters import load_robot
 
     lim = bridge.limits
     kin = load_robot(bridge.robot).kinematics

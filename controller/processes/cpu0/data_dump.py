@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["DataDump", "MAX_POINTS"]
 

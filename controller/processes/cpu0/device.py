@@ -15,8 +15,8 @@ import sys
 import threading
 from typing import Callable
 
-from controller.runtime.pacing import Task
-from v15hil.errors import UserError
+from runtime.pacing import Task
+from v15base.errors import UserError
 
 __all__ = ["DeviceServer", "LockedClient"]
 
@@ -69,7 +69,7 @@ class DeviceServer:
         if req not in self.REQUESTS:
             return {"ok": False, "request": req, "error": "invalid request",
                     "known": list(self.REQUESTS)}
-        from io_emulator.registers import BusError
+        from hil_interface.registers import BusError
 
         try:
             with self._lock:
@@ -144,7 +144,7 @@ class DeviceServer:
 
     def _loop_tick(self, t_ms: int) -> None:
         if self.is_open:
-            from io_emulator.registers import BusError
+            from hil_interface.registers import BusError
 
             try:
                 rec = self.sample()

@@ -29,7 +29,7 @@ from __future__ import annotations
 from controller.force_sensor import (BIAS_SAMPLES, ForceChain, read_raw, start_conversion,
                                      stop_conversion)
 from controller.processes.cpu0.device import DeviceServer
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["ForceSensorServer"]
 

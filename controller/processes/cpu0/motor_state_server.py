@@ -24,7 +24,7 @@ class MotorStateServer(DeviceServer):
 
     def __init__(self, node, client, loop_period_ms: int = 10) -> None:
         from io_emulator.io_parameters import load_io
-        from plant_fmu.parameters import load_robot
+        from robot_model.parameters import load_robot
 
         super().__init__(node, client, loop_period_ms)
         robot = node.config.robot

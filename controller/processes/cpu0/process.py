@@ -17,9 +17,9 @@ from controller.processes.cpu0.force_sensor_server import ForceSensorServer
 from controller.processes.cpu0.hand_controller_server import HandControllerServer
 from controller.processes.cpu0.motor_state_server import MotorStateServer
 from controller.processes.cpu0.rti600_server import Rti600Server
-from controller.runtime.node import Node
-from controller.runtime.run_config import RunConfig
-from v15hil.errors import UserError
+from runtime.node import Node
+from runtime.run_config import RunConfig
+from v15base.errors import UserError
 
 __all__ = ["Cpu0Process", "main"]
 
@@ -28,9 +28,9 @@ SERVERS = (Rti600Server, MotorStateServer, HandControllerServer, ForceSensorServ
 
 class Cpu0Process:
     def __init__(self, node: Node) -> None:
-        from io_emulator.client import RegisterClient
-        from io_emulator.transports.can_bus import CanTransport
-        from io_emulator.transports.zenoh_can import ZenohCanBus
+        from hil_interface.client import RegisterClient
+        from hil_interface.transports.can_bus import CanTransport
+        from hil_interface.transports.zenoh_can import ZenohCanBus
 
         self.node = node
         cfg = node.config

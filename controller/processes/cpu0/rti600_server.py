@@ -13,7 +13,7 @@ READ ``{"channels": [..]}`` (default all 32) replies ``{"channels", "codes",
 from __future__ import annotations
 
 from controller.processes.cpu0.device import DeviceServer
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["Rti600Server", "read_channels", "code_volts"]
 
@@ -30,8 +30,8 @@ def code_volts(code: int) -> float:
 
 def read_channels(client, channels) -> list[int]:
     """The 12-bit codes of ``channels`` (BusError if the card refuses)."""
-    from io_emulator import addresses as A
-    from io_emulator.registers import BusError
+    from hil_interface import addresses as A
+    from hil_interface.registers import BusError
 
     base = A.RTI600_BASE
     codes = []

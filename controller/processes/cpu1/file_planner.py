@@ -1,7 +1,7 @@
 """The file planner: replays a preplanned setpoint file (the off-line
 planner's output, docs/setpoint_files.md), one line per planner period.
 
-The file is read and checked by :func:`planner.setpoint_file.read_setpoints`
+The file is read and checked by :func:`controller.setpoint_file.read_setpoints`
 (missing column, time not advancing by the period, NaN, wrong joint count, a
 step the joints cannot follow - refused naming the line) before anything
 moves; the planner adds that the file's period must be whole milliseconds
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["FilePlanner", "load_setpoint_file"]
 
@@ -23,8 +23,8 @@ __all__ = ["FilePlanner", "load_setpoint_file"]
 def load_setpoint_file(path, robot: str = "v15", controller_period_ms: int = 10):
     """The checked setpoint file and its period in whole ms (UserError naming
     the file and the line otherwise); its steps follow the rule of
-    planner.follow_limits at the controller period."""
-    from planner.setpoint_file import read_setpoints
+    controller.follow_limits at the controller period."""
+    from controller.setpoint_file import read_setpoints
 
     sp = read_setpoints(path, robot=robot, controller_period_s=controller_period_ms / 1000.0)
     period_ms = sp.period * 1000.0

@@ -35,7 +35,7 @@ import numpy as np
 
 from controller.impedance.inverse_kinematics import PositionIK
 from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["HandControllerPlanner"]
 
@@ -55,7 +55,7 @@ class HandControllerPlanner(Planner):
                  params: dict | None = None, arm=None) -> None:
         super().__init__(limits)
         if arm is None:
-            from plant_fmu.pinocchio_model import PinocchioArm
+            from robot_model.pinocchio_model import PinocchioArm
 
             arm = PinocchioArm(limits.robot)
         self.arm = arm

@@ -10,7 +10,7 @@ bound the setpoint files are checked against).
 >>> lim.check([0.0, 1.0, 0.0], "q")
 Traceback (most recent call last):
 ...
-v15hil.errors.UserError: q: joint 2 = 1 rad is above its limit 0.6 rad
+v15base.errors.UserError: q: joint 2 = 1 rad is above its limit 0.6 rad
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.runtime.zenoh_layout import as_vector
-from v15hil.errors import UserError
+from runtime.zenoh_layout import as_vector
+from v15base.errors import UserError
 
 __all__ = ["Planner", "PlannerLimits", "Setpoint"]
 
@@ -40,7 +40,7 @@ class PlannerLimits:
 
     def __init__(self, robot: str = "v15", period_ms: int = 10,
                  controller_period_ms: int = 10) -> None:
-        from plant_fmu.parameters import load_robot
+        from robot_model.parameters import load_robot
 
         r = load_robot(robot)
         self.robot = r.name
@@ -52,8 +52,8 @@ class PlannerLimits:
     def set_period(self, period_ms: int) -> None:
         """A new planner period (the step limit scales with it, up to the
         controller period: a setpoint is applied within one controller cycle,
-        the rule of planner.follow_limits)."""
-        from planner.follow_limits import follow_limits
+        the rule of controller.follow_limits)."""
+        from controller.follow_limits import follow_limits
 
         self.period_ms = int(period_ms)
         lim = follow_limits(self.robot, min(self.period_ms, self.controller_period_ms) / 1000.0)

@@ -20,10 +20,10 @@ from controller.processes.cpu1.switch_planner import SwitchPathPlanner
 from controller.processes.cpu1.upload import UploadArea
 from controller.processes.cpu1.user_task import UserTask
 from controller.processes.devices import DeviceControl
-from controller.runtime.node import Node
-from controller.runtime.pacing import Task
-from controller.runtime.run_config import PLANNERS, RunConfig
-from v15hil.errors import UserError
+from runtime.node import Node
+from runtime.pacing import Task
+from runtime.run_config import PLANNERS, RunConfig
+from v15base.errors import UserError
 
 __all__ = ["Cpu1Process", "check_planner", "main", "make_planner"]
 

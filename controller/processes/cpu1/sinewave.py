@@ -22,8 +22,8 @@ import threading
 import numpy as np
 
 from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
-from controller.runtime.zenoh_layout import as_vector
-from v15hil.errors import UserError
+from runtime.zenoh_layout import as_vector
+from v15base.errors import UserError
 
 __all__ = ["SinewavePlanner"]
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from controller.processes.cpu1.hold import HoldPlanner
 from controller.processes.cpu1.planner import Planner, Setpoint
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["SwitchPathPlanner"]
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import collections
 import threading
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["UploadArea"]
 

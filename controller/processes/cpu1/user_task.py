@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from v15hil.errors import UserError
+from v15base.errors import UserError
 
 __all__ = ["UserTask"]
 

@@ -1,0 +1,1 @@
+"""Experiment harnesses on the station: fault scenarios, impedance scenarios."""

@@ -1,0 +1,1 @@
+"""Impedance-control scenarios: a contact environment, the force loop, metrics."""

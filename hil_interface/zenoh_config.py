@@ -1,0 +1,153 @@
+"""The one helper that builds a Zenoh session configuration for this project:
+peer mode, explicit loopback TCP listen / connect endpoints, multicast and
+gossip scouting off - a session never talks to anything but 127.0.0.1.
+
+Several hosts (explicit opt-in, docs/runtime.md): set the environment variable
+``V15_ZENOH_ROUTER=tcp/HOST:PORT`` in a process, and every session that
+process opens through :func:`loopback_config` (the CAN buses included) becomes
+a *client* of that Zenoh router instead - the listen and connect endpoints it
+was given are then not used, and scouting stays off. :func:`router_config`
+builds the router's own configuration; it listens on loopback unless
+``allow_remote`` is given.
+
+>>> cfg = loopback_config(listen=["tcp/127.0.0.1:7447"])      # doctest: +SKIP
+>>> check_endpoint("tcp/10.0.0.1:7447")
+Traceback (most recent call last):
+...
+v15base.errors.UserError: zenoh endpoint 'tcp/10.0.0.1:7447': only tcp/127.0.0.1:PORT (or tcp/localhost:PORT) is allowed (loopback)
+>>> check_router_endpoint("tcp/controller-host:7447")
+'tcp/controller-host:7447'
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+from typing import Iterable
+
+from v15base.errors import UserError
+
+__all__ = ["ROUTER_ENV", "check_endpoint", "check_router_endpoint", "client_config", "free_port",
+           "loopback_config", "loopback_endpoint", "router_config", "router_from_env"]
+
+_ENDPOINT = re.compile(r"^tcp/(?:127\.0\.0\.1|localhost):(\d{1,5})$")
+_ANY_ENDPOINT = re.compile(r"^tcp/([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
+
+_RETRY = {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}
+
+# the opt-in for several hosts: the router every session of this process uses
+ROUTER_ENV = "V15_ZENOH_ROUTER"
+
+
+def check_endpoint(endpoint: str) -> str:
+    """The endpoint if it is tcp/127.0.0.1:PORT (``tcp/localhost:PORT`` is
+    taken as that), else a UserError naming it.
+
+    >>> check_endpoint("tcp/localhost:7447")
+    'tcp/127.0.0.1:7447'
+    """
+    m = _ENDPOINT.match(str(endpoint).strip())
+    if not m or not 0 < int(m.group(1)) < 65536:
+        raise UserError(f"zenoh endpoint {endpoint!r}: only tcp/127.0.0.1:PORT (or "
+                        "tcp/localhost:PORT) is allowed (loopback)")
+    return f"tcp/127.0.0.1:{int(m.group(1))}"
+
+
+def check_router_endpoint(endpoint: str) -> str:
+    """A router endpoint tcp/HOST:PORT (any host: the multi-host opt-in)."""
+    m = _ANY_ENDPOINT.match(str(endpoint))
+    if not m or not 0 < int(m.group(2)) < 65536:
+        raise UserError(f"zenoh router endpoint {endpoint!r}: expected tcp/HOST:PORT")
+    return str(endpoint)
+
+
+def loopback_endpoint(port: int) -> str:
+    return check_endpoint(f"tcp/127.0.0.1:{int(port)}")
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 free right now (for tests and benchmarks)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def check_listen_free(endpoint: str, what: str = "") -> str:
+    """The endpoint if its loopback port can be listened on now, else a
+    UserError naming the port (a Zenoh session would fail with a traceback)."""
+    m = _ENDPOINT.match(check_endpoint(endpoint))
+    port = int(m.group(1))
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise UserError(f"{what + ': ' if what else ''}port {port} on 127.0.0.1 is not free "
+                            f"({exc.strerror}); choose another") from None
+    return endpoint
+
+
+def check_channel(channel: str) -> str:
+    """A Zenoh key prefix of a CAN bus: words separated by '/', no wildcard
+    or special character (``*``, ``$``, ``?``, ``#``), else a UserError."""
+    c = str(channel)
+    words = c.split("/")
+    if (not c or len(c) > 200 or any(not w for w in words)
+            or any(ch in c for ch in "*$?#") or not c.isprintable() or " " in c):
+        raise UserError(f"channel {channel!r}: expected words separated by '/' (like v15/can0), "
+                        "without wildcards (* $ ? #), spaces or empty parts")
+    return c
+
+
+def router_from_env() -> str | None:
+    """The router endpoint of ``V15_ZENOH_ROUTER`` (checked), or None."""
+    value = os.environ.get(ROUTER_ENV, "").strip()
+    return check_router_endpoint(value) if value else None
+
+
+def _base(mode: str):
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    # a peer started before the one it connects to retries soon (Zenoh's
+    # default back-off starts at 1 s and doubles: a slow start of a run)
+    cfg.insert_json5("connect/retry", json.dumps(_RETRY))
+    return cfg
+
+
+def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = ()):
+    """A zenoh.Config: peer, the given loopback endpoints, no scouting (or, with
+    ``V15_ZENOH_ROUTER`` set, a client of that router: see the module text)."""
+    listen = [check_endpoint(e) for e in listen]
+    connect = [check_endpoint(e) for e in connect]
+    router = router_from_env()
+    if router is not None:
+        return client_config(router)
+    cfg = _base("peer")
+    cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    return cfg
+
+
+def client_config(router: str):
+    """A zenoh.Config: client of the router at ``router``, no scouting."""
+    cfg = _base("client")
+    cfg.insert_json5("connect/endpoints", json.dumps([check_router_endpoint(router)]))
+    return cfg
+
+
+def router_config(listen: Iterable[str], allow_remote: bool = False):
+    """A zenoh.Config for a router listening on ``listen`` (loopback endpoints
+    unless ``allow_remote``), no scouting."""
+    check = check_router_endpoint if allow_remote else check_endpoint
+    listen = [check(e) for e in listen]
+    if not listen:
+        raise UserError("a zenoh router needs at least one listen endpoint")
+    cfg = _base("router")
+    cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    return cfg

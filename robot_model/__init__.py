@@ -1,0 +1,1 @@
+"""The robots' data sheet: parameters (robots.toml), the pinocchio model, URDF."""

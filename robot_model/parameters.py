@@ -1,0 +1,366 @@
+"""The robots' parameters, read from their one home ``robots.toml``.
+
+Every component (FMU generator, pinocchio model, controller, I/O emulator,
+planner) takes its figures from here.
+
+>>> robot = load_robot("v15")
+>>> float(robot.links.mass[2])
+39.9
+>>> float(load_robot("v15-mismatch").links.mass[2])
+28.5
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from v15base.errors import UserError
+
+__all__ = [
+    "Amplifier",
+    "Drives",
+    "Friction",
+    "Kinematics",
+    "Links",
+    "ParameterError",
+    "ROBOTS_TOML",
+    "Robot",
+    "SingleLinkArm",
+    "derived_robot",
+    "load_robot",
+    "robot_names",
+    "robot_section",
+    "robot_table",
+]
+
+ROBOTS_TOML = Path(__file__).with_name("robots.toml")
+
+
+class ParameterError(UserError, ValueError):
+    """A robot description is missing a field or holds a value out of range."""
+
+
+def _array(table: dict, key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
+    if key not in table:
+        raise ParameterError(f"{where}.{key}: missing")
+    try:
+        value = np.asarray(table[key], dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ParameterError(f"{where}.{key}: not numeric ({exc})") from None
+    if value.shape != shape:
+        raise ParameterError(f"{where}.{key}: expected shape {shape}, got {value.shape}")
+    if not np.all(np.isfinite(value)):
+        raise ParameterError(f"{where}.{key}: not finite")
+    value.setflags(write=False)
+    return value
+
+
+def _scalar(table: dict, key: str, where: str, *, minimum: float | None = None) -> float:
+    if key not in table:
+        raise ParameterError(f"{where}.{key}: missing")
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{where}.{key}: expected a number, got {value!r}")
+    try:
+        finite = bool(np.isfinite(float(value)))
+    except OverflowError:
+        finite = False
+    if not finite:
+        raise ParameterError(f"{where}.{key}: {value!r} is not a finite number")
+    if minimum is not None and value < minimum:
+        raise ParameterError(f"{where}.{key}: {value} is below {minimum}")
+    return float(value)
+
+
+def inertia_matrix(six: np.ndarray) -> np.ndarray:
+    """[Ixx, Iyy, Izz, Ixy, Ixz, Iyz] -> symmetric 3x3 tensor."""
+    xx, yy, zz, xy, xz, yz = six
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    joint_xyz: np.ndarray  # (3, 3) translation parent -> joint frame
+    joint_rpy: np.ndarray  # (3, 3) rotation parent -> joint frame
+    tool_xyz: np.ndarray   # (3,) tool point in body frame 3
+
+
+@dataclass(frozen=True)
+class Links:
+    mass: np.ndarray      # (3,)
+    com: np.ndarray       # (3, 3)
+    inertia: np.ndarray   # (3, 6) about the mass centre, body axes
+
+    def inertia_tensor(self, k: int) -> np.ndarray:
+        return inertia_matrix(self.inertia[k])
+
+
+@dataclass(frozen=True)
+class Drives:
+    amplifier: str            # "pwm" or "linear"
+    R_a: np.ndarray
+    R_Tr: np.ndarray
+    K_m: np.ndarray
+    J_a: np.ndarray
+    V_cc: float
+    I_quiescent: float
+    i_max: float
+    tau_max: np.ndarray       # motor torque limit (N m)
+    motor_to_joint: np.ndarray  # (3, 3): q = T @ motor_angle
+    braked_joints: tuple[bool, bool, bool]
+
+    @property
+    def joint_to_motor(self) -> np.ndarray:
+        return np.linalg.inv(self.motor_to_joint)
+
+
+@dataclass(frozen=True)
+class Amplifier:
+    K_P: float
+    K_tach: float
+    K_SF: float
+    v_in_max: float
+
+
+@dataclass(frozen=True)
+class Friction:
+    tau_mu: np.ndarray
+    K_f: np.ndarray
+    K_f2: np.ndarray
+    improved_tau_mu: np.ndarray
+    improved_K_f: np.ndarray
+    improved_K_f2: np.ndarray
+    use_improved: bool
+    stiction_band: float
+
+    def active(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tau_mu, K_f, K_f2) of the model in use."""
+        if self.use_improved:
+            return self.improved_tau_mu, self.improved_K_f, self.improved_K_f2
+        return self.tau_mu, self.K_f, self.K_f2
+
+    def torque(self, omega: np.ndarray) -> np.ndarray:
+        """Sliding friction torque on the motor shafts (opposes motion)."""
+        tau_mu, K_f, K_f2 = self.active()
+        omega = np.asarray(omega, dtype=float)
+        s = np.sign(omega)
+        return tau_mu * s + K_f * omega + K_f2 * omega * omega * s
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A three-joint arm of the V15's structure with its drives."""
+
+    name: str
+    description: str
+    gravity: np.ndarray
+    kinematics: Kinematics
+    links: Links
+    drives: Drives
+    friction: Friction
+    amplifier: Amplifier | None = None
+    step_size: float = 1.0e-3
+    postures: dict[str, np.ndarray] = field(default_factory=dict)
+    io_robot: str = ""          # a derived robot: the robots.toml robot of its I/O hardware
+
+    n_joints = 3
+
+    @property
+    def joint_min(self) -> np.ndarray:
+        return self.postures["joint_min"]
+
+    @property
+    def joint_max(self) -> np.ndarray:
+        return self.postures["joint_max"]
+
+
+@dataclass(frozen=True)
+class SingleLinkArm:
+    """1 m link with a point mass at its tip, zero gravity, direct drive."""
+
+    name: str
+    description: str
+    point_mass: float
+    length: float
+    tau_max: float
+
+    n_joints = 1
+
+    @property
+    def inertia(self) -> float:
+        return self.point_mass * self.length**2
+
+
+@lru_cache(maxsize=1)
+def _raw_tables() -> dict:
+    with ROBOTS_TOML.open("rb") as fh:
+        return tomllib.load(fh)["robots"]
+
+
+def robot_names() -> list[str]:
+    return list(_raw_tables())
+
+
+def robot_section(name: str, section: str) -> dict:
+    """A copy of the table [robots.NAME.SECTION] (after ``base`` merging), for a
+    component that parses its own section (the I/O emulator reads ``io``)."""
+    table = _merged(name)
+    if not isinstance(table.get(section), dict):
+        raise ParameterError(f"robots.{name}.{section}: missing")
+    return copy.deepcopy(table[section])
+
+
+def _merged(name: str, seen: tuple[str, ...] = ()) -> dict:
+    tables = _raw_tables()
+    if name not in tables:
+        raise ParameterError(f"unknown robot {name!r}; known: {', '.join(tables)}")
+    if name in seen:
+        raise ParameterError(f"robot {name!r}: circular 'base'")
+    own = copy.deepcopy(tables[name])
+    base_name = own.pop("base", None)
+    if base_name is None:
+        return own
+    return _overlay(_merged(base_name, seen + (name,)), own)
+
+
+def _overlay(base: dict, own: dict) -> dict:
+    """robots.toml's ``base``: ``own``'s tables update ``base``'s key by key,
+    other values replace them."""
+    for key, value in own.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            base[key].update(value)
+        else:
+            base[key] = value
+    return base
+
+
+def robot_table(name: str) -> dict:
+    """The named robot's table with its ``base`` merged in (a copy)."""
+    return _merged(name)
+
+
+def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
+    """A three-joint robot called ``name``: robot ``base``'s table with
+    ``overrides`` laid over it as robots.toml's own ``base`` does (a truth
+    plant of planner/validation); ParameterError names what is wrong."""
+    import dataclasses
+
+    try:
+        robot = _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
+    except (AttributeError, TypeError, ValueError, OverflowError, np.linalg.LinAlgError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        # a table of the wrong shape (a list for a table, a string for a number)
+        raise ParameterError(f"robots.{name}: malformed ({type(exc).__name__}: {exc})") from None
+    return dataclasses.replace(robot, io_robot=base)
+
+
+def _build_robot(name: str, t: dict) -> Robot:
+    where = f"robots.{name}"
+    kin_t = t.get("kinematics", {})
+    kin = Kinematics(
+        joint_xyz=_array(kin_t, "joint_xyz", (3, 3), f"{where}.kinematics"),
+        joint_rpy=_array(kin_t, "joint_rpy", (3, 3), f"{where}.kinematics"),
+        tool_xyz=_array(kin_t, "tool_xyz", (3,), f"{where}.kinematics"),
+    )
+    lt = t.get("links", {})
+    links = Links(
+        mass=_array(lt, "mass", (3,), f"{where}.links"),
+        com=_array(lt, "com", (3, 3), f"{where}.links"),
+        inertia=_array(lt, "inertia", (3, 6), f"{where}.links"),
+    )
+    if np.any(links.mass < 0):
+        raise ParameterError(f"{where}.links.mass: negative")
+    for k in range(3):
+        if np.any(np.linalg.eigvalsh(links.inertia_tensor(k)) < -1e-12):
+            raise ParameterError(f"{where}.links.inertia[{k}]: not positive semi-definite")
+    dt = t.get("drives", {})
+    amp_kind = dt.get("amplifier", "pwm")
+    if amp_kind not in ("pwm", "linear"):
+        raise ParameterError(f"{where}.drives.amplifier: {amp_kind!r} is not 'pwm' or 'linear'")
+    K_m = _array(dt, "K_m", (3,), f"{where}.drives")
+    i_max = _scalar(dt, "i_max", f"{where}.drives", minimum=0.0)
+    tau_max = (
+        _array(dt, "tau_max", (3,), f"{where}.drives") if "tau_max" in dt else K_m * i_max
+    )
+    T = _array(dt, "motor_to_joint", (3, 3), f"{where}.drives")
+    if abs(np.linalg.det(T)) < 1e-15:
+        raise ParameterError(f"{where}.drives.motor_to_joint: singular")
+    braked = dt.get("braked_joints", [False, False, False])
+    if len(braked) != 3 or not all(isinstance(b, bool) for b in braked):
+        raise ParameterError(f"{where}.drives.braked_joints: expected three booleans")
+    drives = Drives(
+        amplifier=amp_kind,
+        R_a=_array(dt, "R_a", (3,), f"{where}.drives"),
+        R_Tr=_array(dt, "R_Tr", (3,), f"{where}.drives"),
+        K_m=K_m,
+        J_a=_array(dt, "J_a", (3,), f"{where}.drives"),
+        V_cc=_scalar(dt, "V_cc", f"{where}.drives", minimum=0.0),
+        I_quiescent=_scalar(dt, "I_quiescent", f"{where}.drives", minimum=0.0),
+        i_max=i_max,
+        tau_max=tau_max,
+        motor_to_joint=T,
+        braked_joints=tuple(braked),
+    )
+    ft = t.get("friction", {})
+    base = {k: _array(ft, k, (3,), f"{where}.friction") for k in ("tau_mu", "K_f", "K_f2")}
+    improved = {
+        f"improved_{k}": (
+            _array(ft, f"improved_{k}", (3,), f"{where}.friction")
+            if f"improved_{k}" in ft
+            else base[k]
+        )
+        for k in ("tau_mu", "K_f", "K_f2")
+    }
+    friction = Friction(
+        **base,
+        **improved,
+        use_improved=bool(ft.get("use_improved", False)),
+        stiction_band=_scalar(ft, "stiction_band", f"{where}.friction", minimum=0.0),
+    )
+    amplifier = None
+    if "amplifier" in t:
+        at = t["amplifier"]
+        amplifier = Amplifier(
+            **{k: _scalar(at, k, f"{where}.amplifier", minimum=0.0)
+               for k in ("K_P", "K_tach", "K_SF", "v_in_max")}
+        )
+    step = _scalar(t.get("simulation", {"step_size": 1e-3}), "step_size",
+                   f"{where}.simulation", minimum=1e-6)
+    postures = {
+        k: np.asarray(v, dtype=float) for k, v in t.get("postures", {}).items()
+    }
+    return Robot(
+        name=name,
+        description=t.get("description", ""),
+        gravity=_array(t, "gravity", (3,), where),
+        kinematics=kin,
+        links=links,
+        drives=drives,
+        friction=friction,
+        amplifier=amplifier,
+        step_size=step,
+        postures=postures,
+    )
+
+
+@lru_cache(maxsize=None)
+def load_robot(name: str = "v15") -> Robot | SingleLinkArm:
+    """The named robot of robots.toml (v15, v15-mismatch, three-link, single-link)."""
+    t = _merged(name)
+    where = f"robots.{name}"
+    if t.get("joints", 3) == 1:
+        return SingleLinkArm(
+            name=name,
+            description=t.get("description", ""),
+            point_mass=_scalar(t, "point_mass", where, minimum=0.0),
+            length=_scalar(t, "length", where, minimum=0.0),
+            tau_max=_scalar(t, "tau_max", where, minimum=0.0),
+        )
+    return _build_robot(name, t)

@@ -1,0 +1,537 @@
+"""What every process of a run has, written once: its Zenoh session (the one
+configuration helper, a full mesh of loopback peers), a liveliness token, the
+view of the other processes' tokens, events and stats, the 1 ms time stamp,
+its periodic tasks under the run's time mode, request servers, a control
+queryable, and a clean stop (SIGTERM, a ``stop`` request, the supervisor's
+death).
+
+A process's ``main(config)`` builds a :class:`Node`, declares its tasks,
+queryables and subscriptions, and calls :meth:`Node.serve`, which reports the
+process ready (its liveliness token), waits for the run's start, runs the
+tasks until stopped, and tears everything down.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import queue
+import signal
+import socket
+import sys
+import threading
+import time
+from typing import Callable
+
+from runtime.lockstep_clock import ClockParticipant, SeqTracker
+from runtime.pacing import RealtimeScheduler, Task, set_priority
+from runtime.run_config import RunConfig
+from runtime.zenoh_layout import (CountedPublisher, Layout, close_session, decode,
+                                             decode_time, encode, qos, reply)
+from v15base.child_process import die_with_parent
+from v15base.errors import UserError
+
+__all__ = ["Node", "TimeStamp"]
+
+TEARDOWN_S = 4.0     # within the supervisor's 5 s grace before SIGKILL
+
+
+def quiet_garbage_collector() -> None:
+    """Keep the garbage collector from stalling a periodic task: everything
+    allocated during start-up (modules, the FMU, models) moves to a permanent
+    generation, so a full collection no longer walks it (tens of ms)."""
+    gc.collect()
+    gc.freeze()
+
+
+class TimeStamp:
+    """The run's 1 ms time stamp as this process knows it: the hardware's
+    counter (``<p>/time``) in real time, the tick's time in lockstep."""
+
+    def __init__(self) -> None:
+        self.t_ms = 0
+
+    def set(self, t_ms: int) -> None:
+        if t_ms > self.t_ms:
+            self.t_ms = int(t_ms)
+
+    def now_ms(self) -> int:
+        return self.t_ms
+
+
+class Node:
+    """One process of a run (see the module text)."""
+
+    def __init__(self, name: str, config: RunConfig) -> None:
+        import zenoh
+
+        from hil_interface.zenoh_config import loopback_config
+
+        self.name = name
+        self.config = config
+        self.layout = Layout(config.prefix)
+        self.time = TimeStamp()
+        self.tracker = SeqTracker(self.layout)
+        self._zenoh = zenoh
+        self._stop = threading.Event()
+        self._entities: list = []
+        self._workers: list[threading.Thread] = []
+        self._counted: list[CountedPublisher] = []
+        self._control: dict[str, Callable[[dict], dict]] = {}
+        self._on_lost: list[Callable[[str], None]] = []
+        self._on_back: list[Callable[[str], None]] = []
+        self._lost: set[str] = set()
+        self.alive: set[str] = set()
+        self._alive_cond = threading.Condition()
+        self._tasks: list[Task] = []
+        self._stats_extra: list[Callable[[], dict]] = []
+        self.executor = None
+        self.start_message: dict | None = None
+        self._start_event = threading.Event()
+        self._teardown: list[Callable[[], None]] = []
+        self._ready_token = None
+        self._inboxes: dict[str, tuple[list, Callable[[dict], None]]] = {}
+        self._inbox_lock = threading.Lock()
+        self._signalled = False
+        listen, connect = config.ports.session(name)
+        self.session = zenoh.open(loopback_config(listen, connect))
+        self._events = self.counted(self.layout.events(name), "event")
+        self._stats_pub = self.session.declare_publisher(self.layout.stats(name),
+                                                      **qos("event", json=True))
+        self._entities.append(self._stats_pub)
+        self._entities.append(self.session.liveliness().declare_subscriber(
+            self.layout.all_alive, self._on_alive, history=True))
+        self._entities.append(self.session.declare_subscriber(self.layout.start, self._on_start))
+        if not config.lockstep:
+            self._entities.append(self.session.declare_subscriber(
+                self.layout.time, lambda s: self.time.set(decode_time(s.payload))))
+        self.queryable(self.layout.control(name), self._on_control)
+        self.on_control("stats", lambda msg: self.stats())
+        self.on_control("stop", self._stop_request)
+        self.on_control("ping", lambda msg: {"ok": True, "process": name, "pid": os.getpid()})
+
+    # ---- publishing ----
+
+    def counted(self, key: str, kind: str = "data") -> CountedPublisher:
+        """A counted publisher of this process (its counts go to lockstep)."""
+        pub = CountedPublisher(self.session, key, kind)
+        self._counted.append(pub)
+        return pub
+
+    def counts(self) -> dict:
+        return {p.key: p.count for p in self._counted}
+
+    def event(self, kind: str, text: str, **fields) -> None:
+        """A process event (also faults and operator messages)."""
+        msg = {"t_ms": self.time.now_ms(), "process": self.name, "kind": kind, "text": text}
+        msg.update(fields)
+        try:
+            self._events.put(msg)
+        except Exception:  # noqa: BLE001 - a closing session loses the event, not the process
+            pass
+
+    # ---- subscribing ----
+
+    def subscribe(self, key: str, callback: Callable[[dict], None], consumed: bool = False) -> None:
+        """Decoded messages of ``key`` to ``callback`` (a zenoh thread: keep it
+        short). ``consumed``: lockstep ticks wait for this stream's announced
+        count (the callback has run for every message counted)."""
+        tracker = self.tracker
+        if consumed:
+            tracker.consume(key)
+        held = consumed and self.config.lockstep
+        if held:
+            self._inboxes[key] = ([], callback)
+            inbox_lock = self._inbox_lock
+
+        def on_sample(sample) -> None:
+            try:
+                msg = decode(sample.payload)
+            except UserError:
+                return
+            seq = msg.get("seq")
+            if held:
+                # lockstep: handed over by the tick that may see it (deliver)
+                with inbox_lock:
+                    self._inboxes[key][0].append(msg)
+            else:
+                callback(msg)
+            if isinstance(seq, int):
+                tracker.note(str(sample.key_expr), seq)
+
+        self._entities.append(self.session.declare_subscriber(key, on_sample))
+
+    def deliver(self, announced: dict) -> None:
+        """Lockstep: hand the consumed messages a tick may see (seq up to the
+        announced count) to their callbacks, in order; later ones wait."""
+        for key, (inbox, callback) in self._inboxes.items():
+            limit = announced.get(key, 0)
+            with self._inbox_lock:
+                ready = [m for m in inbox if m.get("seq", 0) <= limit]
+                inbox[:] = [m for m in inbox if m.get("seq", 0) > limit]
+            ready.sort(key=lambda m: m.get("seq", 0))
+            for m in ready:
+                callback(m)
+
+    # ---- requests ----
+
+    def queryable(self, key: str, handler: Callable[[dict], object]) -> None:
+        """Serve requests on ``key`` in a worker thread of their own:
+        ``handler(message)`` returns a reply dict, or a list of dicts (one
+        reply each), or an iterator of them; a UserError is answered as
+        ``{"ok": false, "error": ...}``."""
+        jobs: queue.Queue = queue.Queue()
+
+        def worker() -> None:
+            while True:
+                query = jobs.get()
+                if query is None:
+                    return
+                try:
+                    try:
+                        msg = decode(query.payload)
+                        out = handler(msg)
+                    except UserError as exc:
+                        out = {"ok": False, "error": str(exc)}
+                    except Exception as exc:  # noqa: BLE001 - the requester gets the reason
+                        out = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+                    if isinstance(out, dict):
+                        reply(query, key, out)
+                    else:
+                        for item in out:
+                            reply(query, key, item)
+                except Exception:  # noqa: BLE001 - the session may be closing
+                    pass
+                finally:
+                    try:
+                        query.drop()
+                    except Exception:  # noqa: BLE001
+                        pass
+
+        t = threading.Thread(target=worker, name=f"{self.name}-serve-{key}", daemon=True)
+        t.start()
+        self._workers.append(t)
+        self._entities.append(self.session.declare_queryable(key, jobs.put))
+        self._teardown.append(lambda: jobs.put(None))
+
+    def on_control(self, command: str, handler: Callable[[dict], dict]) -> None:
+        self._control[command] = handler
+
+    def _on_control(self, msg: dict) -> dict:
+        command = msg.get("command")
+        handler = self._control.get(command)
+        if handler is None:
+            return {"ok": False, "error": "invalid request", "request": command,
+                    "known": sorted(self._control)}
+        out = handler(msg)
+        out.setdefault("ok", True)
+        return out
+
+    def _stop_request(self, msg: dict) -> dict:
+        threading.Thread(target=lambda: (time.sleep(0.05), self.stop()), daemon=True).start()
+        return {"ok": True, "stopping": self.name}
+
+    # ---- the other processes ----
+
+    def _on_alive(self, sample) -> None:
+        proc = str(sample.key_expr).rsplit("/", 1)[-1]
+        if proc == self.name:
+            return
+        if sample.kind == self._zenoh.SampleKind.DELETE:
+            with self._alive_cond:
+                self.alive.discard(proc)
+                self._lost.add(proc)
+                self._alive_cond.notify_all()
+            self.tracker.forget(proc)
+            if not self.config.lockstep:      # lockstep: at the tick that names it (clock)
+                self._lost_callbacks(proc)
+            if proc == "supervisor" and self.config.supervised:
+                self.stop()
+        else:
+            with self._alive_cond:
+                self.alive.add(proc)
+                back = proc in self._lost
+                self._lost.discard(proc)
+                self._alive_cond.notify_all()
+            self.tracker.revive(proc)
+            if back:
+                for fn in self._on_back:
+                    fn(proc)
+
+    def on_lost(self, fn: Callable[[str], None]) -> None:
+        """``fn(process)`` when a process's liveliness token disappears (in
+        lockstep: at the first tick the clock master names it lost)."""
+        self._on_lost.append(fn)
+
+    def _lost_callbacks(self, proc: str) -> None:
+        for fn in self._on_lost:
+            fn(proc)
+
+    def on_back(self, fn: Callable[[str], None]) -> None:
+        self._on_back.append(fn)
+
+    def wait_alive(self, names, timeout_s: float) -> set[str]:
+        """Wait until all ``names`` are alive; the ones still missing."""
+        deadline = time.monotonic() + timeout_s
+        with self._alive_cond:
+            while True:
+                missing = set(names) - self.alive
+                left = deadline - time.monotonic()
+                if not missing or left <= 0 or self._stop.is_set():
+                    return missing
+                self._alive_cond.wait(min(left, 0.1))
+
+    # ---- tasks ----
+
+    def add_task(self, task: Task) -> None:
+        """A periodic task, run under the run's time mode (before or after the start)."""
+        self._tasks.append(task)
+        ex = self.executor
+        if ex is not None:
+            ex.add(task)
+
+    def remove_task(self, name: str) -> None:
+        self._tasks = [t for t in self._tasks if t.name != name]
+        ex = self.executor
+        if ex is not None:
+            ex.remove(name)
+
+    def set_task_period(self, name: str, period_ms: int) -> None:
+        """A task's new period from its next tick (its statistics go on)."""
+        task = next(t for t in self._tasks if t.name == name)
+        ex = self.executor
+        if ex is not None:
+            ex.remove(name)
+        task.period_ms = int(period_ms)
+        task.phase_ms %= task.period_ms
+        if ex is not None:
+            ex.add(task)
+
+    def task_stats(self) -> dict:
+        seen = {t.name: t for t in self._tasks}
+        ex = self.executor
+        if isinstance(ex, RealtimeScheduler):
+            for name, t in ex.finished.items():
+                seen.setdefault(name, t)
+        return {name: t.stats() for name, t in sorted(seen.items())}
+
+    def add_stats(self, fn: Callable[[], dict]) -> None:
+        self._stats_extra.append(fn)
+
+    def stats(self) -> dict:
+        d = {"process": self.name, "t_ms": self.time.now_ms(), "mode": self.config.mode,
+             "tasks": self.task_stats()}
+        for fn in self._stats_extra:
+            d.update(fn())
+        return d
+
+    # ---- start, run, stop ----
+
+    def _on_start(self, sample) -> None:
+        try:
+            msg = decode(sample.payload)
+        except UserError:
+            return
+        self._accept_start(msg)
+
+    def _accept_start(self, msg: dict) -> None:
+        if self.start_message is None and msg.get("mode") == self.config.mode:
+            same_host = msg.get("host") == socket.gethostname()
+            epoch = (float(msg["epoch_monotonic"]) if same_host
+                     else time.monotonic() + float(msg.get("lead_s", 0.0)))
+            msg = dict(msg, epoch_local=epoch)
+            self.start_message = msg
+            self._start_event.set()
+        elif msg.get("mode") not in (None, self.config.mode):
+            self.event("error", f"the run started in {msg.get('mode')} mode, this process is "
+                                f"configured for {self.config.mode}")
+
+    def wait_start(self) -> dict | None:
+        """The run's start message (also asked for, for a late joiner)."""
+        from runtime.zenoh_layout import RequestFailed, request
+
+        while not self._stop.is_set():
+            if self._start_event.wait(0.2):
+                return self.start_message
+            try:
+                msg = request(self.session, self.layout.start, {}, timeout_s=0.3)
+            except RequestFailed:
+                continue
+            if msg.get("started"):
+                self._accept_start(msg)
+        return None
+
+    def declare_ready(self) -> None:
+        """The liveliness token: the others see this process (and its death)."""
+        if self._ready_token is None:
+            self._ready_token = self.session.liveliness().declare_token(self.layout.alive(self.name))
+
+    def apply_priority(self) -> None:
+        """Real time: change this process's niceness by ``config.nice``, and
+        with ``config.rt_priority`` run it under SCHED_FIFO at that priority
+        (both need the privilege; without it the process runs on at its
+        normal priority, and says so)."""
+        if self.config.lockstep:
+            return
+        # the Zenoh session's threads, started before this, are changed too
+        failed = set_priority(self.config.nice, self.config.rt_priority)
+        if failed:
+            print(f"v15 {self.name}: {failed}; running at normal priority", file=sys.stderr)
+
+    def _install_signals(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+
+        def on_signal(signum, frame) -> None:
+            # no lock may be taken here: the handler runs in the main thread,
+            # possibly in the middle of a wait on the very lock stop() needs
+            self._signalled = True
+
+        signal.signal(signal.SIGTERM, on_signal)
+        if self.config.supervised:
+            # the supervisor stops the run in order on Ctrl-C; the terminal
+            # sends SIGINT to the whole process group
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        else:
+            signal.signal(signal.SIGINT, on_signal)
+        threading.Thread(target=self._watch_signals, name=f"{self.name}-signals",
+                         daemon=True).start()
+
+    def _watch_signals(self) -> None:
+        """Acts on a signal outside the handler."""
+        while not self._stop.wait(0.05):
+            if self._signalled:
+                self.stop()
+                return
+
+    def _watch_parent(self) -> None:
+        parent = os.getppid()
+
+        def watch() -> None:
+            while not self._stop.wait(0.25):
+                if os.getppid() != parent:
+                    self.stop()
+                    return
+
+        threading.Thread(target=watch, name=f"{self.name}-parent-watch", daemon=True).start()
+
+    def _publish_stats(self) -> None:
+        while not self._stop.wait(self.config.stats_interval_s):
+            try:
+                self._stats_pub.put(encode(self.stats()))
+            except Exception:  # noqa: BLE001
+                return
+
+    def make_executor(self):
+        """The executor of the run's time mode (after the start message)."""
+        if self.config.lockstep:
+            ex = ClockParticipant(self.session, self.layout, self.name, self.tracker, self.counts,
+                                  self.time.set, self.config.task_timeout_s, self.event,
+                                  deliver=self.deliver, on_lost=self._lost_callbacks)
+        else:
+            ex = RealtimeScheduler(self.start_message["epoch_local"])
+        return ex
+
+    def serve(self, run: Callable[[], None] | None = None, ready: Callable[[], None] | None = None) -> int:
+        """Ready, wait for the start, run the tasks (or ``run()``) until
+        stopped, tear down. Returns the exit status."""
+        self._install_signals()
+        self.apply_priority()
+        if self.config.supervised:
+            die_with_parent()
+            self._watch_parent()
+        status = 0
+        try:
+            if self.config.lockstep and run is None:
+                # lockstep tasks are registered with the master before ready
+                self.executor = self.make_executor()
+                for task in list(self._tasks):
+                    self.executor.add(task)
+            self.declare_ready()
+            if ready is not None:
+                ready()
+            threading.Thread(target=self._publish_stats, name=f"{self.name}-stats",
+                             daemon=True).start()
+            if run is not None:
+                run()
+            else:
+                if self.wait_start() is None:
+                    return 0
+                if not self.config.lockstep:
+                    self.executor = self.make_executor()
+                    for task in list(self._tasks):
+                        self.executor.add(task)
+                quiet_garbage_collector()
+                self.event("started", f"{self.name} running ({self.config.mode})")
+                runner = threading.Thread(target=self.executor.run, name=f"{self.name}-tasks",
+                                          daemon=True)
+                runner.start()
+                while not self._stop.wait(0.1):
+                    pass
+                self.executor.stop()
+                runner.join(timeout=2.0)
+        except Exception as exc:  # noqa: BLE001 - reported, then the process ends
+            self.event("error", f"{self.name} failed: {type(exc).__name__}: {exc}")
+            import traceback
+
+            traceback.print_exc()
+            status = 1
+        finally:
+            self.close()
+        return status
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._exit_if_stuck()
+        ex = self.executor
+        if ex is not None:
+            ex.stop()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def wait_stopped(self, timeout_s: float | None = None) -> bool:
+        return self._stop.wait(timeout_s)
+
+    def _exit_if_stuck(self, after_s: float = TEARDOWN_S) -> None:
+        """A teardown that hangs (a blocked session, a thread that does not
+        join) must not keep the process alive: after ``after_s`` the stacks
+        go to stderr and the process exits with status 3."""
+        if getattr(self, "_exit_timer", None) is not None:
+            return
+
+        def give_up() -> None:
+            import faulthandler
+
+            print(f"v15 {self.name}: teardown did not finish within {after_s:g} s; "
+                  "exiting (stacks follow)", file=sys.stderr, flush=True)
+            faulthandler.dump_traceback(file=sys.stderr)
+            os._exit(3)
+
+        self._exit_timer = threading.Timer(after_s, give_up)
+        self._exit_timer.daemon = True
+        self._exit_timer.start()
+
+    def at_close(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` at teardown (before the session closes), last added first."""
+        self._teardown.insert(0, fn)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._exit_if_stuck()
+        for fn in list(self._teardown):
+            try:
+                fn()
+            except Exception:  # noqa: BLE001 - teardown goes on
+                import traceback
+
+                traceback.print_exc()
+        self._teardown.clear()
+        ex = self.executor
+        if isinstance(ex, ClockParticipant):
+            ex.close()
+        tokens = [] if self._ready_token is None else [self._ready_token]
+        close_session(self.session, tokens + self._entities + list(self._counted))
+        self._entities.clear()
+        self._exit_timer.cancel()

@@ -1,0 +1,1 @@
+"""The station that runs the hardware and the software together: the runners, the supervisor, recordings."""

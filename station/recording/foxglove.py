@@ -1,0 +1,105 @@
+"""Foxglove's well-known schemas in a recording: the arm's frame transforms
+(``foxglove.FrameTransforms``, for the 3D panel) made from each plant truth
+message, and the run's events as ``foxglove.Log`` (for the Log panel).
+Both are derived by the writer from messages it records - nothing else is
+published for them - so a lockstep recording stays the same byte for byte.
+
+The schema texts follow github.com/foxglove/schemas (jsonschema folder);
+timestamps are ``{"sec", "nsec"}`` of the message's publish time.
+"""
+
+from __future__ import annotations
+
+import json
+
+from robot_model.urdf import link_transforms
+
+__all__ = ["FRAME_TRANSFORMS", "LOG", "frame_transforms", "log_entry", "log_level"]
+
+_TIME = {"type": "object", "title": "time", "properties": {
+    "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0,
+                                                       "maximum": 999999999}}}
+
+
+def _xyz(title: str, keys: str, description: str) -> dict:
+    return {"title": title, "description": description, "type": "object",
+            "properties": {k: {"type": "number", "description": f"{k} value"} for k in keys}}
+
+
+FRAME_TRANSFORMS = {
+    "title": "foxglove.FrameTransforms",
+    "description": "An array of FrameTransform messages",
+    "type": "object",
+    "properties": {"transforms": {
+        "type": "array", "description": "Array of transforms",
+        "items": {
+            "title": "foxglove.FrameTransform",
+            "description": "A transform between two reference frames in 3D space",
+            "type": "object",
+            "properties": {
+                "timestamp": dict(_TIME, description="Timestamp of transform"),
+                "parent_frame_id": {"type": "string", "description": "Name of the parent frame"},
+                "child_frame_id": {"type": "string", "description": "Name of the child frame"},
+                "translation": _xyz("foxglove.Vector3", "xyz", "Translation component of the "
+                                    "transform"),
+                "rotation": _xyz("foxglove.Quaternion", "xyzw", "Rotation component of the "
+                                 "transform"),
+            }}}},
+}
+
+LOG_LEVELS = {"UNKNOWN": 0, "DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
+
+LOG = {
+    "title": "foxglove.Log",
+    "description": "A log message",
+    "type": "object",
+    "properties": {
+        "timestamp": dict(_TIME, description="Timestamp of log message"),
+        "level": {"title": "foxglove.LogLevel", "description": "Log level",
+                  "oneOf": [{"title": k, "const": v} for k, v in LOG_LEVELS.items()]},
+        "message": {"type": "string", "description": "Log message"},
+        "name": {"type": "string", "description": "Process or node name"},
+        "file": {"type": "string", "description": "Filename"},
+        "line": {"type": "integer", "minimum": 0, "description": "Line number in the file"},
+    },
+}
+
+
+def _stamp(ns: int) -> dict:
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def frame_transforms(robot, q, ns: int) -> bytes:
+    """FrameTransforms JSON of the arm at joint angles ``q`` (base_link ->
+    link1 -> link2 -> link3 -> tool, the URDF's frames)."""
+    t = _stamp(int(ns))
+    out = []
+    for parent, child, xyz, quat in link_transforms(robot, q):
+        out.append({"timestamp": t, "parent_frame_id": parent, "child_frame_id": child,
+                    "translation": {"x": xyz[0], "y": xyz[1], "z": xyz[2]},
+                    "rotation": {"x": quat[0], "y": quat[1], "z": quat[2], "w": quat[3]}})
+    return json.dumps({"transforms": out}, separators=(",", ":")).encode()
+
+
+def log_level(event: dict) -> int:
+    """Faults and errors ERROR, losses, refusals and a power cut WARNING,
+    everything else INFO."""
+    kind = event.get("kind")
+    if kind in ("fault", "error"):
+        return LOG_LEVELS["ERROR"]
+    if kind in ("lost", "planner_lost", "refused") or (kind == "power"
+                                                       and not event.get("servo_powered", True)):
+        return LOG_LEVELS["WARNING"]
+    if kind == "exit" and event.get("exit_code") not in (0, None):
+        return LOG_LEVELS["WARNING"]
+    return LOG_LEVELS["INFO"]
+
+
+def log_entry(event: dict, ns: int) -> bytes:
+    """foxglove.Log JSON of one event message."""
+    text = str(event.get("text", ""))
+    kind = event.get("kind")
+    return json.dumps({"timestamp": _stamp(int(ns)), "level": log_level(event),
+                       "message": f"{kind}: {text}" if kind else text,
+                       "name": str(event.get("process", "")), "file": "", "line": 0},
+                      separators=(",", ":")).encode()

@@ -1,0 +1,257 @@
+"""The recording file: MCAP (the robotics convention), chunked with a message
+index and a summary, and still safe against a run killed at any moment.
+
+- chunks are small and closed often: in real time (``clock="wall"``) the
+  flusher thread closes the open chunk and flushes the file every
+  ``flush_s`` (default 50 ms); in lockstep (``clock="virtual"``) a chunk is
+  closed when the messages' time stamps enter a new ``chunk_ms`` window (50 ms
+  of virtual time; chunk boundaries follow the data, so the file is the same
+  byte for byte on every run of the same settings), and the flusher flushes
+  the file. Each closed chunk is followed by its message index records. A
+  process killed with SIGKILL loses at most the open chunk and the unflushed
+  bytes: the last 100 ms (the promise) of messages;
+- log time: real time - the wall clock when the message was recorded (ns
+  since 1970, never decreasing); lockstep - the message's virtual time,
+  :data:`VIRTUAL_EPOCH_NS` + its time stamp. Publish time: the time stamp
+  ``t_ms`` on the same clock (real time: from the run's start as given to
+  :meth:`RecordingWriter.set_start`). The file is in log-time order;
+- one channel per topic (the Zenoh key expression), message encoding
+  ``json``, a JSON Schema per channel (controller/recording/schemas.py);
+  sequence = the publisher's ``seq``;
+- derived channels in Foxglove's well-known schemas (foxglove.py): the arm's
+  frame transforms from each plant message, the run's events as log
+  entries; the URDF as an attachment;
+- metadata ``run`` (the run's settings) and ``time`` (clock, epoch, start)
+  at the start, ``summary`` at the end; a clean close writes MCAP's summary
+  section (schemas, channels, statistics, chunk indexes) and the footer.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import threading
+import time
+from pathlib import Path
+
+from v15base.errors import UserError
+
+__all__ = ["RecordingWriter", "VIRTUAL_EPOCH_NS", "TRANSFORMS", "LOG_TOPIC"]
+
+PROFILE = "v15hil"
+LIBRARY = "v15hil-recorder"
+# lockstep: t = 0 is 2000-01-01T00:00:00Z (a fixed epoch: the file holds no wall clock)
+VIRTUAL_EPOCH_NS = 946_684_800 * 1_000_000_000
+TRANSFORMS = "hardware/transforms"   # <p>/hardware/transforms: foxglove.FrameTransforms
+LOG_TOPIC = "log"                    # <p>/log: foxglove.Log of every event
+CHUNK_BYTES = 256 * 1024             # a chunk is also closed when it grows beyond this
+
+
+def _iso(ns: int) -> str:
+    return datetime.datetime.fromtimestamp(ns / 1e9, datetime.timezone.utc).isoformat(
+        timespec="milliseconds").replace("+00:00", "Z")
+
+
+class RecordingWriter:
+    """Chunked MCAP writer with periodic chunk closing (thread-safe).
+
+    :param path: the file (its folder is created; an existing file is refused
+        unless ``overwrite``).
+    :param metadata: written as the ``run`` metadata record.
+    :param clock: ``"virtual"`` (lockstep, deterministic) or ``"wall"``.
+    :param robot: robot of the frame transforms and the URDF attachment
+        (None: no derived channels).
+    """
+
+    def __init__(self, path, metadata: dict | None = None, flush_s: float = 0.05,
+                 overwrite: bool = False, clock: str = "virtual", robot="v15",
+                 chunk_ms: float = 50.0) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        if clock not in ("virtual", "wall"):
+            raise UserError(f"clock = {clock!r}: must be 'virtual' or 'wall'")
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise UserError(f"{self.path}: a recording of that name exists (choose another "
+                            "--record PATH; nothing recorded is overwritten)")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise UserError(f"{self.path}: cannot create the recording ({exc.strerror})") from None
+        self.clock = clock
+        self.chunk_ns = int(round(float(chunk_ms) * 1e6))
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES,
+                              compression=CompressionType.NONE)
+        self._lock = threading.Lock()
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._derived_seq: dict[str, int] = {}
+        self._robot = None
+        if robot is not None:
+            from robot_model.parameters import load_robot
+
+            self._robot = load_robot(robot) if isinstance(robot, str) else robot
+        self.messages = 0
+        self.closed = False
+        self._last_log_ns = 0
+        self._window = None
+        self._in_chunk = 0
+        self.start_ns = VIRTUAL_EPOCH_NS if clock == "virtual" else None
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        if metadata is not None:
+            self.metadata("run", metadata)
+        if clock == "virtual":
+            self.metadata("time", {"clock": "virtual", "epoch_ns": VIRTUAL_EPOCH_NS,
+                                   "epoch": _iso(VIRTUAL_EPOCH_NS), "start_ns": VIRTUAL_EPOCH_NS})
+        if self._robot is not None:
+            from robot_model.urdf import urdf
+
+            t0 = VIRTUAL_EPOCH_NS if clock == "virtual" else time.time_ns()
+            self._writer.add_attachment(create_time=0, log_time=t0,
+                                        name=f"{self._robot.name}.urdf",
+                                        media_type="application/xml",
+                                        data=urdf(self._robot).encode())
+        self._file.flush()
+        self._stop = threading.Event()
+        self.flush_s = float(flush_s)
+        self._flusher = threading.Thread(target=self._flush_loop, name="recording-flush",
+                                         daemon=True)
+        self._flusher.start()
+
+    def set_start(self, start_ns: int) -> None:
+        """Real time: t = 0 of the run on the wall clock (ns since 1970), from
+        the start message; written as the ``time`` metadata. Publish times
+        count from it from now on (before: the log time)."""
+        if self.clock != "wall":
+            return
+        self.start_ns = int(start_ns)
+        self.metadata("time", {"clock": "wall", "start_ns": self.start_ns,
+                               "start": _iso(self.start_ns)})
+
+    # ---- channels ----
+
+    def _channel(self, topic: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            from station.recording import foxglove
+            from station.recording.schemas import schema_for
+
+            if topic.endswith("/" + TRANSFORMS):
+                name, schema = "foxglove.FrameTransforms", foxglove.FRAME_TRANSFORMS
+            elif topic.endswith("/" + LOG_TOPIC):
+                name, schema = "foxglove.Log", foxglove.LOG
+            else:
+                name, schema = schema_for(topic)
+            sid = self._schemas.get(name)
+            if sid is None:
+                sid = self._schemas[name] = self._writer.register_schema(
+                    name=name, encoding="jsonschema",
+                    data=json.dumps(schema, separators=(",", ":")).encode())
+            cid = self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=sid)
+        return cid
+
+    # ---- messages ----
+
+    def _times(self, t_ms: float) -> tuple[int, int]:
+        """(log time, publish time) in ns of a message stamped t_ms."""
+        stamp = int(round(float(t_ms) * 1e6))
+        if self.clock == "virtual":
+            publish = log = VIRTUAL_EPOCH_NS + stamp
+        else:
+            log = time.time_ns()
+            publish = log if self.start_ns is None else self.start_ns + stamp
+        if log < self._last_log_ns:
+            log = self._last_log_ns           # never back in time: the file is in log-time order
+        self._last_log_ns = log
+        return log, publish
+
+    def _add(self, topic: str, log: int, publish: int, seq: int, data: bytes) -> None:
+        if self.clock == "virtual":
+            window = (log - VIRTUAL_EPOCH_NS) // self.chunk_ns
+            if window != self._window:
+                if self._in_chunk:
+                    self._writer.flush()      # close the chunk (and its message index)
+                    self._in_chunk = 0
+                self._window = window
+        self._writer.add_message(self._channel(topic), log_time=log, publish_time=publish,
+                                 data=data, sequence=int(seq) & 0xFFFFFFFF)
+        self._in_chunk += 1
+        self.messages += 1
+
+    def write(self, topic: str, t_ms: float, seq: int, data: bytes) -> None:
+        """One message: the JSON bytes as received (no re-encoding); a plant
+        message also gives the frame transforms, an event a log entry."""
+        data = bytes(data)
+        with self._lock:
+            if self.closed:
+                return
+            log, publish = self._times(t_ms)
+            self._add(topic, log, publish, seq, data)
+            if self._robot is not None:
+                self._derive(topic, log, publish, data)
+
+    def _derive(self, topic: str, log: int, publish: int, data: bytes) -> None:
+        from station.recording import foxglove
+
+        if topic.endswith("/hardware/plant"):
+            derived = topic[:-len("plant")] + "transforms"
+            try:
+                q = json.loads(data)["q"]
+                payload = foxglove.frame_transforms(self._robot, q, publish)
+            except (ValueError, KeyError, TypeError, IndexError):
+                return
+        elif topic.endswith("/events"):
+            derived = topic.rsplit("/", 2)[0] + "/" + LOG_TOPIC
+            try:
+                payload = foxglove.log_entry(json.loads(data), publish)
+            except (ValueError, AttributeError):
+                return
+        else:
+            return
+        n = self._derived_seq[derived] = self._derived_seq.get(derived, 0) + 1
+        self._add(derived, log, publish, n, payload)
+
+    def metadata(self, name: str, values: dict) -> None:
+        """A metadata record holding ``values`` as JSON (MCAP metadata are
+        string maps: one key ``json``)."""
+        from v15base.json_text import plain
+
+        with self._lock:
+            if not self.closed:
+                self._writer.add_metadata(name, {"json": json.dumps(plain(values), sort_keys=True)})
+
+    def flush(self) -> None:
+        """Real time: close the open chunk; both: flush the file to the OS."""
+        with self._lock:
+            if self.closed:
+                return
+            if self.clock == "wall" and self._in_chunk:
+                self._writer.flush()
+                self._in_chunk = 0
+            else:
+                self._file.flush()
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(self.flush_s):
+            try:
+                self.flush()
+            except (OSError, ValueError):
+                return
+
+    def close(self, summary: dict | None = None) -> None:
+        """Write the summary metadata, MCAP's summary section and footer, close."""
+        if summary is not None:
+            self.metadata("summary", summary)
+        self._stop.set()
+        with self._lock:
+            if self.closed:
+                return
+            self.closed = True
+            self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+        self._flusher.join(timeout=1.0)

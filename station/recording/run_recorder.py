@@ -1,0 +1,150 @@
+"""Records a run from Zenoh into a :class:`RecordingWriter`: setpoints,
+controller state (joint angles, servo commands, faults), plant truth (joint
+state, motor currents, energy, servo power), CPU_0 device data (measured
+currents and speeds), and every process's events.
+
+Real time: messages are written as they arrive. Lockstep: they are written in
+tick order, so that two runs of the same settings give the same file. Each
+tick announces how many messages every stream had published when the
+previous tick ended; once all of those have arrived, they are written sorted
+by (time stamp, topic, seq) - arrival order across processes plays no part.
+A stream of a process that died is not waited for.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from typing import Callable
+
+from station.recording.mcap_writer import RecordingWriter
+from runtime.zenoh_layout import Layout, decode
+
+__all__ = ["RunRecorder"]
+
+
+class _Msg:
+    __slots__ = ("key", "t_ms", "seq", "data")
+
+    def __init__(self, key: str, t_ms: float, seq: int, data: bytes) -> None:
+        self.key, self.t_ms, self.seq, self.data = key, t_ms, seq, data
+
+
+class RunRecorder:
+    """Subscribes to the recorded keys of a run on ``session``.
+
+    :param on_message: ``on_message(key, message_dict)`` for every message
+        received (the supervisor's progress and summary).
+    """
+
+    def __init__(self, session, layout: Layout, writer: RecordingWriter, lockstep: bool,
+                 on_message: Callable[[str, dict], None] | None = None) -> None:
+        self.layout = layout
+        self.writer = writer
+        self.lockstep = lockstep
+        self.on_message = on_message
+        self._lock = threading.Lock()
+        self._pending: list[_Msg] = []
+        self._marks: list[dict] = []
+        self.received: dict[str, int] = {}
+        self.dead: set[str] = set()
+        self.finished = threading.Event()
+        self.final_counts: dict | None = None
+        self._subs = [session.declare_subscriber(k, self._on_sample) for k in layout.recorded()]
+        if lockstep:
+            self._subs.append(session.declare_subscriber(layout.tick, self._on_tick))
+            self._subs.append(session.declare_subscriber(layout.finished, self._on_finished))
+
+    # ---- arrival ----
+
+    def _on_sample(self, sample) -> None:
+        data = sample.payload.to_bytes()
+        try:
+            msg = json.loads(data)
+        except ValueError:
+            return
+        if not isinstance(msg, dict):
+            return
+        key = str(sample.key_expr)
+        seq = msg.get("seq", 0)
+        m = _Msg(key, float(msg.get("t_ms", 0)), int(seq) if isinstance(seq, int) else 0, data)
+        if self.on_message is not None:
+            try:
+                self.on_message(key, msg)
+            except Exception:  # noqa: BLE001 - progress display must not stop recording
+                pass
+        with self._lock:
+            if m.seq > self.received.get(key, 0):
+                self.received[key] = m.seq
+            if not self.lockstep:
+                self.writer.write(key, m.t_ms, m.seq, data)
+                return
+            self._pending.append(m)
+            self._release()
+
+    def _on_tick(self, sample) -> None:
+        try:
+            seq = decode(sample.payload).get("seq") or {}
+        except Exception:  # noqa: BLE001
+            return
+        with self._lock:
+            self._marks.append(seq)
+            self._release()
+
+    def _on_finished(self, sample) -> None:
+        try:
+            seq = decode(sample.payload).get("seq") or {}
+        except Exception:  # noqa: BLE001
+            seq = {}
+        with self._lock:
+            self.final_counts = seq
+            self._marks.append(seq)
+            self._release()
+        self.finished.set()
+
+    def forget(self, process: str) -> None:
+        """``process`` died: its announced messages are not waited for."""
+        with self._lock:
+            self.dead.add(process)
+            self._release()
+
+    # ---- ordered release (lockstep) ----
+
+    def _complete(self, mark: dict) -> bool:
+        owner = self.layout.owner
+        return all(self.received.get(k, 0) >= v or owner(k) in self.dead for k, v in mark.items())
+
+    def _release(self) -> None:
+        while self._marks and self._complete(self._marks[0]):
+            mark = self._marks.pop(0)
+            batch, keep = [], []
+            for m in self._pending:
+                (batch if m.seq <= mark.get(m.key, 0) else keep).append(m)
+            self._pending = keep
+            self._write_sorted(batch)
+
+    def _write_sorted(self, batch: list[_Msg]) -> None:
+        batch.sort(key=lambda m: (m.t_ms, m.key, m.seq))
+        for m in batch:
+            self.writer.write(m.key, m.t_ms, m.seq, m.data)
+
+    def caught_up(self) -> bool:
+        """All announced messages written (lockstep), or nothing pending."""
+        with self._lock:
+            return not self._marks
+
+    def drain(self) -> None:
+        """Write everything still pending, sorted (the end of the run)."""
+        with self._lock:
+            self._marks.clear()
+            batch, self._pending = self._pending, []
+            self._write_sorted(batch)
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._subs.clear()
+        self.drain()

@@ -1,0 +1,519 @@
+"""``v15 run``: the four processes of a run, started, watched, recorded and
+stopped in order.
+
+:class:`Run` is the engine (the command line and the tests use it):
+
+1. check the input before anything moves (a setpoint file is read and
+   checked, and gives the start posture and the planner period);
+2. open the supervisor's Zenoh session and the recording, spawn hardware,
+   cpu0, cpu2, cpu1 (each its own ports), wait until all four report ready
+   and the hardware starts the run;
+3. record until the duration is over (lockstep: the clock master's last
+   tick), Ctrl-C or SIGTERM, or the hardware process dies;
+4. stop: servo power off first (cpu2 opens the relays; the hardware confirms
+   no power), collect every process's statistics, stop cpu1, cpu0, cpu2,
+   hardware in that order (SIGTERM, then SIGKILL by pid), close the
+   recording with its summary.
+
+The summary (``--json``): ``{"duration_s", "cycles", "missed_cycles",
+"stale_setpoints", "jitter_ms": {"p50", "p99", "max"}, "energy_J", "faults",
+"recording"}`` and, beyond those, ``mode``, ``wall_s``, ``speed`` (virtual
+time over wall time), ``tasks`` (per process and task: cycles, missed,
+jitter) and ``exit_codes``. ``jitter_ms`` is the worst over the real-time
+tasks of each statistic; in lockstep there are no deadlines (all zero).
+"""
+
+from __future__ import annotations
+
+import datetime
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from controller.law import check_law
+from runtime.run_config import RunConfig
+from station.supervisor import Supervisor
+from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
+                                             decode, request)
+from v15base.errors import UserError
+
+__all__ = ["Run", "START_ORDER", "STOP_ORDER", "default_recording_path", "prepare"]
+
+START_ORDER = ("hardware", "cpu0", "cpu2", "cpu1")
+STOP_ORDER = ("cpu1", "cpu0", "cpu2", "hardware")
+# events that the summary lists as faults (with the watchdog's power cut)
+FAULT_EVENTS = ("fault", "lost", "planner_lost", "refused", "error")
+
+
+def default_recording_path() -> Path:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = Path("recordings") / f"run-{stamp}.mcap"
+    n = 1
+    while path.exists():
+        n += 1
+        path = Path("recordings") / f"run-{stamp}-{n}.mcap"
+    return path
+
+
+def prepare(config: RunConfig, need_end: bool = True) -> RunConfig:
+    """The configuration checked and completed before anything starts: a
+    setpoint file is read (refused naming the line), its first line becomes
+    the start posture and its period the planner period; a lockstep run
+    needs an end."""
+    check_law(config)
+    if config.setpoints:
+        from controller.processes.cpu1.file_planner import load_setpoint_file
+
+        sp, period_ms = load_setpoint_file(config.setpoints, config.robot,
+                                           config.controller_period_ms)
+        if config.planner == "file":
+            config = config.replace(q_start=tuple(float(x) for x in sp.q[0]),
+                                    planner_period_ms=period_ms)
+            if config.duration_s is None:
+                config = config.replace(duration_s=round(len(sp.t) * period_ms / 1000.0 + 0.5, 3))
+    from controller.processes.cpu1.process import check_planner
+
+    check_planner(config)
+    if need_end and config.lockstep and config.duration_s is None:
+        raise UserError("a lockstep run needs --duration (or a setpoint file that sets its length)")
+    return config
+
+
+def wall_start_ns(start: dict) -> int:
+    """t = 0 of a real-time run on this host's wall clock (ns since 1970):
+    the start message's monotonic epoch on the hardware's host, or (another
+    host) now plus the start's lead."""
+    import socket
+
+    now_ns, now_mono = time.time_ns(), time.monotonic()
+    if start.get("host") == socket.gethostname() and "epoch_monotonic" in start:
+        return now_ns + int(round((float(start["epoch_monotonic"]) - now_mono) * 1e9))
+    return now_ns + int(round(float(start.get("lead_s", 0.0)) * 1e9))
+
+
+class Run:
+    """One run of the four processes (see the module text).
+
+    :param record: the recording path (default recordings/run-<time>.mcap).
+    """
+
+    def __init__(self, config: RunConfig, record=None, overwrite: bool = False) -> None:
+        self.config = prepare(config).replace(supervised=True)
+        self.layout = Layout(self.config.prefix)
+        self.record_path = Path(record) if record is not None else default_recording_path()
+        self.overwrite = overwrite
+        self.supervisor = Supervisor(self.config)
+        self.session = None
+        self.writer = None
+        self.recorder = None
+        self.external = None                 # ExternalWatch of --external programs
+        self._entities: list = []
+        self.alive: set[str] = set()
+        self.lost: list[tuple[str, int]] = []        # (process, t_ms) died before the stop
+        self.stats: dict[str, dict] = {}
+        self.start_message: dict | None = None
+        self.state: dict | None = None
+        self.plant_first: dict | None = None
+        self.plant_last: dict | None = None
+        self.events: list[dict] = []
+        self._event_seq = 0
+        self.t_ms = 0
+        self._stopping = False
+        self._lock = threading.Lock()
+        self.wall_start = None
+        self.wall_end = None
+        self.end_t_ms: int | None = None
+        self.summary: dict | None = None
+
+    # ---- what the run sees ----
+
+    def _on_message(self, key: str, msg: dict) -> None:
+        lay = self.layout
+        t = msg.get("t_ms")
+        if isinstance(t, (int, float)) and t > self.t_ms:
+            self.t_ms = int(t)
+        if key == lay.setpoint and self.external is not None:
+            self.external.seen("cpu1")
+        if key == lay.state:
+            self.state = msg
+        elif key == lay.plant:
+            if self.plant_first is None:
+                self.plant_first = msg
+            if self.end_t_ms is None or msg.get("t_ms", 0) <= self.end_t_ms:
+                self.plant_last = msg
+        elif key.endswith("/events"):
+            with self._lock:
+                self.events.append(msg)
+
+    def _on_alive(self, sample) -> None:
+        import zenoh
+
+        proc = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.alive.discard(proc)
+            if not self._stopping and proc in PROCESSES:
+                self.lost.append((proc, self.t_ms))
+                if self.recorder is not None:
+                    self.recorder.forget(proc)
+                self._supervisor_event("lost", f"{proc} lost (its liveliness token disappeared)",
+                                       process_lost=proc)
+        else:
+            self.alive.add(proc)
+
+    def _on_stats(self, sample) -> None:
+        try:
+            msg = decode(sample.payload)
+        except UserError:
+            return
+        self.stats[str(msg.get("process"))] = msg
+
+    def _on_start(self, sample) -> None:
+        try:
+            self.start_message = decode(sample.payload)
+        except UserError:
+            return
+        if self.writer is not None and not self.config.lockstep:
+            self.writer.set_start(wall_start_ns(self.start_message))
+
+    def _supervisor_event(self, kind: str, text: str, **fields) -> None:
+        """An event of the supervisor, written to the recording directly."""
+        from runtime.zenoh_layout import encode
+
+        msg = {"t_ms": self.t_ms, "process": "supervisor", "kind": kind, "text": text}
+        msg.update(fields)
+        with self._lock:
+            self.events.append(msg)
+            self._event_seq += 1
+            msg["seq"] = self._event_seq
+        if self.writer is not None:
+            self.writer.write(self.layout.events("supervisor"), msg["t_ms"], msg["seq"], encode(msg))
+
+    # ---- start ----
+
+    def start(self, timeout_s: float = 120.0, external_timeout_s: float | None = None,
+              should_stop=None) -> "Run":
+        """Spawn the processes and wait until the run has started (with
+        ``--external``: until the outside programs have joined too; None: as
+        long as it takes, or until ``should_stop()``: Ctrl-C)."""
+        import zenoh
+
+        from station.recording.mcap_writer import RecordingWriter
+        from station.recording.run_recorder import RunRecorder
+        from hil_interface.zenoh_config import loopback_config
+
+        cfg = self.config
+        lay = self.layout
+        self.writer = RecordingWriter(self.record_path, {"settings": cfg.describe()},
+                                      overwrite=self.overwrite, robot=cfg.robot,
+                                      clock="virtual" if cfg.lockstep else "wall")
+        try:
+            listen, connect = cfg.ports.session("supervisor")
+            self.session = zenoh.open(loopback_config(listen, connect))
+            self._entities.append(self.session.liveliness().declare_token(lay.alive("supervisor")))
+            self._entities.append(self.session.liveliness().declare_subscriber(
+                lay.all_alive, self._on_alive, history=True))
+            self._entities.append(self.session.declare_subscriber(lay.all_stats, self._on_stats))
+            self._entities.append(self.session.declare_subscriber(lay.start, self._on_start))
+            self.recorder = RunRecorder(self.session, lay, self.writer, cfg.lockstep,
+                                        on_message=self._on_message)
+            for name in START_ORDER:
+                if name not in cfg.external:
+                    self.supervisor.spawn(name)
+            if cfg.external:
+                from station.external import ExternalWatch
+
+                self.external = ExternalWatch(cfg, self.session)
+                self._tell_external()
+            deadline = time.monotonic() + timeout_s
+            ext_deadline = time.monotonic() + (external_timeout_s or 0.0)
+            while not (set(PROCESSES) <= self.alive and self.start_message is not None):
+                dead = self.supervisor.exited()
+                if dead:
+                    raise UserError("process(es) exited during start-up: " + ", ".join(
+                        f"{n} (exit code {c})" for n, c in sorted(dead.items()))
+                        + "; see the messages above")
+                waiting = set(cfg.external) - self.alive        # outside programs not seen yet
+                if waiting and should_stop is not None and should_stop():
+                    raise KeyboardInterrupt                     # Ctrl-C while waiting for them
+                if waiting and external_timeout_s is None:
+                    deadline = time.monotonic() + timeout_s     # as long as it takes
+                elif waiting and time.monotonic() > ext_deadline:
+                    raise UserError(f"the external {', '.join(sorted(waiting))} did not join "
+                                    f"within {external_timeout_s:g} s")
+                if time.monotonic() > deadline:
+                    missing = sorted(set(PROCESSES) - self.alive)
+                    raise UserError(f"the run did not start within {timeout_s:g} s"
+                                    + (f" (not ready: {', '.join(missing)})" if missing else ""))
+                time.sleep(0.02)
+        except BaseException:
+            self.close()
+            raise
+        self.wall_start = time.monotonic()
+        if not cfg.lockstep:
+            # where t = 0 is on this host's monotonic clock (real time only:
+            # a lockstep recording holds nothing of the wall clock)
+            self._supervisor_event("start", "run started", epoch_monotonic=self.epoch,
+                                   wall_clock=datetime.datetime.now().isoformat(timespec="milliseconds"))
+        return self
+
+    def _tell_external(self) -> None:
+        from station.external import endpoints
+
+        for name in self.config.external:
+            ep = endpoints(self.config, name)
+            can_part = (f"CAN bus {ep['can']} (channel {ep['can_channel']}), "
+                        if "can" in ep else "")
+            print(f"v15 run: waiting for the external {name}: {can_part}Zenoh listen "
+                  f"{ep['listen']} (docs/byo_controller.md)", file=sys.stderr, flush=True)
+
+    # ---- running ----
+
+    @property
+    def epoch(self) -> float | None:
+        return None if self.start_message is None else float(self.start_message["epoch_monotonic"])
+
+    def finished(self) -> bool:
+        """The run reached its end (duration), or the hardware is gone."""
+        if "hardware" not in self.alive or not self.supervisor.is_alive("hardware"):
+            return True
+        if self.config.lockstep:
+            return self.recorder.finished.is_set()
+        d = self.config.duration_s
+        return d is not None and time.monotonic() >= self.epoch + d
+
+    def wait(self, stop: threading.Event | None = None, progress=None,
+             interval_s: float = 0.25) -> None:
+        """Until the run finished or ``stop`` is set; ``progress(run)`` every
+        ``interval_s``."""
+        next_progress = time.monotonic()
+        while not self.finished():
+            if stop is not None and stop.is_set():
+                break
+            if progress is not None and time.monotonic() >= next_progress:
+                progress(self)
+                next_progress += interval_s
+            time.sleep(0.01)
+        if progress is not None:
+            progress(self)
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        """Kill one process (fault injection in tests)."""
+        self.supervisor.kill(name, sig)
+
+    def ask(self, process_key: str, message: dict, timeout_s: float = 5.0) -> dict:
+        """A request on the run's session (``process_key``: a key of the layout)."""
+        return request(self.session, process_key, message, timeout_s)
+
+    # ---- stop ----
+
+    def _servo_off(self) -> bool:
+        """Servo power off first: cpu2 stops and opens the relays; True once
+        the hardware confirms no power."""
+        lay = self.layout
+        if "cpu2" in self.alive and "cpu2" not in self.config.external:
+            try:
+                request(self.session, lay.control("cpu2"), {"command": "servo_off"}, 5.0)
+            except RequestFailed:
+                pass
+        if "hardware" not in self.alive:
+            return False
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            try:
+                st = request(self.session, lay.world, {"command": "status"}, 2.0)
+            except RequestFailed:
+                return False
+            if not st.get("servo_powered"):
+                return True
+            time.sleep(0.02)
+        return False
+
+    def stop(self) -> dict:
+        """The ordered shutdown; returns the summary (also ``self.summary``)."""
+        if self.summary is not None:
+            return self.summary
+        cfg = self.config
+        self._stopping = True
+        self.end_t_ms = self._end_time()
+        self.wall_end = time.monotonic()
+        powered_off = self._servo_off()
+        if cfg.lockstep and self.recorder is not None:
+            deadline = time.monotonic() + 5.0
+            while not self.recorder.caught_up() and time.monotonic() < deadline:
+                time.sleep(0.01)
+        final_stats = {}
+        for name in PROCESSES:
+            if name in self.alive:
+                try:
+                    final_stats[name] = request(self.session, self.layout.control(name),
+                                                {"command": "stats"}, 5.0)
+                except RequestFailed:
+                    pass
+        for name, st in self.stats.items():
+            final_stats.setdefault(name, st)
+        codes = self.supervisor.stop(STOP_ORDER)
+        if self.recorder is not None:
+            time.sleep(0.05)      # the last events of the stopping processes
+            self.recorder.close()
+        for name in STOP_ORDER:
+            if name in cfg.external:
+                continue
+            code = codes.get(name)
+            self._supervisor_event("exit", f"{name} exited (code {code})", exit_code=code,
+                                   exited=name)
+        self.summary = self._summary(final_stats, codes, powered_off)
+        if self.writer is not None:
+            self.writer.close(self.summary_for_recording())
+        self.close()
+        return self.summary
+
+    def _end_time(self) -> int:
+        if self.config.lockstep:
+            fin = self.recorder.finished.is_set() if self.recorder is not None else False
+            if fin and self.config.duration_ms is not None:
+                return self.config.duration_ms
+            return self.t_ms
+        if self.epoch is None:
+            return 0
+        t = int((time.monotonic() - self.epoch) * 1000)
+        d = self.config.duration_ms
+        return min(t, d) if d is not None else t
+
+    def _summary(self, stats: dict, codes: dict, powered_off: bool) -> dict:
+        cfg = self.config
+        tasks = {p: s.get("tasks", {}) for p, s in sorted(stats.items())}
+        missed = sum(t.get("missed", 0) for ts in tasks.values() for t in ts.values())
+        cpu2 = stats.get("cpu2", {})
+        jitter = {"p50": 0.0, "p99": 0.0, "max": 0.0}
+        if not cfg.lockstep:
+            for ts in tasks.values():
+                for t in ts.values():
+                    for k in jitter:
+                        jitter[k] = max(jitter[k], float(t.get(f"{k}_ms", 0.0)))
+        energy = 0.0
+        if self.plant_first is not None and self.plant_last is not None:
+            energy = float(self.plant_last["energy_J"]) - float(self.plant_first["energy_J"])
+        faults = []
+        with self._lock:
+            events = list(self.events)
+        for ev in events:
+            if ev.get("kind") in FAULT_EVENTS or (ev.get("kind") == "power"
+                                                  and not ev.get("servo_powered")
+                                                  and "watchdog" in ev.get("text", "")):
+                faults.append(f"{ev.get('t_ms')} ms: {ev.get('process')}: {ev.get('text')}")
+        for name, code in sorted(codes.items()):
+            if code not in (0, None):
+                faults.append(f"{name} exited with code {code}")
+        wall = (self.wall_end or time.monotonic()) - (self.wall_start or time.monotonic())
+        duration = (self.end_t_ms or 0) / 1000.0
+        return {
+            "duration_s": duration,
+            "cycles": int(cpu2.get("cycles", 0)),
+            "missed_cycles": int(missed),
+            "stale_setpoints": int(cpu2.get("stale_setpoints", 0)),
+            "jitter_ms": jitter,
+            "energy_J": round(energy, 6),
+            "faults": faults,
+            "recording": str(self.record_path),
+            "mode": cfg.mode,
+            "wall_s": round(wall, 3),
+            "speed": round(duration / wall, 3) if wall > 0 else None,
+            "servo_off_confirmed": powered_off,
+            "tasks": tasks,
+            "exit_codes": codes,
+        }
+
+    def summary_for_recording(self) -> dict:
+        """The summary without what depends on the wall clock (a lockstep
+        recording is the same on every run of its settings)."""
+        s = dict(self.summary or {})
+        if self.config.lockstep:
+            for k in ("wall_s", "speed", "recording"):
+                s.pop(k, None)
+            s["tasks"] = {p: {n: {k: v for k, v in t.items() if k in ("cycles", "missed", "errors",
+                                                                       "period_ms")}
+                              for n, t in ts.items()} for p, ts in s.get("tasks", {}).items()}
+        return s
+
+    # ---- teardown ----
+
+    def close(self) -> None:
+        """Kill whatever is left (by pid) and close the session and the file."""
+        self._stopping = True
+        self.supervisor.close()
+        if self.external is not None:
+            self.external.close()
+            self.external = None
+        if self.recorder is not None:
+            try:
+                self.recorder.close()
+            except Exception:  # noqa: BLE001
+                pass
+        close_session(self.session, self._entities)
+        self.session = None
+        if self.writer is not None and not self.writer.closed:
+            self.writer.close()
+
+    def __enter__(self) -> "Run":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        if exc[0] is None and self.summary is None:
+            self.stop()
+        self.close()
+
+
+class _Flag:
+    """A stop flag a signal handler may set: no lock (the handler runs in the
+    main thread, possibly inside a lock of the code it interrupts)."""
+
+    def __init__(self) -> None:
+        self.value = False
+
+    def set(self) -> None:
+        self.value = True
+
+    def is_set(self) -> bool:
+        return self.value
+
+
+def run_with_signals(run: Run, progress=None) -> dict:
+    """Start, wait, stop: Ctrl-C or SIGTERM stops the run in order (a second
+    one kills every process at once)."""
+    stop = _Flag()
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.getsignal(s) for s in signals}
+
+    def handler(signum, frame):
+        if stop.is_set():
+            run.supervisor.kill_all()
+            raise KeyboardInterrupt
+        stop.set()
+
+    for s in signals:
+        signal.signal(s, handler)
+    try:
+        run.start(should_stop=stop.is_set)
+        run.wait(stop, progress)
+        return run.stop()
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        run.close()
+
+
+def progress_line(run: Run) -> None:
+    """One status line on the terminal (stderr), rewritten in place."""
+    st = run.state or {}
+    pl = run.plant_last or {}
+    e0 = (run.plant_first or {}).get("energy_J", 0.0)
+    d = run.config.duration_s
+    t = run.t_ms / 1000.0
+    line = (f"\r t = {t:7.2f}" + (f" / {d:g}" if d else "") + " s"
+            f"  cycles {st.get('cycle', 0)}  stale {st.get('stale', 0)}"
+            f"  servo {'on ' if st.get('servo_on') else 'off'}"
+            f"  energy {pl.get('energy_J', e0) - e0:8.2f} J  mode {st.get('mode', '-')}   ")
+    sys.stderr.write(line)
+    sys.stderr.flush()

@@ -1,0 +1,146 @@
+"""Starts the processes of a run and makes sure none outlives it.
+
+- children are started with multiprocessing's "spawn" method (Zenoh does
+  not survive fork; every child opens its own sessions), their stdout
+  redirected to stderr (the supervisor's stdout carries ``--json``);
+- a child ignores SIGINT (the terminal's Ctrl-C reaches the whole process
+  group; the supervisor orders the shutdown), stops cleanly on SIGTERM and
+  on its parent's death (PR_SET_PDEATHSIG, a parent-pid watch and the
+  supervisor's liveliness token);
+- :meth:`Supervisor.stop` stops the children one by one in the given order:
+  SIGTERM, a grace period, then SIGKILL, each by its pid; :meth:`kill_all`
+  (and the ``with`` block's exit, and ``atexit``) kills whatever is left.
+"""
+
+from __future__ import annotations
+
+import atexit
+import multiprocessing as mp
+import os
+import signal
+import sys
+
+from runtime.run_config import RunConfig
+
+__all__ = ["Supervisor", "child_main"]
+
+
+def child_main(name: str, config: RunConfig) -> None:
+    """Entry point of a spawned child: the process ``name`` of the run."""
+    spawner = mp.parent_process()
+    parent = spawner.pid if spawner is not None else os.getppid()
+    if config.supervised:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        from v15base.child_process import die_with_parent
+
+        die_with_parent()           # from the first moment: start-up can take a while
+        if os.getppid() != parent:  # the parent died before that
+            os._exit(1)
+    try:
+        os.dup2(2, 1)            # keep the supervisor's stdout for its own output
+    except OSError:
+        pass
+    sys.stdout = sys.stderr
+    from controller.processes import process_main
+
+    code = 1
+    try:
+        code = int(process_main(name)(config) or 0)
+    except KeyboardInterrupt:
+        code = 130
+    except Exception as exc:  # noqa: BLE001 - one line on stderr, the supervisor reports it
+        from v15base.errors import UserError
+
+        if isinstance(exc, UserError):
+            print(f"v15 {name}: error: {exc}", file=sys.stderr)
+            code = 2
+        else:
+            raise
+    sys.stderr.flush()
+    os._exit(code)
+
+
+class Supervisor:
+    """The child processes of one run, by name."""
+
+    def __init__(self, config: RunConfig) -> None:
+        self.config = config
+        self._ctx = mp.get_context("spawn")
+        self.procs: dict[str, mp.process.BaseProcess] = {}
+        self.exit_codes: dict[str, int | None] = {}
+        atexit.register(self.kill_all)
+
+    def spawn(self, name: str) -> int:
+        """Start process ``name``; its pid."""
+        p = self._ctx.Process(target=child_main, args=(name, self.config), name=f"v15-{name}")
+        p.start()
+        self.procs[name] = p
+        return p.pid
+
+    def pid(self, name: str) -> int | None:
+        p = self.procs.get(name)
+        return None if p is None else p.pid
+
+    def pids(self) -> dict[str, int]:
+        return {n: p.pid for n, p in self.procs.items()}
+
+    def is_alive(self, name: str) -> bool:
+        p = self.procs.get(name)
+        return p is not None and p.is_alive()
+
+    def exited(self) -> dict[str, int]:
+        """Children that have exited, with their exit codes."""
+        return {n: p.exitcode for n, p in self.procs.items() if p.exitcode is not None}
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        """Send ``sig`` to child ``name`` (tests kill processes mid-run)."""
+        p = self.procs[name]
+        if p.is_alive():
+            os.kill(p.pid, sig)
+
+    def stop(self, order, grace_s: float = 5.0) -> dict[str, int | None]:
+        """Stop the children in ``order`` (SIGTERM, wait, SIGKILL); exit codes."""
+        for name in order:
+            p = self.procs.get(name)
+            if p is None:
+                continue
+            if p.is_alive():
+                try:
+                    os.kill(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+                p.join(grace_s)
+            if p.is_alive():
+                try:
+                    os.kill(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.join(5.0)
+            self.exit_codes[name] = p.exitcode
+        return dict(self.exit_codes)
+
+    def kill_all(self) -> None:
+        """SIGKILL every child still running, by pid, and reap it (also from a
+        signal handler: no lock; children are added by the main thread only)."""
+        for name, p in list(self.procs.items()):
+            try:
+                if p.is_alive():
+                    os.kill(p.pid, signal.SIGKILL)
+                p.join(5.0)
+                self.exit_codes.setdefault(name, p.exitcode)
+            except (ProcessLookupError, ValueError, AssertionError):
+                pass
+
+    def close(self) -> None:
+        self.kill_all()
+        try:
+            atexit.unregister(self.kill_all)
+        except Exception:  # noqa: BLE001
+            pass
+
+    def __enter__(self) -> "Supervisor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
