@@ -38,7 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.validation.execute import execute  # noqa: E402
 from planner.validation.plan_rows import plan_rows  # noqa: E402
-from planner.validation.report import build_report, default_out  # noqa: E402
+from planner.validation.report import build_report  # noqa: E402
+from v15base.out_folder import default_out  # noqa: E402
 
 TARGET_AGREE_PCT = 5.0
 TARGET_SAVING_PCT = 76.0

@@ -34,7 +34,8 @@ from controller.faults import Fault, FaultLatch
 from controller.hardware_parameters import hardware_parameters
 from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles
-from controller.law import ControllerLaw, HoldState, make_law
+from controller.law import make_law
+from controller.law_protocol import ControllerLaw, HoldState
 from controller.master import MasterInput, MasterSequence, Mode, OperatorMessages
 from controller.setpoint_buffer import SetpointBuffer
 from controller.software_encoder import SoftwareEncoder, max_counts_per_cycle

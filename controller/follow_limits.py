@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot_model.parameters import Robot, load_robot
+
 __all__ = ["CONTROLLER_PERIOD_S", "FollowLimits", "follow_limits"]
 
 CONTROLLER_PERIOD_S = 0.01      # CPU_2's period unless a run says otherwise
@@ -101,8 +103,6 @@ def follow_limits(robot, period_s: float = CONTROLLER_PERIOD_S) -> FollowLimits 
     """The bounds of ``robot`` (a name of robots.toml or a Robot) at the
     controller period ``period_s``; None for an arm without drives in
     robots.toml (the single-link arm: no bound known)."""
-    from robot_model.parameters import Robot, load_robot
-
     r = load_robot(robot) if isinstance(robot, str) else robot
     if not isinstance(r, Robot):
         return None

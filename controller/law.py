@@ -19,6 +19,7 @@ and closes them after the switch away.
 
 >>> law_parameters("pi", period_s=0.01, settings={"K_P": 4000}).K_P.tolist()
 [4000.0, 4000.0, 4000.0]
+>>> from controller.law_protocol import HoldState
 >>> law = make_law("pi", "v15")
 >>> law.reset(HoldState(q=[0.0, 0.0, 0.0], servo_counts=[0, 0, 0]))
 >>> law.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]).tolist()
@@ -27,51 +28,16 @@ and closes them after the switch away.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Callable, Protocol, Sequence, runtime_checkable
+from dataclasses import replace
+from typing import Any, Callable
 
-import numpy as np
-
+from controller.impedance.law import ImpedanceLaw
+from controller.impedance.parameters import ImpedanceParameters, parameters_with
+from controller.law_protocol import ControllerLaw
+from controller.pi_law import PiGains, PiLaw
 from v15base.errors import UserError
 
-__all__ = ["ControllerLaw", "HoldState", "check_law", "law_devices", "law_names", "law_parameters",
-           "make_law", "register_law"]
-
-
-@dataclass(frozen=True)
-class HoldState:
-    """Where a law starts from: the joint angles being held (rad) and the servo
-    counts being output now (None: nothing was output, e.g. after power-on)."""
-
-    q: Sequence[float]
-    servo_counts: Sequence[int] | None = None
-
-
-@runtime_checkable
-class ControllerLaw(Protocol):
-    """One controller of CPU_2 (PI joint position, impedance, ...)."""
-
-    name: str
-
-    @property
-    def period(self) -> float:
-        """Controller period (s) the law's parameters are meant for."""
-
-    @property
-    def parameters(self) -> Any:
-        """The law's current parameters (gains, period, ...)."""
-
-    def validate(self, parameters: Any) -> Any:
-        """Check parameters without applying them; raise UserError naming the fault."""
-
-    def set_parameters(self, parameters: Any) -> None:
-        """Apply validated parameters; they take effect at the next update."""
-
-    def reset(self, state: HoldState | None = None) -> None:
-        """Clear the law's state; with a HoldState, start bumpless from it."""
-
-    def update(self, setpoint: Sequence[float], measured: Sequence[float]) -> np.ndarray:
-        """One cycle: int64 servo driver counts per joint, clipped."""
+__all__ = ["check_law", "law_devices", "law_names", "law_parameters", "make_law", "register_law"]
 
 
 _FACTORIES: dict[str, Callable[..., ControllerLaw]] = {}
@@ -134,10 +100,6 @@ _PI_SETTINGS = ("K_P", "K_I", "limit")
 
 
 def _pi_parameters(period_s: float, settings: dict, base=None):
-    from dataclasses import replace
-
-    from controller.pi_law import PiGains
-
     unknown = [n for n in settings if n not in _PI_SETTINGS]
     if unknown:
         raise UserError(f"unknown PI parameter {unknown[0]!r}; known: {', '.join(_PI_SETTINGS)}")
@@ -151,23 +113,15 @@ def _pi_parameters(period_s: float, settings: dict, base=None):
 
 
 def _impedance_parameters(period_s: float, settings: dict, base=None):
-    from dataclasses import replace
-
-    from controller.impedance.parameters import ImpedanceParameters, parameters_with
-
     p = base if base is not None else ImpedanceParameters()
     return parameters_with(replace(p, period=period_s), settings)
 
 
 def _pi_factory(robot, parameters=None) -> ControllerLaw:
-    from controller.pi_law import PiLaw
-
     return PiLaw.for_robot(robot, parameters)
 
 
 def _impedance_factory(robot, parameters=None) -> ControllerLaw:
-    from controller.impedance.law import ImpedanceLaw
-
     return ImpedanceLaw(robot, parameters)
 
 

@@ -35,6 +35,7 @@ from typing import Sequence
 
 import numpy as np
 
+from robot_model.parameters import load_robot
 from v15base.errors import UserError
 
 __all__ = ["PiGains", "PiLaw", "servo_direction_matrix"]
@@ -131,8 +132,6 @@ class PiLaw:
 
     @classmethod
     def for_robot(cls, robot="v15", gains: PiGains | None = None) -> "PiLaw":
-        from robot_model.parameters import load_robot
-
         r = load_robot(robot) if isinstance(robot, str) else robot
         return cls(servo_direction_matrix(r.drives.motor_to_joint), gains)
 

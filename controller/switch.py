@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.law import ControllerLaw, HoldState
+from controller.law_protocol import ControllerLaw, HoldState
 from v15base.errors import UserError
 
 __all__ = ["ControllerSwitch"]

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -20,6 +21,7 @@ __all__ = ["register"]
 
 
 def _read_script(path: str) -> tuple[str, str]:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from io_emulator.script import MAX_TEXT
 
     if path == "-":
@@ -53,6 +55,7 @@ def _format(record: dict) -> str:
 
 
 def _run(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from io_emulator.faults import load_faults
     from io_emulator.hardware import HardwareEmulator
     from io_emulator.script import parse_script, run_script
@@ -68,6 +71,7 @@ def _run(args) -> int:
 
 
 def _map(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from io_emulator.hardware import HardwareEmulator
 
     with HardwareEmulator(args.robot) as hw:
@@ -83,11 +87,16 @@ def _map(args) -> int:
 
 
 def _serve(args) -> int:
-    import os
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from hil_interface.zenoh_config import (
+        ROUTER_ENV,
+        check_channel,
+        check_endpoint,
+        check_listen_free,
+        check_router_endpoint,
+    )
     from io_emulator.server import serve
-    from hil_interface.zenoh_config import (ROUTER_ENV, check_channel, check_endpoint,
-                                          check_listen_free, check_router_endpoint)
 
     listen = [check_endpoint(e) for e in args.listen]
     connect = [check_endpoint(e) for e in args.connect]

@@ -17,10 +17,13 @@ PROBLEM is a built-in problem name (see ``v15 plan --help``) or a TOML file.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import shlex
 import sys
 import time
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 
 from planner.methods import METHOD_NAMES, PARALLEL_METHODS, make_method
 from planner.splines import KINDS
@@ -31,6 +34,7 @@ __all__ = ["register"]
 
 
 def _problem(args):
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.problem import load_problem
 
     return load_problem(args.problem).with_robot(getattr(args, "robot", None))
@@ -95,8 +99,8 @@ class ProgressLine:
 
 def _executor(args, problem, parallel: bool):
     """The executor context of the options (None: evaluate in this process)."""
-    import contextlib
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.parallel import open_executor
 
     if args.executor == "serial" or not parallel:
@@ -107,8 +111,8 @@ def _executor(args, problem, parallel: bool):
 
 
 def _run_with(args, problem, method, parallel, label, representation=None):
-    from concurrent.futures.process import BrokenProcessPool
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.evaluation import Evaluator
 
     progress = None if args.quiet else ProgressLine(label)
@@ -122,6 +126,7 @@ def _run_with(args, problem, method, parallel, label, representation=None):
 
 
 def _plan(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from controller.setpoint_file import write_setpoints
 
     if args.representation is not None and args.method != "powell":
@@ -148,6 +153,7 @@ def _plan(args) -> int:
         out["workers"] = args.workers
         out["setpoints"] = None
         if args.plot:
+            # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
             from planner.plots import plan_figures
 
             out["figures"] = plan_figures(problem, result, args.plot)
@@ -182,8 +188,8 @@ def _plan(args) -> int:
 
 
 def _study(args) -> int:
-    from concurrent.futures.process import BrokenProcessPool
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.study import final_energies, random_start_study
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -193,8 +199,7 @@ def _study(args) -> int:
             summary = random_start_study(problem, args.n, methods, args.seed, executor,
                                          args.max_evaluations)
         if args.plot:
-            from pathlib import Path
-
+            # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
             from planner.plots import study_figure
 
             Path(args.plot).mkdir(parents=True, exist_ok=True)
@@ -216,6 +221,7 @@ def _study(args) -> int:
 
 
 def _add_executor_options(p) -> None:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.parallel import EXECUTORS
 
     p.add_argument("--workers", type=int, default=None, metavar="N",
@@ -234,6 +240,7 @@ def _add_robot_option(p) -> None:
 
 
 def register(sub) -> None:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.problem import builtin_problems
 
     names = ", ".join(builtin_problems())

@@ -50,10 +50,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.setpoint_file import read_setpoints
+from planner.collocation_dynamics import SymbolicDrives, rnea_symbolic
+from planner.energy_inverse import InverseDynamicsModel
 from planner.evaluation import Evaluator
 from planner.optimizer import MethodError, Optimizer, Result
 from planner.splines import c1_cubic
 from planner.trajectory import TimeDomainTrajectory
+from robot_model.parameters import SingleLinkArm
 
 __all__ = ["Collocation", "CollocationResult", "bump_trajectory", "snap_dwells",
            "warm_start_trajectory", "warp_trajectory"]
@@ -82,8 +86,6 @@ class CollocationResult(Result):
 def warm_start_trajectory(path, problem) -> TimeDomainTrajectory:
     """A setpoint file (any method's result) as a C1 cubic through its
     samples, checked against the problem's robot and end states."""
-    from controller.setpoint_file import read_setpoints
-
     sp = read_setpoints(path, problem.robot_name)
     if sp.q.shape[1] != problem.n_joints:
         raise MethodError(f"{path}: --warm-start has {sp.q.shape[1]} joints, the problem "
@@ -138,8 +140,6 @@ class _Model:
     def __init__(self, problem, eps: float) -> None:
         import casadi as ca
 
-        from robot_model.parameters import SingleLinkArm
-
         robot = problem.robot
         J = problem.n_joints
         q, qd, qdd = ca.SX.sym("q", J), ca.SX.sym("qd", J), ca.SX.sym("qdd", J)
@@ -149,8 +149,6 @@ class _Model:
             limited = tau
             pieces = [tau * qd] if problem.energy.actuator == "B2" else []
         else:
-            from planner.collocation_dynamics import SymbolicDrives, rnea_symbolic
-
             drives = SymbolicDrives(robot)
             tau_j = rnea_symbolic(robot, q, qd, qdd)
             omega, tau_m, i = drives.motor(qd, qdd, tau_j, eps)
@@ -481,8 +479,6 @@ class Collocation(Optimizer):
         if problem.energy.model != "closed-loop":
             return ev.evaluate(trajectory).cost
         if self._inverse is None:
-            from planner.energy_inverse import InverseDynamicsModel
-
             self._inverse = InverseDynamicsModel(problem.robot, 2001, quantity=problem.quantity,
                                                  limit=problem.limit)
         r = self._inverse.evaluate(trajectory)
@@ -492,8 +488,6 @@ class Collocation(Optimizer):
     def _dwell_tolerance(problem, eps: float):
         """Joint speed below which a run of mesh nodes is a dwell: eps (motor
         rad/s) through each joint's own gear ratio; None for the single link."""
-        from robot_model.parameters import SingleLinkArm
-
         robot = problem.robot
         if isinstance(robot, SingleLinkArm):
             return None

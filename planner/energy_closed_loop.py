@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.hardware_parameters import hardware_parameters
 from controller.pi_law import PiGains, PiLaw
-from station.timing import direct_closed_loop
-from robot_model.parameters import ParameterError, Robot, load_robot
 from planner.energy import EnergyResult
+from plant_fmu.plant import Plant
+from robot_model.parameters import ParameterError, Robot, load_robot
+from station.timing import direct_closed_loop
 
 __all__ = ["ClosedLoopModel"]
 
@@ -52,8 +54,6 @@ class ClosedLoopModel:
             raise ParameterError(
                 f"robot {self.robot.name!r} has no servo amplifier: no closed-loop model")
         try:
-            from controller.hardware_parameters import hardware_parameters
-
             hardware_parameters(self.robot)
         except ParameterError as exc:
             raise ParameterError(f"the closed-loop model needs the I/O figures of robot "
@@ -74,8 +74,6 @@ class ClosedLoopModel:
     def plant(self):
         """The one Plant instance, reset (not reloaded) for every run."""
         if self._plant is None:
-            from plant_fmu.plant import Plant
-
             self._plant = Plant(self.robot, overrides=self.plant_overrides)
         return self._plant
 

@@ -24,11 +24,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from robot_model.parameters import Robot, load_robot
-from robot_model.pinocchio_model import PinocchioArm
 from planner.drive_model import MEASURES, DriveModel
 from planner.energy import EnergyResult
 from planner.trajectory import integration_samples
+from robot_model.parameters import Robot, load_robot
+from robot_model.pinocchio_model import PinocchioArm
 
 __all__ = ["InverseDynamicsModel", "default_quantity"]
 

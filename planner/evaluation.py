@@ -26,6 +26,8 @@ import time
 from collections import OrderedDict
 from typing import Callable, Iterable
 
+from planner.parallel import evaluate_all
+
 __all__ = ["Evaluator"]
 
 
@@ -116,8 +118,6 @@ class Evaluator:
         keys = list(todo)
         first = [trajectories[todo[k][0]] for k in keys]
         if self.executor is not None and len(first) > 1:
-            from planner.parallel import evaluate_all
-
             results = evaluate_all(self.executor, self.problem, first)
         else:
             results = [self.problem.evaluate(tr) for tr in first]

@@ -38,8 +38,14 @@ from planner.evaluation import Evaluator
 from planner.grid import PassSchedule, tessellate
 from planner.mdp import BudgetExhausted, backward_pass, pass_trajectories
 from planner.optimizer import Optimizer, Result
-from planner.phase_stages import (AXIS_DEVICES, crossings, joint_curve, phase_trajectory,
-                                   user_vertices)
+from planner.phase_stages import (
+    AXIS_DEVICES,
+    crossings,
+    joint_curve,
+    phase_trajectory,
+    user_vertices,
+)
+from planner.phase_start import phase_start_vertices
 from planner.trajectory import TimeDomainTrajectory
 
 __all__ = ["MdpPhase", "initial_vertices"]
@@ -54,8 +60,6 @@ def initial_vertices(problem, initial=None, **start_options) -> tuple[np.ndarray
             return tuple(np.asarray(v, float).copy() for v in problem.phase_vertices)
         initial = problem.initial_time_domain()
     if isinstance(initial, TimeDomainTrajectory):
-        from planner.phase_start import phase_start_vertices
-
         start_options.setdefault("axis_fraction", problem.axis_fraction)
         start_options.setdefault("points_per_segment", problem.points_per_segment)
         return phase_start_vertices(initial, **start_options)

@@ -108,6 +108,7 @@ def make_method(name: str, *, max_evaluations: int | None = None, stages=None, p
     if phase_spacing is not None:
         phase_kw["spacing"] = float(phase_spacing)
     try:
+        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
         from planner.baselines import Annealing, DifferentialEvolution, DualAnnealing, FullDp
         from planner.mdp_phase import MdpPhase
         from planner.mdp_time import MdpTime
@@ -115,6 +116,7 @@ def make_method(name: str, *, max_evaluations: int | None = None, stages=None, p
         if name == "powell":
             return Powell(max_evaluations=max_evaluations)
         if name == "collocation":
+            # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
             from planner.collocation import Collocation
 
             return Collocation(warm_start=warm_start, max_evaluations=max_evaluations)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import cached_property, partial
 from multiprocessing import get_context
 
+from planner.problem import parse_problem
 from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 
@@ -98,8 +99,6 @@ def worker_problem(spec):
         return spec
     p = _WORKER_PROBLEMS.get(spec.key)
     if p is None:
-        from planner.problem import parse_problem
-
         p = parse_problem(spec.text, spec.source)
         if spec.model_robot and spec.model_robot != p.model_robot:
             p = p.with_robot(spec.model_robot)

@@ -35,7 +35,7 @@ import numpy as np
 from scipy.optimize import brentq, least_squares
 
 from planner.bspline import PhaseCurve
-from planner.phase_stages import build_curve
+from planner.phase_stages import build_curve, phase_trajectory
 from planner.trajectory import TimeDomainTrajectory
 
 __all__ = ["axis_times", "phase_start", "phase_start_vertices"]
@@ -212,8 +212,6 @@ def _fit_joint(V0, free, t, q_target, qd_target, qdd_target, T, curve, w_v, w_a,
 
 def phase_start(problem, traj: TimeDomainTrajectory, **options):
     """The problem's phase-space trajectory started from ``traj``."""
-    from planner.phase_stages import phase_trajectory
-
     options.setdefault("axis_fraction", problem.axis_fraction)
     options.setdefault("points_per_segment", problem.points_per_segment)
     period = options.pop("sample_period", None)

@@ -21,6 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from planner.trajectory import integration_samples
+
 __all__ = ["current_trace", "plan_figures", "study_figure"]
 
 
@@ -37,7 +39,6 @@ def current_trace(problem, traj) -> tuple[np.ndarray, np.ndarray, str]:
     if kind == "closed-loop":
         run = model.run_setpoints(model.cycle_setpoints(traj))
         return run.t, run.current, "armature current (A)"
-    from planner.trajectory import integration_samples
 
     s = integration_samples(traj, model.samples)
     if kind == "single-link":

@@ -13,6 +13,7 @@ and phase-space control vertices), and turns a trajectory into a cost
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -20,12 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
-from robot_model.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
+from controller.pi_law import PiGains
 from planner.bspline import PhaseCurve, PhaseTrajectory
+from planner.drive_model import MEASURES
 from planner.energy import LIMITED_QUANTITIES, EnergyResult
+from planner.energy_closed_loop import ClosedLoopModel
+from planner.energy_inverse import InverseDynamicsModel, default_quantity
 from planner.penalties import Penalties
-from planner.splines import KINDS, build_spline
+from planner.robot_choice import controller_robot, resolve_robot
+from planner.single_link import ACTUATORS, SingleLinkModel
+from planner.splines import KINDS, build_spline, c2_slopes
 from planner.trajectory import TimeDomainTrajectory
+from robot_model.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
 from v15base.errors import UserError
 from v15base.text_file import read_text_file
 from v15base.toml_fields import Fields
@@ -185,8 +192,6 @@ class Problem:
     @property
     def robot(self):
         if self.model_robot:
-            from planner.robot_choice import resolve_robot
-
             return resolve_robot(self.model_robot)
         return load_robot(self.robot_name)
 
@@ -194,9 +199,6 @@ class Problem:
         """This problem with its model built on ``spec`` (a robot of robots.toml
         or a robot file; ``None`` or the problem's own robot: unchanged). The
         robot must drive the same joints with the same controller."""
-        import dataclasses
-
-        from planner.robot_choice import resolve_robot
 
         if spec is None or str(spec) == self.robot_name:
             return self
@@ -233,8 +235,6 @@ class Problem:
         w = self.time_initial
         slopes = self.knot_slopes
         if slopes is None:
-            from planner.splines import c2_slopes
-
             slopes = c2_slopes(self.knots, self.knot_values, w * self.qd_start, w * self.qd_end)
         else:
             slopes = slopes.copy()
@@ -327,16 +327,10 @@ class Problem:
 def _make_model(p: Problem):
     e = p.energy
     if e.model == "inverse":
-        from planner.energy_inverse import InverseDynamicsModel
-
         return InverseDynamicsModel(p.robot, e.samples, e.measure, e.include_quiescent,
                                     p.quantity, p.limit)
     if e.model == "single-link":
-        from planner.single_link import SingleLinkModel
-
         return SingleLinkModel(p.robot, e.actuator, e.samples, p.limit)
-    from controller.pi_law import PiGains
-    from planner.energy_closed_loop import ClosedLoopModel
 
     overrides = {} if e.plant_step is None else {"step_size": e.plant_step}
     return ClosedLoopModel(p.robot, PiGains(period=e.period), e.settle_s, overrides)
@@ -384,8 +378,6 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
     model_robot = None
     if robot_name not in robot_names():
         # a robot file (v15 identify's), relative to the problem file's folder
-        from planner.robot_choice import controller_robot, resolve_robot
-
         here = Path(source).parent if Path(source).is_file() else None
         try:
             robot = resolve_robot(robot_name, here)
@@ -435,8 +427,6 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
 
     et = top.table("energy", required=True)
     model = et.string("model", choices=ENERGY_MODELS)
-    from planner.drive_model import MEASURES
-    from planner.single_link import ACTUATORS
 
     energy = EnergySpec(
         model=model,
@@ -462,8 +452,6 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
     if single:
         default_q, default_limit = "torque", robot.tau_max
     else:
-        from planner.energy_inverse import default_quantity
-
         default_q = "current" if model == "closed-loop" else default_quantity(robot)
         default_limit = None
     quantity = lt.string("quantity", default_q, choices=LIMITED_QUANTITIES)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from planner.validation.truth import load_truth
+from robot_model.parameters import load_robot, robot_names
 from v15base.errors import UserError
 
 __all__ = ["controller_robot", "resolve_robot"]
@@ -24,8 +26,6 @@ def resolve_robot(spec, relative_to=None):
     """The Robot of a name of robots.toml or of a robot file (a path; relative
     to the folder ``relative_to`` if given and the path is relative). The
     file is read again when it changes. UserError names what is wrong."""
-    from robot_model.parameters import load_robot, robot_names
-
     spec = str(spec)
     if spec in robot_names():
         return load_robot(spec)
@@ -37,8 +37,6 @@ def resolve_robot(spec, relative_to=None):
                         "and no such robot file")
     key = (str(path.resolve()), path.stat().st_mtime_ns)
     if key not in _cache:
-        from planner.validation.truth import load_truth
-
         try:
             _cache[key] = load_truth(str(path)).robot
         except UserError as exc:

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from robot_model.parameters import SingleLinkArm, load_robot
 from planner.drive_model import trapezoid
 from planner.energy import EnergyResult
 from planner.trajectory import integration_samples
+from robot_model.parameters import SingleLinkArm, load_robot
 
 __all__ = ["ACTUATORS", "SingleLinkModel"]
 

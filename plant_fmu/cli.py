@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from plant_fmu.build import build_fmu
 
@@ -33,8 +34,8 @@ def register(sub) -> None:
 
 
 def _urdf(args) -> int:
-    from pathlib import Path
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from robot_model.urdf import urdf
     from v15base.errors import UserError
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import hashlib
 from xml.sax.saxutils import quoteattr
 
-from robot_model.parameters import load_robot
 from plant_fmu.variables import STATES, Variable, bool_variables, parameter_values, real_variables
+from robot_model.parameters import load_robot
 
 __all__ = [
     "MODEL_IDENTIFIER",

@@ -13,6 +13,7 @@ planner) takes its figures from here.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -249,8 +250,6 @@ def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
     """A three-joint robot called ``name``: robot ``base``'s table with
     ``overrides`` laid over it as robots.toml's own ``base`` does (a truth
     plant of planner/validation); ParameterError names what is wrong."""
-    import dataclasses
-
     try:
         robot = _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
     except (AttributeError, TypeError, ValueError, OverflowError, np.linalg.LinAlgError) as exc:

@@ -24,6 +24,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from robot_model.parameters import Robot, load_robot
+from v15base.errors import UserError
 
 __all__ = ["FRAMES", "link_transforms", "quaternion_rpy", "urdf"]
 
@@ -33,8 +34,6 @@ FRAMES = ("base_link", "link1", "link2", "link3", "tool")
 def _robot(robot) -> Robot:
     r = load_robot(robot) if isinstance(robot, str) else robot
     if not isinstance(r, Robot):
-        from v15base.errors import UserError
-
         raise UserError(f"robot {getattr(r, 'name', robot)!r}: no URDF (not a three-joint arm)")
     return r
 

@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 
-from controller.law import check_law
 from runtime.run_config import PLANNERS, Ports, RunConfig
 from v15base.errors import UserError
 
@@ -136,6 +135,9 @@ def config_from_args(args, supervised: bool) -> RunConfig:
         planner_period_ms=args.planner_period_ms, loopread=loop,
         expect=tuple(x for x in expect.split(",") if x), supervised=supervised, nice=args.nice,
         rt_priority=args.rt_priority, external=tuple(getattr(args, "external", None) or ()))
+    # deferred: start-up cost (the laws import scipy and pinocchio; `v15` builds this parser)
+    from controller.law import check_law
+
     check_law(config)     # the law's name and parameters, before any process starts
     return config
 

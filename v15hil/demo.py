@@ -22,8 +22,11 @@ model and executed: the before/after table.
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
+
 from v15base.json_text import json_text
+from v15base.out_folder import default_out
 
 __all__ = ["register", "run_demo"]
 
@@ -37,7 +40,8 @@ def run_demo(out=None, profile: str = "quick", engine: str = "processes",
     """The report on ``truth``; then (``loop_truth`` not None) its
     trajectories on ``loop_truth``, identification there, the phase-space row
     replanned on the identified model: ``report.loop``."""
-    from planner.validation.report import build_report, default_out, progress_printer
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from planner.validation.report import build_report, progress_printer
 
     out = Path(out) if out is not None else default_out("demo")
     say = progress_printer(quiet)
@@ -54,8 +58,6 @@ def run_demo(out=None, profile: str = "quick", engine: str = "processes",
 
 
 def _cmd(args) -> int:
-    import time
-
     t0 = time.perf_counter()
     report = run_demo(args.out, args.profile, args.engine, args.truth, args.workers,
                       quiet=args.quiet or args.json)

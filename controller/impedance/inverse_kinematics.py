@@ -26,6 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
+from robot_model.parameters import load_robot
+from robot_model.pinocchio_model import PinocchioArm
 from v15base.errors import UserError
 
 __all__ = ["PositionIK"]
@@ -63,9 +65,6 @@ class PositionIK:
 
     @classmethod
     def for_robot(cls, robot="v15", arm=None, **options) -> "PositionIK":
-        from robot_model.parameters import load_robot
-        from robot_model.pinocchio_model import PinocchioArm
-
         r = load_robot(robot) if isinstance(robot, str) else robot
         arm = arm or PinocchioArm(r)
         return cls(arm, r.postures["joint_min"], r.postures["joint_max"], **options)

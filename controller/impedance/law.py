@@ -28,7 +28,7 @@ jump. Parameters change at run time through
 position and velocity are kept).
 
 >>> from controller.force_sensor import ForceArea
->>> from controller.law import HoldState
+>>> from controller.law_protocol import HoldState
 >>> area = ForceArea()
 >>> law = ImpedanceLaw("v15", force=area)
 >>> q0 = [0.7853, -0.7853, -0.524]
@@ -44,12 +44,15 @@ from typing import Sequence
 
 import numpy as np
 
+from controller.hardware_parameters import hardware_parameters
 from controller.impedance.adaptation import DampingAdaptation
 from controller.impedance.inverse_kinematics import PositionIK
 from controller.impedance.model import ImpedanceModel
 from controller.impedance.parameters import ImpedanceParameters
-from controller.law import HoldState
+from controller.law_protocol import HoldState
 from controller.pi_law import PiLaw
+from robot_model.parameters import load_robot
+from robot_model.pinocchio_model import PinocchioArm
 from v15base.errors import UserError
 
 __all__ = ["ImpedanceLaw", "ImpedanceState"]
@@ -92,10 +95,6 @@ class ImpedanceLaw:
 
     def __init__(self, robot="v15", parameters: ImpedanceParameters | None = None,
                  force=None, arm=None, device=None) -> None:
-        from controller.hardware_parameters import hardware_parameters
-        from robot_model.parameters import load_robot
-        from robot_model.pinocchio_model import PinocchioArm
-
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.arm = arm or PinocchioArm(self.robot)
         self.ik = PositionIK.for_robot(self.robot, self.arm)

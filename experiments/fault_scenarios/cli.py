@@ -7,12 +7,12 @@ unknown name, a malformed scenario file: nothing runs)."""
 
 from __future__ import annotations
 
-import datetime
 import sys
 from pathlib import Path
 
 from v15base.errors import UserError
 from v15base.json_text import json_text
+from v15base.out_folder import default_out
 
 __all__ = ["faults_table", "register"]
 
@@ -35,20 +35,11 @@ def faults_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def _default_out() -> Path:
-    """``out/faults-<time>/`` (out/ holds the project's runs; git ignores it)."""
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out, n = Path("out") / f"faults-{stamp}", 1
-    while out.exists():
-        n += 1
-        out = Path("out") / f"faults-{stamp}-{n}"
-    return out
-
-
 def _check_runs(scenarios, out: Path) -> None:
     """Every scenario's run prepared as it will be (its setpoint file read and
     checked, its planner built) before any runs: a scenario that cannot load
     is bad input (exit 2), not a failed scenario."""
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.fault_scenarios.runner import run_config
     from station.run import prepare
 
@@ -63,18 +54,20 @@ def _check_runs(scenarios, out: Path) -> None:
 
 
 def _run(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.fault_scenarios.runner import ScenarioResult, run_scenario
     from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
 
     if args.list:
-        from experiments.fault_scenarios.scenario import load_scenario, CATALOGUE
+        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+        from experiments.fault_scenarios.scenario import CATALOGUE, load_scenario
 
         for name in catalogue_names():
             s = load_scenario(CATALOGUE / f"{name}.toml")
             print(f"{name:24s} {s.description}")
         return 0
     scenarios = find_scenarios(args.names)
-    out = Path(args.out) if args.out else _default_out()
+    out = Path(args.out) if args.out else default_out("faults")
     kept = [s.name for s in scenarios if (out / f"{s.name}.mcap").exists()]
     if kept:
         raise UserError(f"{out}: already holds the recordings of {', '.join(kept)}; choose "

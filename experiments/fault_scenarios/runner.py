@@ -29,9 +29,18 @@ from typing import Callable
 
 import numpy as np
 
+from controller.setpoint_file import write_setpoints
 from experiments.fault_scenarios.criteria import Check, Measures, judge, measures_of
 from experiments.fault_scenarios.scenario import Scenario
+from planner.validation.measurement import measure
+from planner.validation.run_data import from_recording
+from robot_model.parameters import load_robot
+from runtime.run_config import Ports, RunConfig
+from runtime.zenoh_layout import encode
+from station.recording.mcap_reader import read_recording
+from station.run import Run
 from v15base.errors import UserError
+from v15base.json_text import plain
 
 __all__ = ["ScenarioResult", "run_scenario", "write_move"]
 
@@ -79,17 +88,12 @@ class ScenarioResult:
 
 
 def _plain(x):
-    from v15base.json_text import plain
-
     return plain(x)
 
 
 def write_move(path: Path, dq, seconds: float, hold_s: float, robot: str = "v15") -> Path:
     """A smooth move (cosine blend) of ``dq`` rad from the pick-and-place
     start in ``seconds``, then ``hold_s`` holding: a setpoint file."""
-    from robot_model.parameters import load_robot
-    from controller.setpoint_file import write_setpoints
-
     q0 = np.asarray(load_robot(robot).postures["pick_place_start"], float)
     n = int(round((seconds + hold_s) * 1000 / PERIOD_MS)) + 1
     t = np.arange(n) * PERIOD_MS / 1000.0
@@ -102,8 +106,6 @@ def write_move(path: Path, dq, seconds: float, hold_s: float, robot: str = "v15"
 
 def run_config(scenario: Scenario, out_dir: Path):
     """The RunConfig of a scenario (a generated move is written to out_dir)."""
-    from runtime.run_config import Ports, RunConfig
-
     run = scenario.run
     setpoints = None
     if "move" in run:
@@ -137,8 +139,6 @@ class _Recorder:
         self.topic = f"{run.layout.prefix}/scenario/events"
 
     def write(self, msg: dict) -> None:
-        from runtime.zenoh_layout import encode
-
         self.seq += 1
         msg = dict(msg, seq=self.seq)
         w = self.run.writer
@@ -199,11 +199,6 @@ def _stats(run) -> dict:
 def run_scenario(scenario: Scenario, out_dir, progress: Callable[[str], None] | None = None,
                  overwrite: bool = True) -> ScenarioResult:
     """Run one scenario; its recording goes to ``out_dir/<name>.mcap``."""
-    from station.recording.mcap_reader import read_recording
-    from station.run import Run
-    from planner.validation.measurement import measure
-    from planner.validation.run_data import from_recording
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     record = out / f"{scenario.name}.mcap"

@@ -27,6 +27,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from io_emulator.faults import FaultSpec
 from v15base.errors import UserError
 from v15base.text_file import read_text_file
 from v15base.toml_fields import Fields
@@ -130,8 +131,6 @@ def _injection(src: str, k: int, raw) -> Injection:
         t.done()
         return Injection(at, action, process=proc)
     if action in ("fault", "input"):
-        from io_emulator.faults import FaultSpec
-
         if action == "fault":
             if not isinstance(t.get("fault"), dict):
                 t.fail("fault", "expected a fault snippet table (docs/faults.md)")

@@ -17,8 +17,8 @@ sets its parameters (the PI law's K_P, K_I, limit with ``--controller pi``).
 
 from __future__ import annotations
 
-from v15base.errors import UserError
 from station.process_cli import parse_params
+from v15base.errors import UserError
 from v15base.json_text import json_text
 
 __all__ = ["SCENARIO_HELP", "add_scenario_options", "scenario_command"]
@@ -40,6 +40,7 @@ def add_scenario_options(p) -> None:
 
 def scenario_command(args) -> int:
     """Run the scenario of ``args.scenario``; print its metrics."""
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.impedance.scenarios import run_scenario
 
     if getattr(args, "scenario", None) is None:

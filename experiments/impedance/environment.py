@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from plant_fmu.plant import Plant
+from v15base.errors import UserError
 
 __all__ = ["ContactLog", "EnvironmentPlant"]
 
@@ -56,8 +57,6 @@ class EnvironmentPlant(Plant):
 
     def __init__(self, robot="v15", q_start: Sequence[float] | None = None,
                  environment: dict | None = None, substep_s: float = 0.001) -> None:
-        from v15base.errors import UserError
-
         env = dict(environment or {})
         unknown = [n for n in env if n not in ENVIRONMENT_PARAMETERS]
         if unknown:

@@ -17,8 +17,14 @@ from __future__ import annotations
 
 from collections import deque
 
-from controller.force_sensor import (BIAS_SAMPLES, ForceArea, ForceChain, read_raw,
-                                     start_conversion, stop_conversion)
+from controller.force_sensor import (
+    BIAS_SAMPLES,
+    ForceArea,
+    ForceChain,
+    read_raw,
+    start_conversion,
+    stop_conversion,
+)
 from v15base.errors import UserError
 
 __all__ = ["ForceLoop"]

@@ -26,8 +26,13 @@ import math
 
 import numpy as np
 
-from experiments.impedance.metrics import (bounces, contact_episodes, final_value,
-                                          fit_step_response, settling_time)
+from experiments.impedance.metrics import (
+    bounces,
+    contact_episodes,
+    final_value,
+    fit_step_response,
+    settling_time,
+)
 
 __all__ = ["SETTLING_BAND", "contact_metrics", "scenario_metrics", "step_metrics"]
 

@@ -32,8 +32,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.impedance.parameters import (PARAMETER_NAMES, ImpedanceParameters, parse_flag,
-                                             parameters_with)
+from controller.impedance.law import ImpedanceLaw
+from controller.impedance.parameters import (
+    PARAMETER_NAMES,
+    ImpedanceParameters,
+    parameters_with,
+    parse_flag,
+)
+from experiments.impedance.environment import EnvironmentPlant
+from experiments.impedance.force_loop import ForceLoop
+from experiments.impedance.scenario_metrics import scenario_metrics
+from station.in_process import LockstepRunner
 from v15base.errors import UserError
 
 __all__ = ["SCENARIOS", "SCENARIO_PARAMETERS", "ScenarioResult", "Q_START", "run_scenario",
@@ -138,11 +147,6 @@ def _split(name: str, params: dict) -> tuple[dict, dict]:
 def simulate(name: str, params: dict | None = None, robot: str = "v15") -> ScenarioResult:
     """Run one scenario in lockstep; parameters as NAME: value (scenario
     parameters and the impedance law's, see the module text)."""
-    from experiments.impedance.environment import EnvironmentPlant
-    from experiments.impedance.force_loop import ForceLoop
-    from controller.impedance.law import ImpedanceLaw
-    from station.in_process import LockstepRunner
-
     s, law_settings = _split(name, dict(params or {}))
     q0 = np.asarray(Q_START, float)
     contact = "gap_m" in s
@@ -211,7 +215,6 @@ def simulate(name: str, params: dict | None = None, robot: str = "v15") -> Scena
         float(rec.t[started[0]]) if len(started) else float("nan"),
         [m.text for m in rec.messages],
         [f"{f.t_ms} ms: {f.fault.label} ({f.detail})" for f in rec.fault_history])
-    from experiments.impedance.scenario_metrics import scenario_metrics
 
     result.metrics = scenario_metrics(result)
     return result

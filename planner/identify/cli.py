@@ -11,6 +11,7 @@ __all__ = ["print_identification", "register"]
 
 
 def print_identification(ident, out=None) -> None:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.identify.fit import Z95
     from planner.identify.robot_file import written_parameters
 
@@ -40,6 +41,7 @@ def print_identification(ident, out=None) -> None:
 
 
 def _identify(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.identify.identify import identify
     from planner.validation.report import progress_printer
     from v15base.errors import UserError
@@ -51,6 +53,7 @@ def _identify(args) -> int:
     ident = identify(args.truth or "nominal", args.from_, args.out, args.dir, names or None,
                      "inprocess", args.adc_noise, args.seed, say)
     if args.plot:
+        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
         from planner.identify.plots import identification_plots
 
         ident.plots = [str(p) for p in identification_plots(ident, args.plot)]
@@ -62,6 +65,7 @@ def _identify(args) -> int:
 
 
 def register(sub) -> None:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.identify.excitation import EXCITATIONS
     from planner.identify.identify import ADC_NOISE_V
 

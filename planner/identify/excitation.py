@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.setpoint_file import write_setpoints
 from v15base.errors import UserError
 
 __all__ = ["EXCITATIONS", "Excitation", "excitation_setpoints", "select_excitations",
@@ -114,8 +115,6 @@ def select_excitations(names=None) -> list[Excitation]:
 
 def write_excitation(ex: Excitation, path, period: float = 0.01) -> Path:
     """The excitation as a setpoint file (docs/setpoint_files.md)."""
-    from controller.setpoint_file import write_setpoints
-
     t, q = excitation_setpoints(ex, period)
     write_setpoints(path, t, q, header={
         "robot": "v15", "period_s": period, "created_by": f"v15 identify: excitation {ex.name}",

@@ -53,6 +53,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robot_model.parameters import inertia_matrix, load_robot
+from robot_model.pinocchio_model import build_model
 from v15base.errors import UserError
 
 __all__ = ["FRICTION_KEYS", "FitResult", "fit_measured"]
@@ -108,8 +110,6 @@ class _Arm:
     def __init__(self, robot) -> None:
         import pinocchio as pin
 
-        from robot_model.pinocchio_model import build_model
-
         self.pin = pin
         self.robot = robot
         self.model = build_model(robot)
@@ -121,7 +121,6 @@ class _Arm:
         self.pi12 = np.concatenate([self.model.inertias[j + 1].toDynamicParameters()
                                     for j in range(2)])
         self.com3 = np.asarray(links.com[2], float)
-        from robot_model.parameters import inertia_matrix
 
         self.I3 = inertia_matrix(links.inertia[2])
         self.mass3 = float(links.mass[2])
@@ -393,8 +392,6 @@ def fit_measured(runs, robot="v15", iterations: int = 8, passes: int = 2) -> Fit
     ``passes``: the end-of-period accelerations depend on link 3's inertia
     and the friction slope, so the equations are rebuilt with the estimate
     and solved again."""
-    from robot_model.parameters import load_robot
-
     robot = load_robot(robot) if isinstance(robot, str) else robot
     arm = _Arm(robot)
     m, cx = arm.mass3, float(arm.com3[0])

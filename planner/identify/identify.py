@@ -18,7 +18,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from planner.identify.excitation import select_excitations, write_excitation
+from planner.identify.fit import fit_measured
+from planner.identify.measured import read_measured
+from planner.identify.robot_file import write_robot_file, written_parameters
+from planner.validation.execute import execute
+from planner.validation.measurement import Scaling
+from planner.validation.truth import load_truth
 from v15base.errors import UserError
+from v15base.out_folder import default_out
 
 __all__ = ["ADC_NOISE_V", "Identification", "identify", "noise_faults"]
 
@@ -37,8 +45,6 @@ class Identification:
     plots: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        from planner.identify.robot_file import written_parameters
-
         return {"parameters": written_parameters(self.fit), "stderr": self.fit.stderr,
                 "residual_rms_A": [float(x) for x in self.fit.residual_rms_A],
                 "excitations": list(self.excitations), "runs": len(self.recordings),
@@ -47,8 +53,6 @@ class Identification:
 
 def noise_faults(sigma_V: float, robot: str = "v15") -> list[dict]:
     """The adc_noise faults (docs/faults.md) on the six motor channels."""
-    from planner.validation.measurement import Scaling
-
     if sigma_V < 0:
         raise UserError(f"A/D noise {sigma_V} V: must be >= 0")
     if sigma_V == 0:
@@ -63,12 +67,6 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
     """Identify (see the module text). ``folder`` holds the excitation files
     and recordings (default ``out/identify-<time>/``); ``out`` the robot file
     (default ``FOLDER/robot.toml``)."""
-    from planner.identify.excitation import select_excitations, write_excitation
-    from planner.identify.fit import fit_measured
-    from planner.identify.measured import read_measured
-    from planner.identify.robot_file import write_robot_file
-    from planner.validation.report import default_out
-
     if engine != "inprocess":
         raise UserError(f"engine {engine!r}: the fit needs the RTI-600 sampled at the end of a "
                         "held D/A period, as the single-process runner (inprocess) samples it")
@@ -82,9 +80,6 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
         folder = Path(folder) if folder is not None else None
         runs_wall = 0.0
     else:
-        from planner.validation.execute import execute
-        from planner.validation.truth import load_truth
-
         truth_obj = load_truth(truth) if isinstance(truth, str) else truth
         truth_name = truth_obj.name
         chosen = select_excitations(excitations)

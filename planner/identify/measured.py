@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from station.recording.mcap_reader import read_recording
 from v15base.errors import UserError
 
 __all__ = ["MEASURED_TOPICS", "Measured", "read_measured"]
@@ -46,8 +47,6 @@ def _topic(rec, suffix: str) -> list[dict]:
 def read_measured(path, name: str | None = None) -> Measured:
     """The controller-side channels of a recording (UserError naming the file
     if it has none)."""
-    from station.recording.mcap_reader import read_recording
-
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: no such recording")

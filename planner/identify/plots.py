@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.identify.measured import read_measured
+
 __all__ = ["identification_plots"]
 
 
@@ -22,7 +24,6 @@ def identification_plots(ident, out_dir) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from planner.identify.measured import read_measured
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.identify.fit import Z95
+from robot_model.parameters import robot_table
 from v15base.errors import UserError
 
 __all__ = ["robot_toml", "truth_toml", "write_robot_file"]
@@ -34,9 +36,6 @@ def _rows(rows) -> str:
 
 def robot_toml(fit, base: str = "v15", description: str = "") -> str:
     """The robot file's text for a :class:`planner.identify.fit.FitResult`."""
-    from robot_model.parameters import robot_table
-    from planner.identify.fit import Z95
-
     b = robot_table(base)
     mass = list(b["links"]["mass"])
     com = [list(c) for c in b["links"]["com"]]
@@ -94,8 +93,6 @@ def truth_toml(tau_mu, K_f, K_f2, mass_3: float, com_3: float, base: str = "v15"
                description: str = "") -> str:
     """A truth file with the improved friction model's figures and link 3's
     mass and mass centre (for studies and tests of the identification)."""
-    from robot_model.parameters import robot_table
-
     b = robot_table(base)
     mass = list(b["links"]["mass"])
     com = [list(c) for c in b["links"]["com"]]

@@ -3,8 +3,8 @@ the emulated robot (docs/validation.md)."""
 
 from __future__ import annotations
 
-import json
 import sys
+
 from v15base.json_text import json_text
 
 __all__ = ["register"]
@@ -60,6 +60,7 @@ def print_validation(d: dict, out=None) -> None:
 
 
 def _validate(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.validation.validate import validate
 
     progress = _progress(args)
@@ -78,6 +79,7 @@ def _validate(args) -> int:
 
 
 def _report(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.validation.report import run_report_command
 
     return run_report_command(args)
@@ -110,6 +112,7 @@ def register(sub) -> None:
                         "(of robots.toml, or a robot file of v15 identify) instead of its header's")
     v.set_defaults(func=_validate)
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.validation.report import add_report_arguments
 
     r = sub.add_parser(

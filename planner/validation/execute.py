@@ -22,6 +22,7 @@ parameters; the controller is always the nominal one.
 
 from __future__ import annotations
 
+import datetime
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,8 +30,19 @@ from typing import Callable
 
 import numpy as np
 
+from controller.control_cycle import period_bounds_ms
+from controller.master import Mode
+from controller.processes.cpu1.file_planner import load_setpoint_file
+from planner.validation.measurement import Scaling, code_volts, read_motor_channels
 from planner.validation.run_data import RunData, from_recording
 from planner.validation.truth import Truth, load_truth
+from plant_fmu.plant import Plant
+from runtime.run_config import Ports, RunConfig
+from runtime.zenoh_layout import encode
+from station.in_process import LockstepRunner
+from station.recording.mcap_reader import read_recording
+from station.recording.mcap_writer import RecordingWriter
+from station.run import Run
 from v15base.errors import UserError
 
 __all__ = ["ENGINES", "Execution", "execute", "load_setpoints"]
@@ -67,15 +79,12 @@ class Execution:
 def load_setpoints(path, robot: str = "v15"):
     """The checked setpoint file (UserError naming the file and line) and
     its period in whole milliseconds."""
-    from controller.processes.cpu1.file_planner import load_setpoint_file
-
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: no such setpoint file")
     if p.is_dir():
         raise UserError(f"{p}: is a folder, not a setpoint file")
     sp, period_ms = load_setpoint_file(p, robot)
-    from controller.control_cycle import period_bounds_ms
 
     lo, hi = period_bounds_ms(robot)
     if not lo <= period_ms <= hi:
@@ -85,8 +94,6 @@ def load_setpoints(path, robot: str = "v15"):
 
 
 def default_record_path(path, engine: str) -> Path:
-    import datetime
-
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     base = Path("recordings") / f"validate-{Path(path).stem}-{stamp}"
     out, n = base.with_suffix(".mcap"), 1
@@ -127,7 +134,6 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
                             f"({period_ms} ms), not every {sample_period_ms} ms")
         summary = _run_inprocess(sp, period_ms, truth, record, seed, faults, progress)
         mode = "lockstep"
-    from station.recording.mcap_reader import read_recording
 
     data = from_recording(read_recording(record))
     if not len(data.cycles.t_ms):
@@ -144,9 +150,6 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
 
 def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed, faults,
                    progress) -> dict:
-    from station.run import Run
-    from runtime.run_config import Ports, RunConfig
-
     # to the end of the file's span and two cycles more (its last samples)
     duration_s = round(((len(sp.t) + 2) * period_ms + period_ms // 2) / 1000.0, 3)
     cfg = RunConfig(ports=Ports.free(), mode="realtime" if realtime else "lockstep",
@@ -180,13 +183,6 @@ def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed
 
 
 def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict:
-    from station.in_process import LockstepRunner
-    from controller.master import Mode
-    from station.recording.mcap_writer import RecordingWriter
-    from runtime.zenoh_layout import encode
-    from planner.validation.measurement import Scaling, code_volts, read_motor_channels
-    from plant_fmu.plant import Plant
-
     scaling = Scaling.for_robot("v15")
     modes = list(Mode)
     q = np.asarray(sp.q, float)

@@ -32,6 +32,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from controller.setpoint_file import read_setpoints, write_setpoints
+from planner.evaluation import Evaluator
+from planner.mdp_phase import MdpPhase
+from planner.mdp_time import MdpTime, insert_stages
+from planner.optimizer import Powell
+from planner.parallel import open_executor
+from planner.problem import load_problem
+from v15base.errors import UserError
+
 __all__ = ["PROFILES", "PlannedRow", "ROWS", "RowPlan", "plan_rows"]
 
 PROBLEM = "v15-pick-place"
@@ -93,16 +102,10 @@ class PlannedRow:
 def _optimizer(plan: RowPlan):
     opts = dict(plan.options)
     if plan.method == "mdp-time":
-        from planner.mdp_time import MdpTime
-
         return MdpTime(**opts)
     if plan.method == "mdp-phase":
-        from planner.mdp_phase import MdpPhase
-
         return MdpPhase(**opts)
     if plan.method == "powell":
-        from planner.optimizer import Powell
-
         opts.pop("stages", None)
         return Powell(refine=False, **opts)
     raise ValueError(f"unknown planning method {plan.method!r}")
@@ -114,8 +117,6 @@ def _start(plan: RowPlan, done: dict):
         return None
     traj = done[plan.start].trajectory
     if plan.method == "powell" and "stages" in plan.options:
-        from planner.mdp_time import insert_stages
-
         traj = insert_stages(traj, int(plan.options["stages"]))
     return traj
 
@@ -123,8 +124,6 @@ def _start(plan: RowPlan, done: dict):
 def write_row(path: Path, problem, trajectory, evaluation, method: str, representation: str,
               evaluations: int, label: str) -> None:
     """The row's setpoint file, its header as ``v15 plan --out`` writes it."""
-    from controller.setpoint_file import write_setpoints
-
     period = problem.energy.period
     sp = trajectory.setpoints(period)
     header = {
@@ -141,8 +140,6 @@ def write_row(path: Path, problem, trajectory, evaluation, method: str, represen
 
 
 def _reused(path: Path, key: str, label: str) -> PlannedRow | None:
-    from controller.setpoint_file import read_setpoints
-
     if not path.exists():
         return None
     h = read_setpoints(path, robot="v15").header
@@ -162,11 +159,6 @@ def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
     (a name of robots.toml or a robot file) instead of the problem's; ``tag``
     names such rows: files ``<key>-<tag>.sp``, labels ``"<label>, <tag>
     model"``, keys ``<key>-<tag>``."""
-    from planner.evaluation import Evaluator
-    from planner.parallel import open_executor
-    from planner.problem import load_problem
-    from v15base.errors import UserError
-
     if profile not in PROFILES:
         raise UserError(f"profile {profile!r}: expected one of {', '.join(PROFILES)}")
     plans = PROFILES[profile]

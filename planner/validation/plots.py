@@ -14,6 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.linalg as la
+
+from planner.validation.measurement import Scaling, hold_intervals, sampled_power
 
 __all__ = ["report_plots"]
 
@@ -21,8 +24,6 @@ __all__ = ["report_plots"]
 def _series(v):
     """(t s, q (n,3)) of the cycles, (t s, current, omega, joint speed) of the
     samples, cumulative energy - inside the row's window, t from its start."""
-    from planner.validation.measurement import Scaling, hold_intervals, sampled_power
-
     ex = v.execution
     d = ex.data
     s = Scaling.for_robot("v15")
@@ -33,7 +34,6 @@ def _series(v):
     ts = (w.t_ms - ex.t_from_ms) / 1000.0
     i = s.current(w.current_code)
     om = s.speed(w.tach_code)
-    import numpy.linalg as la
 
     T = la.inv(s.joint_to_motor)
     qd = om @ T.T

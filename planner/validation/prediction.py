@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.pi_law import PiGains
+from planner.energy_closed_loop import ClosedLoopModel
+from planner.robot_choice import resolve_robot
+
 __all__ = ["predicted_energy"]
 
 
 def predicted_energy(setpoints, robot) -> float:
     """Energy (J) of the file's span, (lines - 1) periods from rest at its
     first line, on ``robot`` (a name of robots.toml, a robot file or a Robot)."""
-    from controller.pi_law import PiGains
-    from planner.energy_closed_loop import ClosedLoopModel
-    from planner.robot_choice import resolve_robot
-
     r = robot if not isinstance(robot, str) else resolve_robot(robot)
     model = ClosedLoopModel(r, PiGains(period=float(setpoints.period)))
     try:

@@ -23,15 +23,23 @@ admissibility).
 
 from __future__ import annotations
 
-import datetime
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from controller.setpoint_file import read_setpoints
+from planner.identify.identify import identify
+from planner.robot_choice import resolve_robot
 from planner.validation.plan_rows import PROFILES, PlannedRow, plan_rows
+from planner.validation.plots import report_plots
+from planner.validation.prediction import predicted_energy
+from planner.validation.truth import load_truth
+from planner.validation.validate import validate
+from v15base.errors import UserError
 from v15base.json_text import json_text
+from v15base.out_folder import default_out
 
 __all__ = ["Report", "add_report_arguments", "build_report", "run_report_command"]
 
@@ -165,18 +173,12 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     row on the identified model, plan the phase-space row (and the
     three-stage row it starts from) on it and execute it: the row "phase
     space, identified model"."""
-    from planner.validation.truth import load_truth
-    from planner.validation.validate import validate
-
-    from v15base.errors import UserError
 
     t0 = time.perf_counter()
     out = Path(out_dir)
     say = progress or (lambda text: None)
     truth_obj = load_truth(truth)          # checked before any planning
     if robot is not None:
-        from planner.robot_choice import resolve_robot
-
         resolve_robot(robot)
     kept = sorted(p.name for p in (out / "recordings").glob("*.mcap")) if out.exists() else []
     if kept and not reuse:
@@ -204,8 +206,6 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
         _identify_and_replan(report, out, profile, truth_obj, workers, reuse, say, execute_row,
                              identify_options or {})
     if plots:
-        from planner.validation.plots import report_plots
-
         say("plotting")
         report.plots = [str(p) for p in report_plots(report, out / "plots")]
     report.wall_s = time.perf_counter() - t0
@@ -219,10 +219,6 @@ def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, wor
                          reuse: bool, say, execute_row, options: dict) -> None:
     """Identify on the report's truth, predict its rows on the identified
     model, plan and execute the phase-space row on it."""
-    from planner.identify.identify import identify
-    from controller.setpoint_file import read_setpoints
-    from planner.validation.prediction import predicted_energy
-
     folder = out / "identify"
     n = 1
     while (folder / "recordings").exists():
@@ -270,16 +266,6 @@ def add_report_arguments(p) -> None:
                    help='then identify the robot on the same truth, plan the phase-space row on '
                         'the identified model and execute it: the row "phase space, identified '
                         'model"')
-
-
-def default_out(stem: str) -> Path:
-    """``out/<stem>-<time>/`` (out/ is where the project's runs go; git ignores it)."""
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out, n = Path("out") / f"{stem}-{stamp}", 1
-    while out.exists():
-        n += 1
-        out = Path("out") / f"{stem}-{stamp}-{n}"
-    return out
 
 
 def progress_printer(quiet: bool) -> Callable[[str], None] | None:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.validation.measurement import ControllerCycles, MotorSamples, Scaling, volts_to_code
+from station.recording.mcap_reader import read_recording
 from v15base.errors import UserError
 
 __all__ = ["RunData", "load_run_data", "from_recording"]
@@ -120,8 +121,6 @@ def from_recording(rec, robot: str = "v15") -> RunData:
 
 def load_run_data(path, robot: str = "v15") -> RunData:
     """Read a recording file into arrays (UserError if it is not one)."""
-    from station.recording.mcap_reader import read_recording
-
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: no such recording")

@@ -36,6 +36,9 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from plant_fmu.variables import parameter_values, variable_table
+from robot_model import parameters as P
+from robot_model.parameters import load_robot
 from v15base.errors import UserError
 from v15base.text_file import read_text_file
 
@@ -70,9 +73,6 @@ class Truth:
 def _fmu_differences(robot) -> dict:
     """FMU parameters of ``robot`` that differ from the nominal robot's (the
     start posture is the run's, not the robot's)."""
-    from robot_model.parameters import load_robot
-    from plant_fmu.variables import parameter_values, variable_table
-
     zero = (0.0, 0.0, 0.0)
     nominal = parameter_values(load_robot(NOMINAL_ROBOT), zero, zero)
     mine = parameter_values(robot, zero, zero)
@@ -109,8 +109,6 @@ def _check_table(source: str, table: dict, base: dict) -> None:
 
 
 def _from_file(path: Path) -> Truth:
-    from robot_model import parameters as P
-
     try:
         doc = tomllib.loads(read_text_file(path, MAX_TEXT, "a truth file"))
     except UserError as exc:
@@ -138,8 +136,6 @@ def _from_file(path: Path) -> Truth:
 def load_truth(spec: str) -> Truth:
     """``nominal``, ``mismatch`` or a TOML file (see the module text); a
     UserError names what is wrong."""
-    from robot_model.parameters import load_robot
-
     if not isinstance(spec, str) or not spec:
         raise UserError(f"truth {spec!r}: expected nominal, mismatch or a file")
     if spec in TRUTHS:

@@ -24,8 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.robot_choice import resolve_robot
 from planner.validation.execute import Execution, execute
 from planner.validation.measurement import EnergyMeasurement, measure
+from planner.validation.prediction import predicted_energy
 
 __all__ = ["ValidationResult", "validate", "validation_of"]
 
@@ -122,13 +124,9 @@ def validate(path, truth="nominal", robot=None, **execute_options) -> Validation
     file): the model energy is that robot's closed-loop prediction of the
     file (:mod:`planner.validation.prediction`) instead of its header's."""
     if robot is not None:
-        from planner.robot_choice import resolve_robot
-
         resolve_robot(robot)                        # checked before anything moves
     result = validation_of(execute(path, truth, **execute_options))
     if robot is not None:
-        from planner.validation.prediction import predicted_energy
-
         result.model_energy_J = predicted_energy(result.execution.setpoints, robot)
         result.model_robot = str(robot)
     return result

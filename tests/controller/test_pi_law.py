@@ -4,7 +4,8 @@ clip, anti-windup, directions and coupling, bumpless reset, run-time gains."""
 import numpy as np
 import pytest
 
-from controller.law import ControllerLaw, HoldState, make_law
+from controller.law import make_law
+from controller.law_protocol import ControllerLaw, HoldState
 from controller.pi_law import PiGains, PiLaw, servo_direction_matrix
 from v15base.errors import UserError
 

@@ -9,7 +9,8 @@ import pytest
 from controller.force_sensor import ForceArea
 from controller.impedance.law import ImpedanceLaw
 from controller.impedance.parameters import ImpedanceParameters, parameters_with
-from controller.law import ControllerLaw, HoldState, make_law
+from controller.law import make_law
+from controller.law_protocol import ControllerLaw, HoldState
 from controller.pi_law import PiLaw
 from v15base.errors import UserError
 from .conftest import PERIOD, model_step

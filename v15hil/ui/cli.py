@@ -24,8 +24,9 @@ DEFAULT_PORT = 8047
 
 
 def _bridge(args):
-    from station.process_cli import config_from_args
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from runtime.run_config import Ports
+    from station.process_cli import config_from_args
     from v15hil.ui.bridge import Bridge, probe
 
     if args.system != "new":
@@ -45,6 +46,7 @@ def _bridge(args):
 
 
 async def serve(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from v15hil.ui.operator import Operator
     from v15hil.ui.server import UiServer, check_bind, new_token
 
@@ -80,6 +82,7 @@ def _ui(args) -> int:
 
 
 def register(sub) -> None:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from station.process_cli import add_law_param_option, add_run_options
 
     p = sub.add_parser("ui", help="the operator interface as a local web page",

@@ -34,6 +34,18 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.impedance.adaptation import AdaptationParameters
+from controller.impedance.parameters import ImpedanceParameters
+from controller.law import law_names, law_parameters
+from controller.pi_law import PiGains
+from controller.processes.cpu1.file_planner import load_setpoint_file
+from controller.processes.cpu1.planner import PlannerLimits
+from controller.processes.cpu1.process import make_planner
+from controller.processes.cpu1.user_task import UserTask
+from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
+from hil_interface.binary_io import input_name
+from io_emulator.faults import FaultSpec
+from runtime.zenoh_layout import as_vector, request_all
 from v15base.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -51,10 +63,6 @@ def running_impedance(reported, period_s: float):
     """The impedance parameters CPU_2 reports (``law_parameters`` of its
     status, :meth:`ImpedanceParameters.as_dict`) as the object its law
     runs, or None (the defaults) if they are not a report of that form."""
-    from controller.impedance.adaptation import AdaptationParameters
-    from controller.impedance.parameters import ImpedanceParameters
-    from controller.pi_law import PiGains
-
     if not isinstance(reported, dict):
         return None
     try:
@@ -155,8 +163,6 @@ class Operator:
     # ---- the controller row ----
 
     def _gains(self, msg: dict) -> dict:
-        from controller.pi_law import PiGains
-
         b = self.bridge
         if b.controller_name != "pi":
             raise UserError(f"the running controller is {b.controller_name!r}: only the PI law "
@@ -187,8 +193,6 @@ class Operator:
     def _controller(self, msg: dict) -> dict:
         """Switch CPU_2's law (``name``: pi, impedance), optionally with
         ``params`` of the new law, checked by the law's own parameter code."""
-        from controller.law import law_names, law_parameters
-
         b = self.bridge
         name = msg.get("name")
         if name not in law_names():
@@ -214,8 +218,6 @@ class Operator:
         """New parameters of the running impedance law (``params``: m, b, k,
         b_z, adaptation, threshold_N, ... - docs/impedance.md), checked on
         top of the parameters CPU_2 reports, as CPU_2 applies them."""
-        from controller.law import law_parameters
-
         b = self.bridge
         params = msg.get("params")
         if not isinstance(params, dict) or not params:
@@ -237,10 +239,6 @@ class Operator:
     def _dry_run(self, request: dict) -> dict:
         """CPU_1's user task, dry, on a copy of the running planner: the same
         checks as the real one (UserError naming what is wrong)."""
-        from controller.processes.cpu1.planner import PlannerLimits
-        from controller.processes.cpu1.process import make_planner
-        from controller.processes.cpu1.user_task import UserTask
-
         b = self.bridge
         st = b.request(b.layout.user, {"command": "status"}, 5.0)
         if not st.get("ok"):
@@ -311,8 +309,6 @@ class Operator:
                                 f"{self.setpoints_dir} ({len(self.setpoint_files())} found)")
             request["setpoints"] = str((self.setpoints_dir / choice).resolve())
             # the one rule of a valid trajectory, before CPU_1 is asked (it checks again)
-            from controller.processes.cpu1.file_planner import load_setpoint_file
-
             load_setpoint_file(request["setpoints"], self.bridge.robot)
         reply = self._send_user(request)
         self.bridge.note("ui", "planner", f"switching to the {name} planner"
@@ -343,8 +339,6 @@ class Operator:
         return self._ask("hardware", self.bridge.layout.world, message)
 
     def _hand(self, msg: dict) -> dict:
-        from runtime.zenoh_layout import as_vector
-
         axes = as_vector(msg.get("axes"), 6, "axes")
         bad = [i for i, a in enumerate(axes) if not -1.0 <= a <= 1.0]
         if bad:
@@ -354,8 +348,6 @@ class Operator:
         return {"ok": True, "axes": axes}
 
     def _input(self, msg: dict) -> dict:
-        from hil_interface.binary_io import input_name
-
         name = input_name(str(msg.get("name")))
         level = msg.get("level")
         if not isinstance(level, bool):
@@ -376,8 +368,6 @@ class Operator:
         return out
 
     def _acknowledge(self, msg: dict) -> dict:
-        from io_emulator.faults import FaultSpec
-
         if self.bridge.inputs.get("emergency_stop"):
             raise UserError("release the emergency stop first: an acknowledge does not clear a "
                             "stop that is still pressed")
@@ -421,8 +411,6 @@ class Operator:
 
     def _collect(self, msg: dict) -> dict:
         """A data dump of the force sensor into a CSV file of the data folder."""
-        from runtime.zenoh_layout import request_all
-
         n, period = msg.get("n"), msg.get("period_ms", 10)
         if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_COLLECT:
             raise UserError(f"n = {n!r}: a number of samples in 1..{MAX_COLLECT}")
@@ -460,9 +448,6 @@ class Operator:
     def _scenario(self, msg: dict) -> dict:
         """A catalogue scenario's injections, from now on: its onset
         SCENARIO_LEAD_MS after now, the others at their offsets from it."""
-        from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
-        from io_emulator.faults import FaultSpec
-
         name = msg.get("name")
         if name not in catalogue_names():
             raise UserError(f"scenario {name!r}: not in the catalogue ({', '.join(catalogue_names())})")

@@ -23,12 +23,20 @@ import ipaddress
 import json
 import logging
 import secrets
+from dataclasses import asdict
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
 
-from v15base.json_text import plain
+from controller.faults import Fault
+from controller.impedance.adaptation import AdaptationParameters
+from controller.law import law_names
+from controller.pi_law import PiGains
+from experiments.fault_scenarios.scenario import find_scenarios
+from hil_interface.binary_io import INPUT_BITS, OUTPUT_BITS
+from robot_model.parameters import load_robot
 from v15base.errors import UserError
+from v15base.json_text import plain
 
 __all__ = ["STATIC", "UiServer", "check_bind", "make_app", "make_info", "new_token"]
 
@@ -65,16 +73,7 @@ def check_bind(host: str, allow_remote: bool, token: str | None) -> str:
 
 def make_info(bridge, operator) -> dict:
     """What the page needs to build its panels (GET /api/info)."""
-    from experiments.fault_scenarios.scenario import find_scenarios
-    from controller.faults import Fault
-    from dataclasses import asdict
 
-    from controller.impedance.adaptation import AdaptationParameters
-    from controller.law import law_names
-    from controller.pi_law import PiGains
-    from hil_interface.binary_io import INPUT_BITS, OUTPUT_BITS
-
-    from robot_model.parameters import load_robot
 
     lim = bridge.limits
     kin = load_robot(bridge.robot).kinematics
