@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import fields
 
 from station.process_cli import add_run_options, config_from_args, register_process
 from v15base.json_text import json_text
@@ -16,8 +17,8 @@ __all__ = ["register"]
 def _check_ports_free(cfg) -> None:
     """Every port the run's processes will listen on is free (a port in use
     is one line naming it, not a child's traceback)."""
-    from dataclasses import fields
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from hil_interface.zenoh_config import check_listen_free, loopback_endpoint
 
     for f in fields(cfg.ports):
@@ -26,10 +27,12 @@ def _check_ports_free(cfg) -> None:
 
 
 def _run(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.impedance.cli import scenario_command
 
     if args.scenario is not None:
         return scenario_command(args)
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from station.run import Run, progress_line, run_with_signals
 
     cfg = config_from_args(args, supervised=True)     # --param checked before anything starts
@@ -57,6 +60,7 @@ def _run(args) -> int:
 
 
 def _export(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from station.recording.export_csv import export_csv
     from station.recording.mcap_reader import read_recording
 
@@ -75,6 +79,7 @@ def register(sub) -> None:
                                    "the run, stop cleanly on Ctrl-C / SIGTERM (servo power off "
                                    "first). docs/runtime.md.")
     add_run_options(p, process=False)
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.impedance.cli import add_scenario_options
 
     add_scenario_options(p)

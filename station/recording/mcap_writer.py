@@ -35,7 +35,14 @@ import threading
 import time
 from pathlib import Path
 
+from mcap.writer import CompressionType, Writer
+
+from robot_model.parameters import load_robot
+from robot_model.urdf import urdf
+from station.recording import foxglove
+from station.recording.schemas import schema_for
 from v15base.errors import UserError
+from v15base.json_text import plain
 
 __all__ = ["RecordingWriter", "VIRTUAL_EPOCH_NS", "TRANSFORMS", "LOG_TOPIC"]
 
@@ -67,8 +74,6 @@ class RecordingWriter:
     def __init__(self, path, metadata: dict | None = None, flush_s: float = 0.05,
                  overwrite: bool = False, clock: str = "virtual", robot="v15",
                  chunk_ms: float = 50.0) -> None:
-        from mcap.writer import CompressionType, Writer
-
         if clock not in ("virtual", "wall"):
             raise UserError(f"clock = {clock!r}: must be 'virtual' or 'wall'")
         self.path = Path(path)
@@ -90,8 +95,6 @@ class RecordingWriter:
         self._derived_seq: dict[str, int] = {}
         self._robot = None
         if robot is not None:
-            from robot_model.parameters import load_robot
-
             self._robot = load_robot(robot) if isinstance(robot, str) else robot
         self.messages = 0
         self.closed = False
@@ -106,8 +109,6 @@ class RecordingWriter:
             self.metadata("time", {"clock": "virtual", "epoch_ns": VIRTUAL_EPOCH_NS,
                                    "epoch": _iso(VIRTUAL_EPOCH_NS), "start_ns": VIRTUAL_EPOCH_NS})
         if self._robot is not None:
-            from robot_model.urdf import urdf
-
             t0 = VIRTUAL_EPOCH_NS if clock == "virtual" else time.time_ns()
             self._writer.add_attachment(create_time=0, log_time=t0,
                                         name=f"{self._robot.name}.urdf",
@@ -135,9 +136,6 @@ class RecordingWriter:
     def _channel(self, topic: str) -> int:
         cid = self._channels.get(topic)
         if cid is None:
-            from station.recording import foxglove
-            from station.recording.schemas import schema_for
-
             if topic.endswith("/" + TRANSFORMS):
                 name, schema = "foxglove.FrameTransforms", foxglove.FRAME_TRANSFORMS
             elif topic.endswith("/" + LOG_TOPIC):
@@ -194,8 +192,6 @@ class RecordingWriter:
                 self._derive(topic, log, publish, data)
 
     def _derive(self, topic: str, log: int, publish: int, data: bytes) -> None:
-        from station.recording import foxglove
-
         if topic.endswith("/hardware/plant"):
             derived = topic[:-len("plant")] + "transforms"
             try:
@@ -217,8 +213,6 @@ class RecordingWriter:
     def metadata(self, name: str, values: dict) -> None:
         """A metadata record holding ``values`` as JSON (MCAP metadata are
         string maps: one key ``json``)."""
-        from v15base.json_text import plain
-
         with self._lock:
             if not self.closed:
                 self._writer.add_metadata(name, {"json": json.dumps(plain(values), sort_keys=True)})

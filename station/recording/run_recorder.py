@@ -17,8 +17,8 @@ import json
 import threading
 from typing import Callable
 
-from station.recording.mcap_writer import RecordingWriter
 from runtime.zenoh_layout import Layout, decode
+from station.recording.mcap_writer import RecordingWriter
 
 __all__ = ["RunRecorder"]
 
