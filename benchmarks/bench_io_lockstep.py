@@ -29,19 +29,20 @@ BUDGET_S = 0.5
 def emulator_run() -> float:
     from hil_interface import addresses as A
     from hil_interface.client import RegisterClient
+    from hil_interface.registers import RegisterRead as R, RegisterWrite as W
     from io_emulator.hardware import HardwareEmulator
     from hil_interface.transports.inprocess import InProcessTransport
 
     with HardwareEmulator() as hw:
         client = RegisterClient(InProcessTransport(hw))
-        client.transact([("w", A.WATCHDOG_CARD0, 8, 0xFF), ("w", A.SERVO_ENABLE_CARD0, 8, 1)])
-        reads = [("r", A.ENCODER[k], 16) for k in range(3)] + [("r", A.STATUS_CARD0, 8)]
+        client.transact([W(A.WATCHDOG_CARD0, 8, 0xFF), W(A.SERVO_ENABLE_CARD0, 8, 1)])
+        reads = [R(A.ENCODER[k], 16) for k in range(3)] + [R(A.STATUS_CARD0, 8)]
         t0 = time.perf_counter()
         for i in range(CYCLES):
             client.transact(reads)
             u = 200 if (i // 100) % 2 else -200
-            client.transact([("w", A.SERVO_DRIVER[0], 16, u), ("w", A.SERVO_DRIVER[1], 16, -u),
-                             ("w", A.SERVO_DRIVER[2], 16, u), ("w", A.WATCHDOG_CARD0, 8, 0xFF)])
+            client.transact([W(A.SERVO_DRIVER[0], 16, u), W(A.SERVO_DRIVER[1], 16, -u),
+                             W(A.SERVO_DRIVER[2], 16, u), W(A.WATCHDOG_CARD0, 8, 0xFF)])
             hw.advance(10)
         return time.perf_counter() - t0
 

@@ -48,7 +48,7 @@ def _measure(client, ops, n: int) -> dict:
         t0 = time.perf_counter()
         results = transact(ops)
         lat.append(time.perf_counter() - t0)
-        if any(isinstance(r, Exception) for r in results):
+        if not all(r.ok for r in results):
             raise RuntimeError(f"a transaction failed: {results}")
     lat.sort()
     return {"median_ms": 1e3 * statistics.median(lat), "p99_ms": 1e3 * _percentile(lat, 99),
@@ -57,15 +57,17 @@ def _measure(client, ops, n: int) -> dict:
 
 def cycle_ops():
     from hil_interface import addresses as A
+    from hil_interface.registers import RegisterRead as R, RegisterWrite as W
 
-    return ([("r", A.ENCODER[i], 16) for i in range(3)] + [("r", A.STATUS_CARD0, 8)]
-            + [("w", A.SERVO_DRIVER[i], 16, 0) for i in range(3)]
-            + [("w", A.WATCHDOG_CARD0, 8, 0xFF)])
+    return ([R(A.ENCODER[i], 16) for i in range(3)] + [R(A.STATUS_CARD0, 8)]
+            + [W(A.SERVO_DRIVER[i], 16, 0) for i in range(3)]
+            + [W(A.WATCHDOG_CARD0, 8, 0xFF)])
 
 
 def one_run(cycles: int, warmup: int) -> dict:
     from hil_interface import addresses as A
     from hil_interface.client import RegisterClient
+    from hil_interface.registers import RegisterRead
     from hil_interface.transports.can_bus import CanTransport
     from hil_interface.transports.zenoh_can import ZenohCanBus
     from hil_interface.zenoh_config import free_port, loopback_endpoint
@@ -85,7 +87,7 @@ def one_run(cycles: int, warmup: int) -> dict:
             ops = cycle_ops()
             _measure(client, ops, warmup)
             cycle = _measure(client, ops, cycles)
-            base = _measure(client, [("r", A.STATUS_CARD0, 8)], cycles)
+            base = _measure(client, [RegisterRead(A.STATUS_CARD0, 8)], cycles)
             stats = client.stats.as_dict()
     finally:
         stop.set()

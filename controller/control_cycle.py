@@ -31,18 +31,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.faults import Fault, FaultLatch
+from controller.follow_limits import follow_limits
 from controller.hardware_parameters import hardware_parameters
 from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles
 from controller.law import ControllerLaw, HoldState, make_law
 from controller.master import MasterInput, MasterSequence, Mode, OperatorMessages
+from controller.pi_law import PiGains
 from controller.setpoint_buffer import SetpointBuffer
 from controller.software_encoder import SoftwareEncoder, max_counts_per_cycle
 from controller.status_bits import INPUT_BYTES, IoBits, encode_outputs
 from controller.switch import ControllerSwitch
 from hil_interface import addresses as A
-from hil_interface.client import TransactionTimeout
-from hil_interface.registers import BusError
+from hil_interface.registers import RegisterOp, RegisterRead, RegisterResult, RegisterWrite
+from robot_model.parameters import load_robot
 from v15base.errors import UserError
 
 __all__ = ["CycleResult", "ControlCycle", "period_bounds_ms"]
@@ -105,15 +107,11 @@ class ControlCycle:
                  enable_settle_cycles: int = 2, jump_margin: float = 1.5,
                  switch_hold_cycles: int = 2, messages: OperatorMessages | None = None,
                  can_retries: int = 5, step_guard: bool = True) -> None:
-        from robot_model.parameters import load_robot
-
         self.client = client
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.hw = hardware_parameters(self.robot)
         self.period_ms = self._check_period_ms(period_ms)
         if law is None:
-            from controller.pi_law import PiGains
-
             law = make_law("pi", self.robot, PiGains(period=self.period_ms / 1000.0))
         self.law = law
         if abs(self.law.period * 1000.0 - self.period_ms) > 1e-9:
@@ -164,8 +162,6 @@ class ControlCycle:
     def _set_follow_limits(self) -> None:
         """The step rule (controller.follow_limits) at the controller period: the
         largest setpoint change per cycle the joints can follow."""
-        from controller.follow_limits import follow_limits
-
         lim = follow_limits(self.robot, self.period_ms / 1000.0)
         self.follow = lim
         self._step_bound = None if lim is None else tuple(
@@ -204,13 +200,14 @@ class ControlCycle:
 
     def _build_ops(self) -> None:
         self._read_ops = (
-            [("r", A.STATUS_CARD0, 8), ("r", A.STATUS_CARD1, 8),
-             ("w", A.WATCHDOG_CARD0, 8, WATCHDOG_RELOAD), ("w", A.WATCHDOG_CARD1, 8, WATCHDOG_RELOAD),
-             ("w", A.BINARY_INPUT_LATCH_CARD0, 8, 0)]
-            + [("r", a, 8) for a in INPUT_BYTES]
-            + [("r", A.ENCODER[j], 16) for j in range(3)]
+            [RegisterRead(A.STATUS_CARD0, 8), RegisterRead(A.STATUS_CARD1, 8),
+             RegisterWrite(A.WATCHDOG_CARD0, 8, WATCHDOG_RELOAD),
+             RegisterWrite(A.WATCHDOG_CARD1, 8, WATCHDOG_RELOAD),
+             RegisterWrite(A.BINARY_INPUT_LATCH_CARD0, 8, 0)]
+            + [RegisterRead(a, 8) for a in INPUT_BYTES]
+            + [RegisterRead(A.ENCODER[j], 16) for j in range(3)]
         )
-        self._read_ops_homing = self._read_ops + [("r", A.HOME_STATUS_CARD0, 8)]
+        self._read_ops_homing = self._read_ops + [RegisterRead(A.HOME_STATUS_CARD0, 8)]
         self._i_inputs = 5
         self._i_enc = 5 + len(INPUT_BYTES)
         self._drivers = tuple(A.SERVO_DRIVER[:3])
@@ -259,14 +256,15 @@ class ControlCycle:
         """Hardware init of the master task: relays open, drivers 0, home
         latch disabled, outputs safe (brake on), watchdogs reloaded. A refused
         access latches a bus error fault and the init is retried next cycle."""
-        ops = [("w", A.WATCHDOG_CARD0, 8, WATCHDOG_RELOAD), ("w", A.WATCHDOG_CARD1, 8, WATCHDOG_RELOAD),
-               ("w", A.SERVO_ENABLE_CARD0, 8, 0), ("w", A.SERVO_ENABLE_CARD1, 8, 0),
-               ("w", A.HOME_LATCH_CARD0, 8, 0xF0)]
-        ops += [("w", A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
+        ops = [RegisterWrite(A.WATCHDOG_CARD0, 8, WATCHDOG_RELOAD),
+               RegisterWrite(A.WATCHDOG_CARD1, 8, WATCHDOG_RELOAD),
+               RegisterWrite(A.SERVO_ENABLE_CARD0, 8, 0), RegisterWrite(A.SERVO_ENABLE_CARD1, 8, 0),
+               RegisterWrite(A.HOME_LATCH_CARD0, 8, 0xF0)]
+        ops += [RegisterWrite(A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
         for a, v in encode_outputs(self._output_levels(servo_on=False)).items():
-            ops.append(("w", a, 8, v))
+            ops.append(RegisterWrite(a, 8, v))
         results = self._transact(ops)
-        bad = [r for r in results if isinstance(r, BusError)]
+        bad = [r.error for r in results if r.error is not None]
         if bad:
             self.faults.trip(Fault.BUS_ERROR, f"hardware init: {bad[0]}", t_ms)
             return False
@@ -351,7 +349,7 @@ class ControlCycle:
         self.buffer.publish_state(result)
         return result
 
-    def _transact(self, ops) -> list:
+    def _transact(self, ops: list[RegisterOp]) -> list[RegisterResult]:
         """One exchange; accesses lost on the bus are sent again (only those,
         at most ``can_retries`` times). A retried status read comes after the
         watchdog reload of its transaction: an expiry it would have shown has
@@ -359,7 +357,7 @@ class ControlCycle:
         res = self.client.transact(ops)
         tries = 0
         while True:
-            lost = [k for k, r in enumerate(res) if r.__class__ is TransactionTimeout]
+            lost = [k for k, r in enumerate(res) if r.error is not None and r.error.timed_out]
             if not lost:
                 return res
             self.lost_transactions += len(lost)
@@ -378,13 +376,13 @@ class ControlCycle:
         present = 0
         raw_ok = True
         for r in res:
-            if r.__class__ is not int and r is not None:
-                bad = [i for i, x in enumerate(res) if isinstance(x, BusError)]
-                self.faults.trip(Fault.BUS_ERROR, str(res[bad[0]]), t)
+            if r.error is not None:
+                bad = [i for i, x in enumerate(res) if x.error is not None]
+                self.faults.trip(Fault.BUS_ERROR, str(res[bad[0]].error), t)
                 present = int(Fault.BUS_ERROR)
                 raw_ok = not any(self._i_enc <= i < self._i_enc + 3 for i in bad)
-                res = [0 if isinstance(x, BusError) else x for x in res]
                 break
+        res = [0 if r.error is not None else r.value for r in res]
         key = tuple(res[:2]) + tuple(res[self._i_inputs:self._i_enc])
         if key != self._bits_key:
             self._bits_key = key
@@ -415,29 +413,30 @@ class ControlCycle:
         """The write transaction: servo drivers; relays, home latch and binary
         outputs only when they change (relays 0 again every cycle a fault is present)."""
         c = counts.tolist()
-        ops = [("w", self._drivers[0], 16, c[0]), ("w", self._drivers[1], 16, c[1]),
-               ("w", self._drivers[2], 16, c[2])]
+        ops = [RegisterWrite(self._drivers[0], 16, c[0]), RegisterWrite(self._drivers[1], 16, c[1]),
+               RegisterWrite(self._drivers[2], 16, c[2])]
         written = self._written
         relay = 1 if servo_on else 0
         if written.get(A.SERVO_ENABLE_CARD0) != relay or (fault_now and not servo_on):
-            ops += [("w", A.SERVO_ENABLE_CARD0, 8, relay), ("w", A.SERVO_ENABLE_CARD1, 8, relay)]
+            ops += [RegisterWrite(A.SERVO_ENABLE_CARD0, 8, relay),
+                    RegisterWrite(A.SERVO_ENABLE_CARD1, 8, relay)]
         latch = 0xF0 | (latch_enable & 0x0F)
         if written.get(A.HOME_LATCH_CARD0) != latch:
-            ops.append(("w", A.HOME_LATCH_CARD0, 8, latch))
+            ops.append(RegisterWrite(A.HOME_LATCH_CARD0, 8, latch))
         levels = self._output_levels(servo_on)
         key = tuple(levels.values())
         if key != self._outputs_key:
             for a, v in encode_outputs(levels).items():
                 if written.get(a) != v:
-                    ops.append(("w", a, 8, v))
+                    ops.append(RegisterWrite(a, 8, v))
         wres = self._transact(ops)
         for op, r in zip(ops[3:], wres[3:]):
-            if r is None:
-                written[op[1]] = op[3]
-        self._outputs_key = key if all(r is None for r in wres[3:]) else None
+            if r.error is None:
+                written[op.addr] = op.value
+        self._outputs_key = key if all(r.error is None for r in wres[3:]) else None
         for r in wres:
-            if r is not None:
-                self.faults.trip(Fault.BUS_ERROR, str(r), t)
+            if r.error is not None:
+                self.faults.trip(Fault.BUS_ERROR, str(r.error), t)
 
     def _running_setpoint(self, q, frozen, t):
         """Setpoint of a RUNNING cycle: buffer, program stop hold, or switch hold."""

@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from hil_interface.registers import RegisterRead
 from v15base.errors import UserError
 
 __all__ = ["BIAS_SAMPLES", "TOOLS", "ForceArea", "ForceChain", "ForceSample", "apply_tool",
@@ -69,26 +70,22 @@ def check_transform(matrix) -> np.ndarray:
 # ---- the board, through the register protocol ----
 
 def _checked(results) -> list:
-    from hil_interface.registers import BusError
-
-    for r in results:
-        if isinstance(r, BusError):
-            raise r
-    return results
+    """The values read; a failed access raises its BusError."""
+    return [r.checked() for r in results]
 
 
 def start_conversion(client) -> None:
     """Read AD_Start: the board converts the eight channels continuously."""
     from hil_interface import addresses as A
 
-    _checked(client.transact([("r", A.AD_START, 16)]))
+    _checked(client.transact([RegisterRead(A.AD_START, 16)]))
 
 
 def stop_conversion(client) -> None:
     """Read AD_Stop."""
     from hil_interface import addresses as A
 
-    _checked(client.transact([("r", A.AD_STOP, 16)]))
+    _checked(client.transact([RegisterRead(A.AD_STOP, 16)]))
 
 
 def read_raw(client) -> list[int]:
@@ -96,8 +93,8 @@ def read_raw(client) -> list[int]:
     transaction; a refused access raises its BusError."""
     from hil_interface import addresses as A
 
-    ops = ([("r", A.RD_START, 16)] + [("r", a, 16) for a in A.FORCE_DATA_WORDS]
-           + [("r", A.RD_STOP, 16)])
+    ops = ([RegisterRead(A.RD_START, 16)] + [RegisterRead(a, 16) for a in A.FORCE_DATA_WORDS]
+           + [RegisterRead(A.RD_STOP, 16)])
     res = _checked(client.transact(ops))
     return [v - 0x10000 if v & 0x8000 else v for v in res[1:9]]
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from hil_interface.registers import BusError
+from hil_interface.registers import WRITTEN, BusError, RegisterResult
 
 __all__ = [
     "MalformedFrame",
@@ -94,11 +94,11 @@ class Response:
     value: int
     error: int       # 0 or a BusErrorCode
 
-    def result(self):
-        """int (read), None (write) or :class:`BusError`."""
+    def result(self) -> RegisterResult:
+        """The access's outcome: the value read, a write done, or the :class:`BusError`."""
         if self.status == STATUS_ERROR:
-            return BusError.from_code(self.addr, self.error)
-        return self.value if self.status == STATUS_READ_OK else None
+            return RegisterResult(error=BusError.from_code(self.addr, self.error))
+        return RegisterResult(self.value) if self.status == STATUS_READ_OK else WRITTEN
 
 
 def request_id(node: int, tag: int) -> int:

@@ -1,33 +1,35 @@
-"""The register map base: registers declared as frozen dataclasses, resolved by
-(address, width, direction); every other access is a :class:`BusError` that
-names the address and changes nothing.
+"""What both sides of the register bus agree on: access widths and
+directions, the accesses themselves (:class:`RegisterRead`,
+:class:`RegisterWrite`), their outcome (:class:`RegisterResult`), the one
+error of a failed access (:class:`BusError`, with its :class:`BusErrorCode`)
+and the value checks.
 
-A card declares its registers with read or write hooks; the map owns the
-resolution and the error reasons, so a card implements only its registers.
-
->>> regs = RegisterMap([Register(0x100, 16, "r", "counter", lambda: 7)], name="demo")
->>> regs.read(0x100, 16)
-7
->>> regs.read(0x100, 8)
-Traceback (most recent call last):
-...
-hil_interface.registers.BusError: bus error at 0x00000100: counter is a 16-bit register, not 8-bit
+>>> RegisterRead(0x00FC0301, 8)
+RegisterRead(addr=16515841, width=8)
+>>> RegisterResult(error=BusError.no_response(0x00FC0301)).error.timed_out
+True
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Callable, Iterable
+
+import numpy as np
 
 from v15base.errors import UserError
 
 __all__ = [
+    "ADDRESS_MAX",
     "BusError",
     "BusErrorCode",
-    "Register",
-    "RegisterMap",
-    "Window",
+    "DIRECTIONS",
+    "RegisterOp",
+    "RegisterRead",
+    "RegisterResult",
+    "RegisterWrite",
+    "WIDTHS",
+    "WRITTEN",
     "check_value",
     "signed",
 ]
@@ -61,7 +63,9 @@ CODE_TEXT = {
 
 
 class BusError(UserError):
-    """A refused bus access: the address and why. Nothing was changed.
+    """A failed bus access: the address and why (a refusal - nothing was
+    changed - or no response within the transport's timeout,
+    :attr:`timed_out`).
 
     :param addr: the address of the access.
     :param reason: what is wrong, in words.
@@ -74,11 +78,16 @@ class BusError(UserError):
         self.code = BusErrorCode(code)
         super().__init__(f"bus error at 0x{self.addr:08x}: {reason}")
 
+    @property
+    def timed_out(self) -> bool:
+        """No response came (the access may or may not have been executed)."""
+        return self.code is BusErrorCode.TIMEOUT
+
     def __reduce__(self):
         return (type(self), (self.addr, self.reason, self.code))
 
     def __eq__(self, other: object) -> bool:
-        return (isinstance(other, BusError) and type(other) is type(self)
+        return (isinstance(other, BusError)
                 and (self.addr, self.reason, self.code) == (other.addr, other.reason, other.code))
 
     def __hash__(self) -> int:
@@ -92,6 +101,77 @@ class BusError(UserError):
         except ValueError:
             return cls(addr, f"unknown bus error code {code}", BusErrorCode.MALFORMED)
         return cls(addr, CODE_TEXT[code], code)
+
+    @classmethod
+    def no_response(cls, addr: int, reason: str = CODE_TEXT[BusErrorCode.TIMEOUT]) -> "BusError":
+        """No response to the access at ``addr`` within the transport's timeout."""
+        return cls(addr, reason, BusErrorCode.TIMEOUT)
+
+
+def _refuse(op, what: str) -> UserError:
+    return UserError(f"{op!r}: {what}")
+
+
+def _check_access(op) -> None:
+    addr, width = op.addr, op.width
+    if isinstance(addr, bool) or not isinstance(addr, int) or not 0 <= addr <= ADDRESS_MAX:
+        raise _refuse(op, "address must be an integer in 0..0xFFFFFFFF")
+    if width.__class__ is not int or width not in WIDTHS:   # 8.0 or True are not widths
+        raise _refuse(op, "width must be 8 or 16")
+
+
+@dataclass(frozen=True, slots=True)
+class RegisterRead:
+    """One bus read of ``width`` bits (8 or 16) at ``addr``; a malformed one
+    is a UserError naming it."""
+
+    addr: int
+    width: int
+
+    def __post_init__(self) -> None:
+        _check_access(self)
+
+
+@dataclass(frozen=True, slots=True)
+class RegisterWrite:
+    """One bus write of ``value`` (signed or unsigned, fitting ``width``
+    bits) at ``addr``; a malformed one is a UserError naming it."""
+
+    addr: int
+    width: int
+    value: int
+
+    def __post_init__(self) -> None:
+        _check_access(self)
+        value, width = self.value, self.width
+        lo, hi = -(1 << (width - 1)), (1 << width) - 1
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise _refuse(self, f"value must be an integer in {lo}..{hi}")
+
+
+RegisterOp = RegisterRead | RegisterWrite
+
+
+@dataclass(frozen=True, slots=True)
+class RegisterResult:
+    """The outcome of one access: the value read (unsigned; None for a
+    write) or the :class:`BusError` that failed it."""
+
+    value: int | None = None
+    error: BusError | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+    def checked(self) -> int | None:
+        """The value read (None for a write); raises the :class:`BusError`."""
+        if self.error is not None:
+            raise self.error
+        return self.value
+
+
+WRITTEN = RegisterResult()     # the outcome of every write that succeeded
 
 
 def signed(value: int, width: int = 16) -> int:
@@ -108,141 +188,11 @@ def check_value(addr: int, width: int, value) -> int:
     """The unsigned bit pattern of a value written with this width; a value
     that does not fit (signed or unsigned) is refused."""
     if isinstance(value, bool) or not isinstance(value, int):
-        try:
-            import numpy as np
-
-            if isinstance(value, np.integer):
-                value = int(value)
-            else:
-                raise TypeError
-        except TypeError:
-            raise BusError(addr, f"value {value!r} is not an integer", BusErrorCode.VALUE) from None
+        if not isinstance(value, np.integer):
+            raise BusError(addr, f"value {value!r} is not an integer", BusErrorCode.VALUE)
+        value = int(value)
     lo, hi = -(1 << (width - 1)), (1 << width) - 1
     if not lo <= value <= hi:
         raise BusError(addr, f"value {value} does not fit {width} bits ({lo}..{hi})",
                        BusErrorCode.VALUE)
     return value & hi
-
-
-@dataclass(frozen=True)
-class Register:
-    """One (address, width, direction) of a device and its hook: a read hook
-    takes nothing and returns the unsigned value; a write hook takes the
-    unsigned value and raises :class:`BusError` (before changing anything) if it
-    refuses it."""
-
-    address: int
-    width: int
-    direction: str
-    name: str
-    hook: Callable
-    description: str = ""
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.address <= ADDRESS_MAX:
-            raise ValueError(f"{self.name}: address {self.address:#x} outside 32 bits")
-        if self.width not in WIDTHS:
-            raise ValueError(f"{self.name}: width {self.width} is not 8 or 16")
-        if self.direction not in DIRECTIONS:
-            raise ValueError(f"{self.name}: direction {self.direction!r} is not 'r' or 'w'")
-        if self.width == 16 and self.address % 2:
-            raise ValueError(f"{self.name}: 16-bit register at odd address {self.address:#x}")
-        if not callable(self.hook):
-            raise ValueError(f"{self.name}: hook is not callable")
-
-
-@dataclass(frozen=True)
-class Window:
-    """An address range a device occupies (for naming it in bus errors)."""
-
-    start: int
-    size: int
-    device: str
-
-    def __contains__(self, addr: int) -> bool:
-        return self.start <= addr < self.start + self.size
-
-
-class RegisterMap:
-    """All registers of the emulated bus, resolved by (address, width, direction)."""
-
-    def __init__(self, registers: Iterable[Register], windows: Iterable[Window] = (),
-                 name: str = "bus") -> None:
-        self.name = name
-        self._readers: dict[tuple[int, int], Callable[[], int]] = {}
-        self._writers: dict[tuple[int, int], Callable[[int], None]] = {}
-        self._by_address: dict[int, list[Register]] = {}
-        self.registers: tuple[Register, ...] = tuple(registers)
-        self.windows: tuple[Window, ...] = tuple(windows)
-        for reg in self.registers:
-            table = self._readers if reg.direction == "r" else self._writers
-            key = (reg.address, reg.width)
-            if key in table:
-                other = next(r for r in self._by_address[reg.address]
-                             if (r.width, r.direction) == (reg.width, reg.direction))
-                raise ValueError(f"{reg.name} and {other.name} both claim "
-                                 f"{reg.address:#010x}/{reg.width}/{reg.direction}")
-            table[key] = reg.hook
-            self._by_address.setdefault(reg.address, []).append(reg)
-
-    def read(self, addr: int, width: int) -> int:
-        hook = self._readers.get((addr, width))
-        if hook is None:
-            raise self.refusal(addr, width, "r")
-        return hook()
-
-    def write(self, addr: int, width: int, value) -> None:
-        hook = self._writers.get((addr, width))
-        if hook is None:
-            raise self.refusal(addr, width, "w")
-        hook(check_value(addr, width, value))
-
-    def reader(self, addr: int, width: int) -> Callable[[], int] | None:
-        return self._readers.get((addr, width))
-
-    def writer(self, addr: int, width: int) -> Callable[[int], None] | None:
-        return self._writers.get((addr, width))
-
-    def lookup(self, addr: int) -> list[Register]:
-        """The registers declared at this address (any width, any direction)."""
-        return list(self._by_address.get(addr, ()))
-
-    def refusal(self, addr, width, direction: str) -> BusError:
-        """The bus error of an access that resolves to no register."""
-        if isinstance(addr, bool) or not isinstance(addr, int) or not 0 <= addr <= ADDRESS_MAX:
-            return BusError(addr if isinstance(addr, int) else 0,
-                            f"address {addr!r} is not a 32-bit bus address", BusErrorCode.UNMAPPED)
-        if width not in WIDTHS:
-            return BusError(addr, f"width {width!r} is not 8 or 16", BusErrorCode.WIDTH)
-        verb = "read" if direction == "r" else "write"
-        if width == 16 and addr % 2:
-            return BusError(addr, "misaligned: a 16-bit access needs an even address",
-                            BusErrorCode.MISALIGNED)
-        here = self._by_address.get(addr, [])
-        same_dir = [r for r in here if r.direction == direction]
-        if same_dir:
-            r = same_dir[0]
-            return BusError(addr, f"{r.name} is a {r.width}-bit register, not {width}-bit",
-                            BusErrorCode.WIDTH)
-        same_width = [r for r in here if r.width == width]
-        if same_width:
-            r = same_width[0]
-            kind = "read-only" if r.direction == "r" else "write-only"
-            return BusError(addr, f"{r.name} is {kind}: cannot {verb} it", BusErrorCode.DIRECTION)
-        if here:
-            r = here[0]
-            kind = "read-only" if r.direction == "r" else "write-only"
-            return BusError(addr, f"{r.name} is a {kind} {r.width}-bit register: "
-                                  f"cannot {verb} {width} bits", BusErrorCode.DIRECTION)
-        # a byte access inside a word register (its high or low byte)
-        word = addr & ~1
-        if width == 8 and any(r.width == 16 for r in self._by_address.get(word, [])):
-            r = next(r for r in self._by_address[word] if r.width == 16)
-            return BusError(addr, f"{r.name} is a 16-bit register: no byte access",
-                            BusErrorCode.WIDTH)
-        for w in self.windows:
-            if addr in w:
-                return BusError(addr, f"unmapped: {w.device} has no register at offset "
-                                      f"{addr - w.start:#x}", BusErrorCode.UNMAPPED)
-        return BusError(addr, f"unmapped: no device answers at this address",
-                        BusErrorCode.UNMAPPED)

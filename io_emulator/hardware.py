@@ -38,11 +38,11 @@ from hil_interface.binary_io import BinaryInputs, BinaryOutputs
 from io_emulator.faults import FaultSchedule, FaultSpec, parse_faults
 from io_emulator.force_board import ForceBoard
 from io_emulator.io_parameters import IoParameters, load_io
-from io_emulator.reis_io_card import ReisIoCard
-from hil_interface.registers import Register, RegisterMap, Window
+from io_emulator.register_map import Register, RegisterMap, Window
+from io_emulator.reis_io_card import CardWiring, ReisIoCard
 from io_emulator.rti600 import Rti600
 from robot_model.parameters import Robot, load_robot
-from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N
+from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N, Plant
 from v15base.errors import UserError
 
 __all__ = ["HardwareEmulator"]
@@ -93,8 +93,6 @@ class HardwareEmulator:
         self.lock = threading.RLock()
         self._own_plant = plant is None
         if plant is None:
-            from plant_fmu.plant import Plant
-
             plant = Plant(self.robot, q_start=q_start, overrides=plant_overrides)
         elif plant_overrides:
             raise UserError("plant_overrides: give them to the Plant you pass in")
@@ -114,11 +112,17 @@ class HardwareEmulator:
         self.home_edge_q = home_q + np.asarray(self.io.home_edge_offset_rev) * 2 * math.pi * np.abs(np.diag(T))
         home = [(k, float(self.home_edge_q[k]), float(self.home_motor[k])) for k in range(3)]
 
+        self.faults = FaultSchedule()
         self.inputs = BinaryInputs()
         self.binary_outputs = BinaryOutputs()
+        wiring = CardWiring(motor_angles=lambda: self._sample()[0],
+                            joint_angles=lambda: self._sample()[1],
+                            time_ms=lambda: self.time_ms, forced_inputs=self._forced_inputs,
+                            faults=self.faults)
+        io, step, ins, outs = self.io, self.step_ms, self.inputs, self.binary_outputs
         self.cards = (
-            ReisIoCard(0, self, counts[:4], home + [None], self.inputs, self.binary_outputs),
-            ReisIoCard(1, self, counts[4:], [None, None], self.inputs, self.binary_outputs),
+            ReisIoCard(0, io, step, wiring, counts[:4], home + [None], ins, outs),
+            ReisIoCard(1, io, step, wiring, counts[4:], [None, None], ins, outs),
         )
         self._tool_force = (0.0, 0.0, 0.0)
         self._hand = [0.0] * len(self.io.rti600_hand_controller)
@@ -128,8 +132,7 @@ class HardwareEmulator:
         kin = self.robot.kinematics
         self._joint_rot = [_rpy(*kin.joint_rpy[k]) for k in range(3)]
 
-        self.faults = FaultSchedule()
-        self.map = RegisterMap(self._registers(), self._windows(), name="V15 bus")
+        self.map = RegisterMap(self._registers(), self._windows())
         if faults:
             self.apply_faults(faults)
 

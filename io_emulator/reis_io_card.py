@@ -10,40 +10,53 @@ the software closes them again (after reloading the watchdog).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 from hil_interface import addresses as A
 from hil_interface.binary_io import LATCHED_BYTES, OUTPUT_BYTES, BinaryInputs, BinaryOutputs
+from hil_interface.registers import signed
 from io_emulator.encoder import EncoderCounter
+from io_emulator.faults import FaultSchedule
 from io_emulator.homing import HomeSwitches
-from hil_interface.registers import Register, signed
+from io_emulator.io_parameters import IoParameters
+from io_emulator.register_map import Register
 from io_emulator.watchdog import Watchdog
 
-if TYPE_CHECKING:
-    from io_emulator.hardware import HardwareEmulator
-
-__all__ = ["ReisIoCard"]
+__all__ = ["CardWiring", "ReisIoCard"]
 
 JOINTS_OF_CARD = ((1, 2, 3, 4), (5, 6))
 AD8_IDLE = 0x80  # the unused 8-bit converter reads mid-scale (nothing is wired to it)
 
 
-class ReisIoCard:
-    """Registers and state of card ``index`` (0 or 1) of the emulator ``hw``."""
+@dataclass(frozen=True)
+class CardWiring:
+    """What a card sees of the emulator around it."""
 
-    def __init__(self, index: int, hw: "HardwareEmulator", initial_counts: list[int],
-                 home: list[tuple[int, float, float] | None],
+    motor_angles: Callable[[], Sequence[float]]   # of motors 1-3 now (rad)
+    joint_angles: Callable[[], Sequence[float]]   # of joints 1-3 now (rad)
+    time_ms: Callable[[], int]                    # the emulator's virtual time
+    forced_inputs: Callable[[], dict[str, bool]]  # binary inputs a fault holds at a level
+    faults: FaultSchedule                         # the active faults (encoder glitches)
+
+
+class ReisIoCard:
+    """Registers and state of card ``index`` (0 or 1), wired to its emulator
+    by ``wiring``; ``step_ms`` is the emulator's clock step."""
+
+    def __init__(self, index: int, io: IoParameters, step_ms: int, wiring: CardWiring,
+                 initial_counts: list[int], home: list[tuple[int, float, float] | None],
                  inputs: BinaryInputs, outputs: BinaryOutputs) -> None:
         self.index = index
-        self.hw = hw
-        io = hw.io
+        self.io = io
+        self.wiring = wiring
         self.joints = JOINTS_OF_CARD[index]
         self.encoders = [EncoderCounter(io.encoder_counts_per_rev, c) for c in initial_counts]
         self.drivers = [0] * len(self.joints)          # signed counts as written
         self.relays_closed = False
         self.interface_failure = False
         self.locked_out = False        # the hardware's own safe stop: no power until restart
-        self.watchdog = Watchdog(io.watchdog_full_scale_ms, hw.step_ms)
+        self.watchdog = Watchdog(io.watchdog_full_scale_ms, step_ms)
         self.home = HomeSwitches(home)
         self.ad8 = 0
         self.inputs = inputs
@@ -108,16 +121,16 @@ class ReisIoCard:
         joint = self.joints[k]
         if joint > 3:
             return 0.0
-        return self.hw._sample()[0][joint - 1]
+        return self.wiring.motor_angles()[joint - 1]
 
     def _encoder_reader(self, k: int):
         enc = self.encoders[k]
         joint = self.joints[k]
-        hw = self.hw
+        faults = self.wiring.faults
 
         def read() -> int:
             value = enc.value(self._motor_angle(k))
-            glitches = hw.faults.of("encoder_glitch")
+            glitches = faults.of("encoder_glitch")
             for spec in glitches:
                 if spec.params["joint"] == joint:
                     value = (value + spec.params["counts"]) & 0xFFFF
@@ -144,17 +157,17 @@ class ReisIoCard:
         self.relays_closed = bool(value & 1)
 
     def _write_watchdog(self, value: int) -> None:
-        self.watchdog.reload(value, self.hw.time_ms)
+        self.watchdog.reload(value, self.wiring.time_ms())
 
     def _home_status(self) -> int:
-        return self.home.status(self.hw._sample()[1])
+        return self.home.status(self.wiring.joint_angles())
 
     def _write_home_latch(self, value: int) -> None:
         self.home.write_enable(value, A.HOME_LATCH[self.index])
 
     def _write_input_latch(self, value: int) -> None:
         if value == 0:  # the latch strobes on a written 0 only
-            self.inputs.latch(self.index, self.hw._forced_inputs())
+            self.inputs.latch(self.index, self.wiring.forced_inputs())
 
     def _input_reader(self, addr: int):
         return lambda: self.inputs.read(addr)
@@ -165,7 +178,7 @@ class ReisIoCard:
     def driver_voltages(self) -> list[float]:
         """Amplifier input voltages of the modelled joints of this card (D/A
         saturates at its 12-bit range)."""
-        io = self.hw.io
+        io = self.io
         lo, hi = io.dac_min, io.dac_max
         out = []
         for joint, count in zip(self.joints, self.drivers):

@@ -25,8 +25,9 @@ from dataclasses import dataclass
 from typing import Iterator
 
 from hil_interface.binary_io import INPUT_BITS
+from hil_interface.registers import ADDRESS_MAX, BusError, RegisterRead, RegisterWrite
 from io_emulator.faults import FaultSpec
-from hil_interface.registers import ADDRESS_MAX, BusError
+from io_emulator.hardware import MAX_TOOL_FORCE_N
 from v15base.errors import UserError
 
 __all__ = ["Command", "parse_script", "run_script"]
@@ -101,12 +102,12 @@ def _parse_line(words: list[str]) -> tuple:
         if width not in (8, 16):
             raise ValueError(f"width {a[1]} is not 8 or 16")
         if op == "read":
-            return (addr, width)
+            return (RegisterRead(addr, width),)
         value = _int(a[2], "value")
         lo, hi = VALUE_RANGE if width == 16 else (-(1 << 7), (1 << 8) - 1)
         if not lo <= value <= hi:
             raise ValueError(f"value {a[2]} does not fit {width} bits ({lo}..{hi})")
-        return (addr, width, value)
+        return (RegisterWrite(addr, width, value),)
     if op == "advance":
         ms = _int(a[0], "milliseconds")
         if ms < 0:
@@ -127,8 +128,6 @@ def _parse_line(words: list[str]) -> tuple:
         raise ValueError(f"set-force: {' '.join(a)} are not three numbers (N)") from None
     if not all(math.isfinite(x) for x in f):
         raise ValueError("set-force: forces must be finite")
-    from io_emulator.hardware import MAX_TOOL_FORCE_N
-
     if max(abs(x) for x in f) > MAX_TOOL_FORCE_N:
         raise ValueError(f"set-force: {' '.join(a)}: a force beyond +-{MAX_TOOL_FORCE_N:g} N")
     return f
@@ -169,23 +168,24 @@ def run_script(commands: list[Command], emulator) -> Iterator[dict]:
     reads = writes = refused = read_errors = 0
     for c in commands:
         if c.op == "read":
-            addr, width = c.args
+            (op,) = c.args
             reads += 1
             try:
-                value = emulator.read(addr, width)
+                value = emulator.read(op.addr, op.width)
             except BusError as exc:
                 read_errors += 1
-                yield {"addr": addr, "error": exc.reason}
+                yield {"addr": op.addr, "error": exc.reason}
             else:
-                yield {"addr": addr, "width": width, "value": value, "t_ms": emulator.time_ms}
+                yield {"addr": op.addr, "width": op.width, "value": value,
+                       "t_ms": emulator.time_ms}
         elif c.op == "write":
-            addr, width, value = c.args
+            (op,) = c.args
             writes += 1
             try:
-                emulator.write(addr, width, value)
+                emulator.write(op.addr, op.width, op.value)
             except BusError as exc:
                 refused += 1
-                yield {"addr": addr, "error": exc.reason}
+                yield {"addr": op.addr, "error": exc.reason}
         elif c.op == "advance":
             try:
                 emulator.advance(c.args[0])

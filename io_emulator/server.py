@@ -23,13 +23,16 @@ from __future__ import annotations
 import argparse
 import heapq
 import threading
+import time
 from dataclasses import dataclass, field
 
 import can
 
 from hil_interface import protocol as P
 from hil_interface.registers import BusError, BusErrorCode
-from hil_interface.transports.zenoh_can import F_ERROR, F_EXTENDED, F_REMOTE, frame_flags
+from hil_interface.transports.zenoh_can import (F_ERROR, F_EXTENDED, F_REMOTE, ZenohCanBus,
+                                                frame_flags)
+from io_emulator.hardware import HardwareEmulator
 
 __all__ = ["CanRegisterServer", "ServerStats", "main", "serve"]
 
@@ -272,11 +275,6 @@ def serve(channel: str, listen=(), connect=(), robot: str = "v15", seed: int = 0
     steps), as the real-time process of a soft-real-time run does; with
     ``relay`` its bus is the channel's hub (every bus connected to it sees
     every frame)."""
-    import time
-
-    from io_emulator.hardware import HardwareEmulator
-    from hil_interface.transports.zenoh_can import ZenohCanBus
-
     stop = stop or threading.Event()
     with HardwareEmulator(robot, seed=seed) as emu, \
             ZenohCanBus(channel=channel, listen=list(listen), connect=list(connect),

@@ -32,7 +32,13 @@ import numpy as np
 
 from controller.control_cycle import ControlCycle
 from controller.master import Message, Mode
+from hil_interface.client import RegisterClient
+from hil_interface.transports.inprocess import InProcessTransport
+from io_emulator.hardware import HardwareEmulator
+from plant_fmu.plant import Plant
+from robot_model.parameters import load_robot
 from station.recorder import Recorder
+from station.virtual_link import VirtualCanLink
 from v15base.errors import UserError
 
 __all__ = ["LockstepRunner", "Recording", "TRUTH_COLUMNS"]
@@ -104,39 +110,34 @@ class Recording:
         }
 
 
-def _caching_plant_class():
-    from plant_fmu.plant import Plant
+class SampledPlant(Plant):
+    """A Plant whose outputs are fetched from the FMU once per state: the
+    emulator (encoders, A/D) and the runner's truth record read the same
+    sample at t_k instead of asking the FMU twice."""
 
-    class SampledPlant(Plant):
-        """A Plant whose outputs are fetched from the FMU once per state: the
-        emulator (encoders, A/D) and the runner's truth record read the same
-        sample at t_k instead of asking the FMU twice."""
+    _sample = None
 
-        _sample = None
+    def outputs(self):
+        o = self._sample
+        if o is None:
+            o = self._sample = super().outputs()
+        return o
 
-        def outputs(self):
-            o = self._sample
-            if o is None:
-                o = self._sample = super().outputs()
-            return o
+    def set_inputs(self, *args, **kwargs):
+        self._sample = None
+        super().set_inputs(*args, **kwargs)
 
-        def set_inputs(self, *args, **kwargs):
-            self._sample = None
-            super().set_inputs(*args, **kwargs)
+    def step(self, dt):
+        self._sample = None
+        super().step(dt)
 
-        def step(self, dt):
-            self._sample = None
-            super().step(dt)
+    def reset(self, *args, **kwargs):
+        self._sample = None
+        super().reset(*args, **kwargs)
 
-        def reset(self, *args, **kwargs):
-            self._sample = None
-            super().reset(*args, **kwargs)
-
-        def set_state(self, snapshot):
-            self._sample = None
-            super().set_state(snapshot)
-
-    return SampledPlant
+    def set_state(self, snapshot):
+        self._sample = None
+        super().set_state(snapshot)
 
 
 def _check_setpoints(setpoints, n_cycles: int | None) -> np.ndarray:
@@ -178,10 +179,6 @@ class LockstepRunner:
     def __init__(self, robot: str = "v15", q_start: Sequence[float] | None = None,
                  period_ms: int = 10, transport: str = "inprocess", homing: str = "skip",
                  law=None, seed: int = 0, faults=None, plant=None, **cycle_options) -> None:
-        from hil_interface.client import RegisterClient
-        from io_emulator.hardware import HardwareEmulator
-        from robot_model.parameters import load_robot
-
         if transport not in TRANSPORTS:
             raise UserError(f"transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
         if homing not in ("skip", "run"):
@@ -196,7 +193,7 @@ class LockstepRunner:
         self._link = None
         self.emulator = None
         if plant is None:
-            plant = _caching_plant_class()(self.robot, q_start=self.q_start)
+            plant = SampledPlant(self.robot, q_start=self.q_start)
         else:
             plant.reset(q_start=self.q_start)
         self._plant = plant
@@ -204,8 +201,6 @@ class LockstepRunner:
             self.emulator = HardwareEmulator(robot, plant=plant, q_start=self.q_start, seed=seed,
                                              faults=faults)
             if transport == "inprocess":
-                from hil_interface.transports.inprocess import InProcessTransport
-
                 link = InProcessTransport(self.emulator)
             else:
                 link = self._virtual_can()
@@ -222,8 +217,6 @@ class LockstepRunner:
         self.homing = homing
 
     def _virtual_can(self):
-        from station.virtual_link import VirtualCanLink
-
         self._link = VirtualCanLink(self.emulator, lockstep=True)
         return self._link.transport
 

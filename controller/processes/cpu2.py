@@ -49,6 +49,11 @@ import numpy as np
 
 from controller.law import law_devices
 from controller.processes.devices import DeviceControl
+from hil_interface import addresses as A
+from hil_interface.client import RegisterClient
+from hil_interface.registers import RegisterWrite
+from hil_interface.transports.can_bus import CanTransport
+from hil_interface.transports.zenoh_can import ZenohCanBus
 from runtime.node import Node
 from runtime.pacing import Task
 from runtime.run_config import RunConfig
@@ -70,9 +75,6 @@ class Cpu2Process:
         from controller.control_cycle import ControlCycle
         from controller.force_sensor import ForceArea
         from controller.master import OperatorMessages
-        from hil_interface.client import RegisterClient
-        from hil_interface.transports.can_bus import CanTransport
-        from hil_interface.transports.zenoh_can import ZenohCanBus
 
         self.node = node
         cfg = self.config = node.config
@@ -366,16 +368,14 @@ class Cpu2Process:
 
     def servo_off(self, msg: dict | None = None) -> dict:
         """Stop the controller and open the servo enable relays (drivers 0)."""
-        from hil_interface import addresses as A
-        from hil_interface.registers import BusError
-
         with self._lock:
             first = not self.stopped
             self.stopped = True
-            ops = [("w", A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
-            ops += [("w", A.SERVO_ENABLE_CARD0, 8, 0), ("w", A.SERVO_ENABLE_CARD1, 8, 0)]
+            ops = [RegisterWrite(A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
+            ops += [RegisterWrite(A.SERVO_ENABLE_CARD0, 8, 0),
+                    RegisterWrite(A.SERVO_ENABLE_CARD1, 8, 0)]
             results = self.client.transact(ops)
-        bad = [str(r) for r in results if isinstance(r, BusError)]
+        bad = [str(r.error) for r in results if r.error is not None]
         if first:
             self.node.event("servo_off", "controller stopped, servo power off"
                             + (f" (refused: {bad})" if bad else ""))

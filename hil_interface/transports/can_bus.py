@@ -3,7 +3,7 @@
 All frames of an exchange are sent first (in one network message where the
 bus offers ``send_many``, as the Zenoh bus does), then the responses are collected and
 matched by tag (and address) until all have come or the timeout passes; a
-transaction without a response gets a TransactionTimeout result, and a late
+transaction without a response gets a bus error that ``timed_out``, and a late
 response is discarded and counted (``stale``).
 
 On a bus offering ``send_frames`` / ``recv_frames`` (the Zenoh bus) the
@@ -26,8 +26,8 @@ from typing import Callable, Sequence
 import can
 
 from hil_interface import protocol as P
-from hil_interface.client import TransactionTimeout
-from hil_interface.registers import BusError, BusErrorCode
+from hil_interface.registers import (WRITTEN, BusError, BusErrorCode, RegisterOp, RegisterRead,
+                                     RegisterResult)
 from hil_interface.transports.zenoh_can import F_ERROR, F_EXTENDED
 
 __all__ = ["CanTransport", "CanTransportStats"]
@@ -64,34 +64,34 @@ class CanTransport:
         self._tag = 0
         self._response_hi = P.response_id(node, 0) >> 16
         self._request_base = P.request_id(node, 0)
-        self._data: dict[tuple, bytes] = {}     # read op -> request data bytes (tag-free)
+        self._data: dict[RegisterRead, bytes] = {}  # read op -> request data bytes (tag-free)
         raw = pump is None and hasattr(bus, "send_frames") and hasattr(bus, "recv_frames")
         self._raw = raw
 
-    def _request_data(self, op: tuple) -> bytes:
+    def _request_data(self, op: RegisterOp) -> bytes:
         """The request's data bytes (they do not depend on the tag); a read's
         are kept, as the same reads come every cycle (a write's value changes)."""
-        kind, addr, width = op[0], op[1], op[2]
-        if kind != "r":
-            return P.encode_request(self.node, 0, P.OP_WRITE, addr, width,
-                                    op[3] & ((1 << width) - 1))[1]
+        if op.__class__ is not RegisterRead:
+            width = op.width
+            return P.encode_request(self.node, 0, P.OP_WRITE, op.addr, width,
+                                    op.value & ((1 << width) - 1))[1]
         data = self._data.get(op)
         if data is None:
-            data = P.encode_request(self.node, 0, P.OP_READ, addr, width)[1]
+            data = P.encode_request(self.node, 0, P.OP_READ, op.addr, op.width)[1]
             if len(self._data) >= 4096:
                 self._data.clear()
             self._data[op] = data
         return data
 
-    def exchange(self, ops: Sequence[tuple]) -> list:
+    def exchange(self, ops: Sequence[RegisterOp]) -> list[RegisterResult]:
         results: list = [None] * len(ops)
-        pending: dict[int, tuple[int, int, str]] = {}
+        pending: dict[int, tuple[int, int]] = {}     # tag -> (index, address)
         frames = []
         tag = self._tag
         base = self._request_base
         data_of = self._request_data
         for i, op in enumerate(ops):
-            pending[tag] = (i, op[1], op[0])
+            pending[tag] = (i, op.addr)
             frames.append((base | tag, data_of(op)))
             tag = (tag + 1) & P.TAG_MAX
         self._tag = tag
@@ -126,8 +126,8 @@ class CanTransport:
 
     def _timed_out(self, pending: dict, results: list) -> list:
         """The accesses still pending time out."""
-        for i, addr, _ in pending.values():
-            results[i] = TransactionTimeout(addr)
+        for i, addr in pending.values():
+            results[i] = RegisterResult(error=BusError.no_response(addr))
             self.stats.timeouts += 1
         return results
 
@@ -162,7 +162,7 @@ class CanTransport:
         if entry is None:
             self.stats.stale += 1
             return False
-        i, addr, kind = entry
+        i, addr = entry
         try:
             head, r_addr, value, error = P.unpack_frame(data)
             status = head >> 4
@@ -171,7 +171,8 @@ class CanTransport:
         except P.MalformedFrame as exc:
             self.stats.malformed += 1
             del pending[tag]
-            results[i] = BusError(addr, f"malformed response ({exc})", BusErrorCode.MALFORMED)
+            results[i] = RegisterResult(error=BusError(addr, f"malformed response ({exc})",
+                                                       BusErrorCode.MALFORMED))
             return True
         if r_addr != addr:
             self.stats.stale += 1  # an old transaction's response reusing this tag
@@ -179,9 +180,11 @@ class CanTransport:
         del pending[tag]
         self.stats.responses += 1
         if status == P.STATUS_READ_OK:
-            results[i] = value
+            results[i] = RegisterResult(value)
         elif status == P.STATUS_ERROR:
-            results[i] = BusError.from_code(addr, error)
+            results[i] = RegisterResult(error=BusError.from_code(addr, error))
+        else:
+            results[i] = WRITTEN
         return True
 
     def close(self) -> None:

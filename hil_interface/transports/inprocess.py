@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from hil_interface.registers import BusError
+from hil_interface.registers import WRITTEN, BusError, RegisterOp, RegisterRead, RegisterResult
 
 __all__ = ["InProcessTransport"]
 
@@ -18,19 +18,19 @@ class InProcessTransport:
         self.emulator = emulator
         self._map = emulator.map
 
-    def exchange(self, ops: Sequence[tuple]) -> list:
+    def exchange(self, ops: Sequence[RegisterOp]) -> list[RegisterResult]:
         m = self._map
         results = []
         append = results.append
         for op in ops:
             try:
-                if op[0] == "r":
-                    append(m.read(op[1], op[2]))
+                if op.__class__ is RegisterRead:
+                    append(RegisterResult(m.read(op.addr, op.width)))
                 else:
-                    m.write(op[1], op[2], op[3])
-                    append(None)
+                    m.write(op.addr, op.width, op.value)
+                    append(WRITTEN)
             except BusError as exc:
-                append(exc)
+                append(RegisterResult(error=exc))
         return results
 
     def close(self) -> None:

@@ -39,7 +39,7 @@ def test_response_round_trip():
     arb, data = P.encode_response(3, 9, P.STATUS_ERROR, 0x00FC0001, 1, 0, BusErrorCode.DIRECTION)
     r = P.decode_response(arb, data)
     assert (r.tag, r.status, r.addr, r.width, r.error) == (9, P.STATUS_ERROR, 0x00FC0001, 8, 4)
-    assert r.result().code == BusErrorCode.DIRECTION
+    assert r.result().error.code == BusErrorCode.DIRECTION
 
 
 @pytest.mark.parametrize("data,why", [

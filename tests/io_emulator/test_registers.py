@@ -4,11 +4,13 @@ nothing."""
 
 from __future__ import annotations
 
+import pickle
+
 import pytest
 
 from hil_interface import addresses as A
-from hil_interface.registers import (BusError, BusErrorCode, Register, RegisterMap, check_value,
-                                   signed)
+from hil_interface.registers import BusError, BusErrorCode, RegisterResult, check_value, signed
+from io_emulator.register_map import Register, RegisterMap
 from v15base.errors import UserError
 
 # io.md's table, typed from the spec (not from hil_interface.addresses)
@@ -148,9 +150,19 @@ def test_map_refuses_duplicate_and_bad_declarations():
 
 
 def test_bus_error_pickles_and_compares():
-    import pickle
-
     e = BusError(0x10, "because", BusErrorCode.VALUE)
     assert pickle.loads(pickle.dumps(e)) == e
     assert BusError.from_code(0x10, 2).code == BusErrorCode.MISALIGNED
     assert BusError.from_code(0x10, 99).code == BusErrorCode.MALFORMED
+    assert not e.timed_out and BusError.no_response(0x10).timed_out
+    assert str(BusError.no_response(0x10)) == "bus error at 0x00000010: no response (timeout)"
+
+
+def test_a_result_carries_the_value_or_the_error():
+    assert RegisterResult(7).checked() == 7 and RegisterResult(7).ok
+    assert RegisterResult().checked() is None
+    failed = RegisterResult(error=BusError(0x10, "because", BusErrorCode.VALUE))
+    assert not failed.ok and failed.value is None
+    with pytest.raises(BusError, match="bus error at 0x00000010: because"):
+        failed.checked()
+    assert pickle.loads(pickle.dumps(failed)) == failed

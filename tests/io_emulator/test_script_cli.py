@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from hil_interface.registers import RegisterRead, RegisterWrite
 from io_emulator.script import parse_script
 from v15hil.cli import main
 from v15base.errors import UserError
@@ -87,7 +88,8 @@ def test_cli_error_exits_2_and_runs_nothing(capsys, tmp_path):
 
 def test_hex_and_decimal_give_the_same_access():
     a = parse_script("write 0x00FC0080 16 0x10\nread 16515200 16")
-    assert a[0].args == (0x00FC0080, 16, 16) and a[1].args == (0x00FC0080, 16)
+    assert a[0].args == (RegisterWrite(0x00FC0080, 16, 16),)
+    assert a[1].args == (RegisterRead(0x00FC0080, 16),)
 
 
 def test_faults_file_option(capsys):

@@ -11,9 +11,10 @@ import pytest
 
 from hil_interface import addresses as A
 from hil_interface import protocol as P
-from hil_interface.client import RegisterClient, TransactionTimeout
+from hil_interface.client import RegisterClient
+from hil_interface.registers import (WRITTEN, BusError, BusErrorCode, RegisterRead,
+                                     RegisterResult, RegisterWrite)
 from io_emulator.hardware import HardwareEmulator
-from hil_interface.registers import BusError, BusErrorCode
 from io_emulator.server import CanRegisterServer
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.inprocess import InProcessTransport
@@ -21,19 +22,26 @@ from station.virtual_link import VirtualCanLink
 from hil_interface.transports.zenoh_can import ZenohCanBus
 from v15base.errors import UserError
 
-CYCLE = ([("r", A.ENCODER[i], 16) for i in range(3)] + [("r", A.STATUS_CARD0, 8)]
-         + [("w", A.SERVO_DRIVER[i], 16, v) for i, v in enumerate((120, -80, 40))]
-         + [("w", A.WATCHDOG_CARD0, 8, 0xFF)])
-MIXED = [("r", A.STATUS_CARD0, 8), ("w", A.SERVO_ENABLE_CARD0, 8, 1), ("r", A.HOME_LATCH_CARD0, 8),
-         ("r", A.ENCODER[0] + 1, 16), ("w", A.HOME_LATCH_CARD0, 8, 0x0F), ("r", 0x1000, 16),
-         ("w", A.RTI600_BASE, 16, 8), ("r", A.RTI600_BASE, 16), ("r", A.RTI600_BASE, 16),
-         ("r", A.HOME_STATUS_CARD0, 8), ("w", A.SERVO_DRIVER[0], 16, -1)]
+R, W = RegisterRead, RegisterWrite
+CYCLE = ([R(A.ENCODER[i], 16) for i in range(3)] + [R(A.STATUS_CARD0, 8)]
+         + [W(A.SERVO_DRIVER[i], 16, v) for i, v in enumerate((120, -80, 40))]
+         + [W(A.WATCHDOG_CARD0, 8, 0xFF)])
+MIXED = [R(A.STATUS_CARD0, 8), W(A.SERVO_ENABLE_CARD0, 8, 1), R(A.HOME_LATCH_CARD0, 8),
+         R(A.ENCODER[0] + 1, 16), W(A.HOME_LATCH_CARD0, 8, 0x0F), R(0x1000, 16),
+         W(A.RTI600_BASE, 16, 8), R(A.RTI600_BASE, 16), R(A.RTI600_BASE, 16),
+         R(A.HOME_STATUS_CARD0, 8), W(A.SERVO_DRIVER[0], 16, -1)]
 
 
 def comparable(results):
     """Bus errors compared by address and code: the reason's words stay on the
     emulator's side; the protocol carries the code."""
-    return [("error", r.addr, r.code) if isinstance(r, BusError) else r for r in results]
+    return [("error", r.error.addr, r.error.code) if r.error is not None else r.value
+            for r in results]
+
+
+def values(*vs):
+    """The results of accesses that succeeded with these values (None: a write)."""
+    return [RegisterResult(v) for v in vs]
 
 
 class Link:
@@ -85,28 +93,29 @@ class RegisterBusContract:
             assert comparable(got) == comparable(twin.transact(ops))
             link.emulator.advance(10)
             twin.transport.emulator.advance(10)
-        assert isinstance(got[0], int)
+        assert isinstance(got[0].value, int) and got[0].ok
 
     def test_bus_errors_carry_their_code(self, link):
-        results = link.client.transact(MIXED)
-        assert results[2].code == BusErrorCode.DIRECTION
-        assert results[3].code == BusErrorCode.MISALIGNED
-        assert results[4].code == BusErrorCode.VALUE
-        assert results[5].code == BusErrorCode.UNMAPPED
-        assert results[2].addr == A.HOME_LATCH_CARD0
+        errors = [r.error for r in link.client.transact(MIXED)]
+        assert errors[2].code == BusErrorCode.DIRECTION
+        assert errors[3].code == BusErrorCode.MISALIGNED
+        assert errors[4].code == BusErrorCode.VALUE
+        assert errors[5].code == BusErrorCode.UNMAPPED
+        assert errors[2].addr == A.HOME_LATCH_CARD0
+        assert not any(e.timed_out for e in errors[2:6])
         with pytest.raises(BusError):
             link.client.read(A.HOME_LATCH_CARD0, 8)
 
     def test_many_pipelined_transactions_in_order(self, link):
         link.client.write(A.ENCODER[0], 16, 1000)
-        ops = [("r", A.ENCODER[0], 16), ("w", A.ENCODER[0], 16, 2000)] * 40
+        ops = [R(A.ENCODER[0], 16), W(A.ENCODER[0], 16, 2000)] * 40
         results = link.client.transact(ops)
-        assert results == [1000, None] + [2000, None] * 39
+        assert results == values(1000, None) + values(2000, None) * 39
         assert link.client.stats.timeouts == 0
 
     def test_tags_wrap_around(self, link):
         link.client.transport._tag = P.TAG_MAX - 2
-        assert link.client.transact([("r", A.STATUS_CARD0, 8)] * 6) == [A.STATUS_WATCHDOG] * 6
+        assert link.client.transact([R(A.STATUS_CARD0, 8)] * 6) == values(A.STATUS_WATCHDOG) * 6
 
     def test_malformed_frames_get_an_error_response_and_change_nothing(self, link):
         before = link.client.transact(CYCLE[:4])
@@ -132,20 +141,22 @@ class RegisterBusContract:
 
     def test_a_lost_frame_is_a_counted_timeout_not_a_hang(self, link):
         link.emulator.apply_faults([{"kind": "can_drop", "every": 3}])
-        ops = [("w", A.SERVO_DRIVER[0], 16, k) for k in range(1, 7)]
+        ops = [W(A.SERVO_DRIVER[0], 16, k) for k in range(1, 7)]
         t0 = time.monotonic()
         results = link.client.transact(ops)
         assert time.monotonic() - t0 < 2.0
-        lost = [i for i, r in enumerate(results) if isinstance(r, TransactionTimeout)]
+        lost = [i for i, r in enumerate(results) if r.error is not None and r.error.timed_out]
         assert lost == [2, 5]
-        assert all(r is None for i, r in enumerate(results) if i not in lost)
+        assert results[2].error == BusError(A.SERVO_DRIVER[0], "no response (timeout)",
+                                            BusErrorCode.TIMEOUT)
+        assert all(r is WRITTEN for i, r in enumerate(results) if i not in lost)
         assert link.client.stats.timeouts == 2
         assert link.emulator.read(A.SERVO_DRIVER[0], 16) == 5  # write 6 was lost, 3 as well
 
     def test_delayed_responses_time_out_and_arrive_stale(self, link):
         link.emulator.apply_faults([{"kind": "can_delay", "delay_ms": 5, "duration_ms": 5}])
-        r = link.client.transact([("r", A.STATUS_CARD0, 8)])
-        assert isinstance(r[0], TransactionTimeout)
+        r = link.client.transact([R(A.STATUS_CARD0, 8)])
+        assert r[0].error.timed_out and r[0].value is None
         link.emulator.advance(5)
         self.release(link)
         assert link.client.read(A.STATUS_CARD0, 8) == A.STATUS_WATCHDOG  # late reply discarded
@@ -186,14 +197,23 @@ class TestZenoh(RegisterBusContract):
 
 def test_inprocess_transport_runs_ops_directly(hw):
     client = RegisterClient(InProcessTransport(hw))
-    assert client.transact([("w", A.WATCHDOG_CARD0, 8, 0xFF), ("r", A.STATUS_CARD0, 8)]) == [None, 0]
+    assert client.transact([W(A.WATCHDOG_CARD0, 8, 0xFF), R(A.STATUS_CARD0, 8)]) == values(None, 0)
 
 
-@pytest.mark.parametrize("op,why", [(("x", 1, 8), "expected"), (("r", 1), "3 elements"),
-                                    (("r", -1, 8), "address"), (("r", 0, 32), "width"),
-                                    (("w", 0, 8, 300), "value"), (("w", 0, 8, 1.0), "value")])
-def test_malformed_ops_are_refused_before_anything_is_sent(hw, op, why):
+@pytest.mark.parametrize("op", [("r", 1, 8), ["w", 0, 8, 1], None, A.STATUS_CARD0])
+def test_what_is_not_an_op_is_refused_before_anything_is_sent(hw, op):
     client = RegisterClient(InProcessTransport(hw))
-    with pytest.raises(UserError, match=why):
-        client.transact([("w", A.SERVO_DRIVER[0], 16, 5), op])
+    with pytest.raises(UserError, match="op #2 .*: expected a RegisterRead or RegisterWrite"):
+        client.transact([W(A.SERVO_DRIVER[0], 16, 5), op])
     assert hw.read(A.SERVO_DRIVER[0], 16) == 0
+
+
+@pytest.mark.parametrize("make,why", [(lambda: R(-1, 8), "address"), (lambda: R(0, 32), "width"),
+                                      (lambda: R(True, 8), "address"),
+                                      (lambda: R(0x00FC0000, 16.0), "width"),
+                                      (lambda: W(0, 8, 300), "value"), (lambda: W(0, 8, 1.0), "value"),
+                                      (lambda: W(0, 8, True), "value"),
+                                      (lambda: W(0, 16, -32769), "-32768..65535")])
+def test_malformed_ops_cannot_be_made(make, why):
+    with pytest.raises(UserError, match=why):
+        make()

@@ -11,6 +11,7 @@ import pytest
 
 from hil_interface import addresses as A
 from hil_interface.client import RegisterClient
+from hil_interface.registers import RegisterRead, RegisterResult, RegisterWrite
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus, decode_frame, encode_frame
 from hil_interface.zenoh_config import check_endpoint
@@ -128,13 +129,14 @@ def test_register_protocol_across_processes(endpoint):
         with ZenohCanBus(channel="test/xproc", connect=[endpoint], wait_for_peer_s=10) as bus:
             client = RegisterClient(CanTransport(bus, timeout_s=0.5))
             client.wait_ready(10)
-            results = client.transact([("r", a, 16) for a in A.ENCODER]
-                                      + [("w", A.WATCHDOG_CARD0, 8, 0xFF), ("r", A.STATUS_CARD0, 8),
-                                         ("r", A.HOME_LATCH_CARD0, 8)])
+            results = client.transact([RegisterRead(a, 16) for a in A.ENCODER]
+                                      + [RegisterWrite(A.WATCHDOG_CARD0, 8, 0xFF),
+                                         RegisterRead(A.STATUS_CARD0, 8),
+                                         RegisterRead(A.HOME_LATCH_CARD0, 8)])
         with HardwareEmulator(seed=3) as twin:  # same seed: same power-up counts
-            assert results[:6] == [twin.read(a, 16) for a in A.ENCODER]
-        assert results[6:8] == [None, 0]
-        assert results[8].addr == A.HOME_LATCH_CARD0
+            assert [r.value for r in results[:6]] == [twin.read(a, 16) for a in A.ENCODER]
+        assert results[6:8] == [RegisterResult(), RegisterResult(0)]
+        assert results[8].error.addr == A.HOME_LATCH_CARD0
     finally:
         stop.set()
         child.join(20)
@@ -230,11 +232,12 @@ def test_a_direct_server_answers_a_pipelined_exchange(hw, endpoint):
     try:
         assert server.direct
         client.wait_ready(timeout_s=10.0)
-        ops = [("w", A.WATCHDOG_CARD0, 8, 0xFF), ("r", A.STATUS_CARD0, 8),
-               ("r", A.ENCODER[0], 16), ("r", A.STATUS_CARD0, 16)]
+        ops = [RegisterWrite(A.WATCHDOG_CARD0, 8, 0xFF), RegisterRead(A.STATUS_CARD0, 8),
+               RegisterRead(A.ENCODER[0], 16), RegisterRead(A.STATUS_CARD0, 16)]
         res = client.transact(ops)
-        assert res[0] is None and isinstance(res[1], int) and isinstance(res[2], int)
-        assert res[3].code == 2            # a refused access, as the emulator refuses it
+        assert res[0] == RegisterResult() and isinstance(res[1].value, int)
+        assert isinstance(res[2].value, int)
+        assert res[3].error.code == 2      # a refused access, as the emulator refuses it
         assert server.stats.requests >= 4 and client.stats.timeouts == 0
     finally:
         server.stop()

@@ -240,7 +240,7 @@ def fault_file(data) -> str:
 
 
 SCENARIOS = [p.read_text() for p in
-             sorted((ROOT / "controller" / "fault_scenarios" / "catalogue").glob("*.toml"))]
+             sorted((ROOT / "experiments" / "fault_scenarios" / "catalogue").glob("*.toml"))]
 
 
 def scenario_file(data) -> str:
@@ -312,20 +312,22 @@ def register_state(emu) -> tuple:
 
 
 def register_request(data) -> str:
-    """A register request as a client would send it (op tuple of any
-    shape): refused by the client's check, or executed on the emulator;
-    a request the emulator refuses leaves every register as it was."""
-    from hil_interface.client import normalize_op
-    from hil_interface.registers import BusError
+    """A register request as a client would make it (``["r", addr, width]``
+    or ``["w", addr, width, value]`` with fields of any type): refused when
+    the op is made, or executed on the emulator; a request the emulator
+    refuses leaves every register as it was."""
+    from hil_interface.registers import BusError, RegisterRead, RegisterWrite
 
     try:
-        op = json.loads(_text(data))
+        fields = json.loads(_text(data))
     except (ValueError, RecursionError):
         return "refused"
-    if isinstance(op, list):
-        op = tuple(op)
+    kinds = {"r": (RegisterRead, 3), "w": (RegisterWrite, 4)}
+    if not isinstance(fields, list) or not fields or not isinstance(fields[0], str) \
+            or fields[0] not in kinds or len(fields) != kinds[fields[0]][1]:
+        return "refused"
     try:
-        op = normalize_op(op)
+        op = kinds[fields[0]][0](*fields[1:])
     except UserError as exc:
         assert "\n" not in str(exc)
         return "refused"
@@ -333,14 +335,14 @@ def register_request(data) -> str:
         emu = _emulator()
         before = register_state(emu)
         try:
-            if op[0] == "r":
-                emu.read(op[1], op[2])
+            if isinstance(op, RegisterRead):
+                emu.read(op.addr, op.width)
             else:
-                emu.write(op[1], op[2], op[3])
+                emu.write(op.addr, op.width, op.value)
         except BusError:
             assert register_state(emu) == before, f"refused {op} changed the registers"
             return "refused"
-        if op[0] == "w":
+        if isinstance(op, RegisterWrite):
             _reset_emulator()          # an accepted write changed it: start afresh
     return "ok"
 

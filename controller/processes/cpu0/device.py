@@ -15,6 +15,7 @@ import sys
 import threading
 from typing import Callable
 
+from hil_interface.registers import BusError, RegisterOp, RegisterResult
 from runtime.pacing import Task
 from v15base.errors import UserError
 
@@ -30,7 +31,7 @@ class LockedClient:
         self.client = client
         self._lock = threading.Lock()
 
-    def transact(self, ops):
+    def transact(self, ops: list[RegisterOp]) -> list[RegisterResult]:
         with self._lock:
             return self.client.transact(ops)
 
@@ -69,8 +70,6 @@ class DeviceServer:
         if req not in self.REQUESTS:
             return {"ok": False, "request": req, "error": "invalid request",
                     "known": list(self.REQUESTS)}
-        from hil_interface.registers import BusError
-
         try:
             with self._lock:
                 out = getattr(self, f"do_{req.lower()}")(msg)
@@ -144,8 +143,6 @@ class DeviceServer:
 
     def _loop_tick(self, t_ms: int) -> None:
         if self.is_open:
-            from hil_interface.registers import BusError
-
             try:
                 rec = self.sample()
             except BusError as exc:

@@ -13,6 +13,7 @@ READ ``{"channels": [..]}`` (default all 32) replies ``{"channels", "codes",
 from __future__ import annotations
 
 from controller.processes.cpu0.device import DeviceServer
+from hil_interface.registers import BusError, RegisterRead, RegisterWrite
 from v15base.errors import UserError
 
 __all__ = ["Rti600Server", "read_channels", "code_volts"]
@@ -31,27 +32,21 @@ def code_volts(code: int) -> float:
 def read_channels(client, channels) -> list[int]:
     """The 12-bit codes of ``channels`` (BusError if the card refuses)."""
     from hil_interface import addresses as A
-    from hil_interface.registers import BusError
 
     base = A.RTI600_BASE
     codes = []
     ops = []
     for ch in channels:
-        ops += [("w", base, 16, int(ch)), ("r", base, 16), ("r", base, 16)]
+        ops += [RegisterWrite(base, 16, int(ch)), RegisterRead(base, 16), RegisterRead(base, 16)]
     res = client.transact(ops)
     for i, ch in enumerate(channels):
-        sel, r1, r2 = res[3 * i: 3 * i + 3]
-        for r in (sel, r1, r2):
-            if isinstance(r, BusError):
-                raise r
+        _, r1, r2 = [r.checked() for r in res[3 * i: 3 * i + 3]]
         value = r2 if not r2 & A.RTI600_BUSY else (r1 if not r1 & A.RTI600_BUSY else None)
         polls = 0
         while value is None:
             if polls >= MAX_BUSY_POLLS:
                 raise BusError(base, f"RTI-600 channel {ch} stayed busy")
-            (r,) = client.transact([("r", base, 16)])
-            if isinstance(r, BusError):
-                raise r
+            r = client.transact([RegisterRead(base, 16)])[0].checked()
             value = None if r & A.RTI600_BUSY else r
             polls += 1
         codes.append(value & A.RTI600_DATA_MASK)
