@@ -142,8 +142,12 @@ class RegisterWrite:
     value: int
 
     def __post_init__(self) -> None:
+        addr, width, value = self.addr, self.width, self.value
+        if (addr.__class__ is int and width.__class__ is int and value.__class__ is int
+                and 0 <= addr <= ADDRESS_MAX and (width == 16 and -32768 <= value <= 0xFFFF
+                                                  or width == 8 and -128 <= value <= 0xFF)):
+            return   # the common case, checked in one go (a control cycle makes these)
         _check_access(self)
-        value, width = self.value, self.width
         lo, hi = -(1 << (width - 1)), (1 << width) - 1
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
             raise _refuse(self, f"value must be an integer in {lo}..{hi}")

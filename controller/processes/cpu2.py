@@ -47,7 +47,10 @@ import threading
 
 import numpy as np
 
-from controller.law import law_devices
+from controller.control_cycle import ControlCycle
+from controller.force_sensor import ForceArea
+from controller.law import law_devices, law_names, law_parameters, make_law
+from controller.master import OperatorMessages
 from controller.processes.devices import DeviceControl
 from hil_interface import addresses as A
 from hil_interface.client import RegisterClient
@@ -72,10 +75,6 @@ def describe_parameters(p) -> dict | None:
 
 class Cpu2Process:
     def __init__(self, node: Node) -> None:
-        from controller.control_cycle import ControlCycle
-        from controller.force_sensor import ForceArea
-        from controller.master import OperatorMessages
-
         self.node = node
         cfg = self.config = node.config
         lay = node.layout
@@ -136,8 +135,6 @@ class Cpu2Process:
     def _build_law(self, name: str, settings: dict | None = None):
         """A new law with its parameters (UserError naming a bad one), wired
         to the force area if it reads the force sensor."""
-        from controller.law import law_parameters, make_law
-
         law = make_law(name, self.config.robot, law_parameters(name, self.period_s, settings))
         if "force" in law_devices(law):
             law.connect_force(self.force_area)
@@ -149,8 +146,6 @@ class Cpu2Process:
         otherwise come with the first switch request, and a thread importing
         holds the interpreter long enough to starve the control cycle (the
         watchdog cuts after 20 ms). In lockstep virtual time waits for them."""
-        from controller.law import law_names, law_parameters, make_law
-
         for name in law_names():
             if name != but:
                 make_law(name, self.config.robot, law_parameters(name, self.period_s))
@@ -388,8 +383,6 @@ class Cpu2Process:
         threshold_N, ... - docs/impedance.md), effective from the next
         cycle. Validated first: a bad one is refused with the reason and
         changes nothing."""
-        from controller.law import law_parameters
-
         settings = self._settings(msg, exclude=("command", "law"))
         with self._lock:
             law = self.cycle.law
