@@ -15,8 +15,8 @@ and matched by tag.
     client = RegisterClient(InProcessTransport(HardwareEmulator()))
     client.transact([RegisterRead(0x00FC0301, 8), RegisterWrite(0x00FC0301, 8, 0xFF),
                      RegisterRead(0x00FC0301, 16)])
-    # -> [RegisterResult(value=8), RegisterResult(),
-    #     RegisterResult(error=BusError('bus error at 0x00fc0301: misaligned: ...'))]
+    # -> [RegisterResult(value=8, error=None), RegisterResult(value=None, error=None),
+    #     RegisterResult(value=None, error=BusError('bus error at 0x00fc0301: misaligned: ...'))]
 """
 
 from __future__ import annotations
