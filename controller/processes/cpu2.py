@@ -47,8 +47,16 @@ import threading
 
 import numpy as np
 
-from controller.law import law_devices
+from controller.control_cycle import ControlCycle
+from controller.force_sensor import ForceArea
+from controller.law import law_devices, law_names, law_parameters, make_law
+from controller.master import OperatorMessages
 from controller.processes.devices import DeviceControl
+from hil_interface import addresses as A
+from hil_interface.client import RegisterClient
+from hil_interface.registers import RegisterWrite
+from hil_interface.transports.can_bus import CanTransport
+from hil_interface.transports.zenoh_can import ZenohCanBus
 from runtime.node import Node
 from runtime.pacing import Task
 from runtime.run_config import RunConfig
@@ -67,13 +75,6 @@ def describe_parameters(p) -> dict | None:
 
 class Cpu2Process:
     def __init__(self, node: Node) -> None:
-        from controller.control_cycle import ControlCycle
-        from controller.force_sensor import ForceArea
-        from controller.master import OperatorMessages
-        from hil_interface.client import RegisterClient
-        from hil_interface.transports.can_bus import CanTransport
-        from hil_interface.transports.zenoh_can import ZenohCanBus
-
         self.node = node
         cfg = self.config = node.config
         lay = node.layout
@@ -134,8 +135,6 @@ class Cpu2Process:
     def _build_law(self, name: str, settings: dict | None = None):
         """A new law with its parameters (UserError naming a bad one), wired
         to the force area if it reads the force sensor."""
-        from controller.law import law_parameters, make_law
-
         law = make_law(name, self.config.robot, law_parameters(name, self.period_s, settings))
         if "force" in law_devices(law):
             law.connect_force(self.force_area)
@@ -147,8 +146,6 @@ class Cpu2Process:
         otherwise come with the first switch request, and a thread importing
         holds the interpreter long enough to starve the control cycle (the
         watchdog cuts after 20 ms). In lockstep virtual time waits for them."""
-        from controller.law import law_names, law_parameters, make_law
-
         for name in law_names():
             if name != but:
                 make_law(name, self.config.robot, law_parameters(name, self.period_s))
@@ -366,16 +363,14 @@ class Cpu2Process:
 
     def servo_off(self, msg: dict | None = None) -> dict:
         """Stop the controller and open the servo enable relays (drivers 0)."""
-        from hil_interface import addresses as A
-        from hil_interface.registers import BusError
-
         with self._lock:
             first = not self.stopped
             self.stopped = True
-            ops = [("w", A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
-            ops += [("w", A.SERVO_ENABLE_CARD0, 8, 0), ("w", A.SERVO_ENABLE_CARD1, 8, 0)]
+            ops = [RegisterWrite(A.SERVO_DRIVER[j], 16, 0) for j in range(3)]
+            ops += [RegisterWrite(A.SERVO_ENABLE_CARD0, 8, 0),
+                    RegisterWrite(A.SERVO_ENABLE_CARD1, 8, 0)]
             results = self.client.transact(ops)
-        bad = [str(r) for r in results if isinstance(r, BusError)]
+        bad = [str(r.error) for r in results if r.error is not None]
         if first:
             self.node.event("servo_off", "controller stopped, servo power off"
                             + (f" (refused: {bad})" if bad else ""))
@@ -388,8 +383,6 @@ class Cpu2Process:
         threshold_N, ... - docs/impedance.md), effective from the next
         cycle. Validated first: a bad one is refused with the reason and
         changes nothing."""
-        from controller.law import law_parameters
-
         settings = self._settings(msg, exclude=("command", "law"))
         with self._lock:
             law = self.cycle.law
