@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.faults import Fault, FaultLatch
-from controller.hardware_parameters import hardware_parameters
+from controller.calibration import calibration
 from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles
 from controller.law import ControllerLaw, HoldState, make_law
@@ -56,8 +56,7 @@ def period_bounds_ms(robot="v15") -> tuple[int, int]:
     """Allowed controller periods (ms): whole milliseconds (the 1 ms time
     stamp and plant clock), shorter than the watchdog's 0xff time by at least
     one millisecond (the watchdog is reloaded once per cycle)."""
-    hw = hardware_parameters(robot)
-    return 1, int(np.ceil(hw.watchdog_full_scale_ms)) - 1
+    return 1, int(np.ceil(calibration(robot).watchdog_full_scale_ms)) - 1
 
 
 @dataclass(slots=True)
@@ -109,7 +108,7 @@ class ControlCycle:
 
         self.client = client
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
-        self.hw = hardware_parameters(self.robot)
+        self.calibration = calibration(self.robot)
         self.period_ms = self._check_period_ms(period_ms)
         if law is None:
             from controller.pi_law import PiGains
@@ -199,7 +198,7 @@ class ControlCycle:
                 or not lo <= period_ms <= hi:
             raise UserError(f"controller period {period_ms!r} ms: must be whole milliseconds in "
                             f"[{lo}, {hi}] (the watchdog allows "
-                            f"{self.hw.watchdog_full_scale_ms:g} ms per reload)")
+                            f"{self.calibration.watchdog_full_scale_ms:g} ms per reload)")
         return int(period_ms)
 
     def _build_ops(self) -> None:
@@ -491,12 +490,12 @@ class ControlCycle:
         old, new = counts[j], int(round((before - pulse_q) / self.angles.K[j, j]))
         self.encoder.set_count(j, new)
         self.angles.count_changed(j, old, new)      # every other angle stays continuous
-        self.angles.set_home(j, float(self.hw.home_q[j]),
+        self.angles.set_home(j, float(self.calibration.home_q[j]),
                              [0 if m == j else counts[m] for m in range(3)])
         after = float(self.angles.angles(counts)[j])
         self.master.home_offset_changed(j, after - before)
         self.messages.post(t, "homing", f"joint {j + 1}: software encoder zeroed at "
-                           f"home ({self.hw.home_q[j]:+.4f} rad)")
+                           f"home ({self.calibration.home_q[j]:+.4f} rad)")
 
     def _unhome_motor(self, motor: int) -> None:
         """An encoder jump on a motor invalidates every joint angle it enters."""

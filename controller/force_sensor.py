@@ -3,7 +3,8 @@ and a small state object (no Zenoh, no tasks): the one place of the math.
 
 Chain (software.md, io.md): RD_Start, the eight raw values of Force_Data,
 RD_Stop; F = C raw with the units (forces * 44.48 -> N, torques * 1.1298 ->
-N m, robots.toml ``[robots.NAME.io]``); minus the bias (the mean of 50
+N m), with the software's own calibration (controller/calibration.toml, not
+the emulated board's figures); minus the bias (the mean of 50
 readings, sensor frame); then the selected tool transform (one of five 4x4
 transforms, identity after OPEN).
 
@@ -27,6 +28,9 @@ from typing import Sequence
 
 import numpy as np
 
+from controller.calibration import Calibration, calibration
+from hil_interface import addresses as A
+from hil_interface.registers import BusError
 from v15base.errors import UserError
 
 __all__ = ["BIAS_SAMPLES", "TOOLS", "ForceArea", "ForceChain", "ForceSample", "apply_tool",
@@ -69,8 +73,6 @@ def check_transform(matrix) -> np.ndarray:
 # ---- the board, through the register protocol ----
 
 def _checked(results) -> list:
-    from hil_interface.registers import BusError
-
     for r in results:
         if isinstance(r, BusError):
             raise r
@@ -79,23 +81,17 @@ def _checked(results) -> list:
 
 def start_conversion(client) -> None:
     """Read AD_Start: the board converts the eight channels continuously."""
-    from hil_interface import addresses as A
-
     _checked(client.transact([("r", A.AD_START, 16)]))
 
 
 def stop_conversion(client) -> None:
     """Read AD_Stop."""
-    from hil_interface import addresses as A
-
     _checked(client.transact([("r", A.AD_STOP, 16)]))
 
 
 def read_raw(client) -> list[int]:
     """The eight raw values (signed), taken under RD_Start / RD_Stop in one
     transaction; a refused access raises its BusError."""
-    from hil_interface import addresses as A
-
     ops = ([("r", A.RD_START, 16)] + [("r", a, 16) for a in A.FORCE_DATA_WORDS]
            + [("r", A.RD_STOP, 16)])
     res = _checked(client.transact(ops))
@@ -107,18 +103,17 @@ def read_raw(client) -> list[int]:
 class ForceChain:
     """Calibration, bias and tool transforms of the force sensor server.
 
-    :param io: the robot's I/O parameters (calibration matrix and units).
+    :param calibration: the software's calibration of the robot (matrix C,
+        raw counts per unit, the units).
     """
 
-    def __init__(self, io) -> None:
-        self.io = io
+    def __init__(self, calibration: Calibration) -> None:
+        self.calibration = calibration
         self.reset()
 
     @classmethod
     def for_robot(cls, robot="v15") -> "ForceChain":
-        from controller.hardware_parameters import hardware_parameters
-
-        return cls(hardware_parameters(robot))
+        return cls(calibration(robot))
 
     def reset(self) -> None:
         """What OPEN does: five identity tools, tool 0, zero bias."""
@@ -128,12 +123,10 @@ class ForceChain:
 
     def sensor_wrench(self, raw: Sequence[int]) -> np.ndarray:
         """C raw with the units (N, N m), sensor frame, before the bias."""
-        from io_emulator.force_board import raw_to_wrench
-
         r = np.asarray(raw, dtype=float)
         if r.shape != (8,):
             raise UserError(f"force data: expected 8 raw values, got {r.size}")
-        return raw_to_wrench(r, self.io)
+        return self.calibration.raw_to_wrench(r)
 
     def wrench(self, raw: Sequence[int]) -> np.ndarray:
         """The full chain: calibrated, unbiased, at the selected tool (N, N m)."""

@@ -29,14 +29,16 @@ from typing import Sequence
 
 import numpy as np
 
+from controller.calibration import calibration
+from robot_model.parameters import load_robot
+
 __all__ = ["JointAngles", "encoder_counts_per_rev"]
 
 
 def encoder_counts_per_rev(robot) -> int:
-    """Quadrature counts per motor revolution of the robot's motor encoders."""
-    from controller.hardware_parameters import hardware_parameters
-
-    return hardware_parameters(robot).encoder_counts_per_rev
+    """Quadrature counts per motor revolution of the robot's motor encoders
+    (the software's calibration)."""
+    return calibration(robot).encoder_counts_per_rev
 
 
 class JointAngles:
@@ -57,8 +59,6 @@ class JointAngles:
 
     @classmethod
     def for_robot(cls, robot="v15") -> "JointAngles":
-        from robot_model.parameters import load_robot
-
         r = load_robot(robot) if isinstance(robot, str) else robot
         return cls(r.drives.motor_to_joint, encoder_counts_per_rev(r))
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from controller.joint_angles import encoder_counts_per_rev
+
 __all__ = ["COUNTER_MODULUS", "SoftwareEncoder", "max_counts_per_cycle", "unwrap_difference"]
 
 COUNTER_MODULUS = 65536  # the card's 16-bit counters
@@ -44,10 +46,8 @@ def max_counts_per_cycle(robot, period_s: float, margin: float = 1.5) -> int:
     (10 V / 0.024 V s/rad = 417 rad/s, the "about 4000 rpm" of io.md); the
     supply's no-load speed V_cc / K_m is the hard ceiling, and the larger of
     the two is taken so that an external push cannot trip the check. Both come
-    from robots.toml; counts per revolution from the encoder parameters.
+    from robots.toml; counts per revolution from the software's calibration.
     """
-    from controller.joint_angles import encoder_counts_per_rev
-
     r = robot
     if r.amplifier is None:
         raise ValueError(f"robot {r.name!r} has no servo amplifier parameters")

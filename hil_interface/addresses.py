@@ -1,24 +1,26 @@
-"""Bus addresses of the emulated I/O hardware (io.md), the RTI-600 channel
-assignment and the scaling constants, as named constants.
+"""The I/O hardware's manual (io.md) as named constants: bus addresses, bit
+layouts, and the RTI-600 channel assignment (the wiring).
 
 Addresses are the VME addresses the original CPUs used. Tuples are indexed by
 joint (``ENCODER[0]`` is joint 1) or by card (``SERVO_ENABLE[1]`` is card 1).
-The channel map and the scalings are robot facts, read from the V15's
-``[robots.v15.io]`` table of robot_model/robots.toml; the I/O emulator of another
-robot reads its own table (see :func:`io_emulator.io_parameters.load_io`).
+Both sides read this module: the emulated hardware to decode an access and to
+wire its signals, the software to address the cards. Scalings are not here:
+each side has its own (the hardware's in robot_model/robots.toml
+``[robots.NAME.io]``, the software's in controller/calibration.toml).
+
+io.md gives no wiring figure for the RTI-600 ("the project defines the channel
+assignment and documents it"): the channels below are that definition, one
+wiring for every robot (docs/io_registers.md).
 
 >>> hex(ENCODER[0]), hex(SERVO_DRIVER[2])
 ('0xfc0000', '0xfc0084')
 >>> STATUS_CARD0 == WATCHDOG_CARD0   # one address, read: status, write: watchdog
 True
+>>> CURRENT_MONITOR, TACHOMETER
+((0, 1, 2), (3, 4, 5))
 """
 
 from __future__ import annotations
-
-import math
-
-from io_emulator.io_parameters import load_io
-from robot_model.parameters import load_robot
 
 __all__ = [
     "AD8",
@@ -30,9 +32,7 @@ __all__ = [
     "BINARY_INPUT_LATCH_CARD1",
     "BINARY_IO_BASE",
     "BINARY_OUTPUTS",
-    "COUNTS_PER_REV",
     "CURRENT_MONITOR",
-    "CURRENT_MONITOR_A_PER_V",
     "ENCODER",
     "FORCE_BOARD_BASE",
     "FORCE_DATA",
@@ -44,12 +44,11 @@ __all__ = [
     "HOME_STATUS",
     "HOME_STATUS_CARD0",
     "HOME_STATUS_CARD1",
-    "JOINT_RAD_PER_COUNT",
-    "K_DAC",
     "RD_START",
     "RD_STOP",
     "RTI600_BASE",
     "RTI600_BUSY",
+    "RTI600_CHANNELS",
     "RTI600_DATA_MASK",
     "RTI600_SIZE",
     "SERVO_DRIVER",
@@ -62,8 +61,6 @@ __all__ = [
     "STATUS_INTERFACE_FAILURE",
     "STATUS_WATCHDOG",
     "TACHOMETER",
-    "TACH_DIVIDER",
-    "TACH_V_PER_KRPM",
     "WATCHDOG",
     "WATCHDOG_CARD0",
     "WATCHDOG_CARD1",
@@ -100,8 +97,14 @@ WATCHDOG_FULL = 0xFF             # the longest count-down (about 20 ms)
 # ---- RTI-600 A/D card ----
 RTI600_BASE = 0xFFFFB400
 RTI600_SIZE = 256
+RTI600_CHANNELS = 32             # single-ended, select by writing 0-31 to the base
 RTI600_BUSY = 0x8000             # D15 while converting
-RTI600_DATA_MASK = 0x0FFF
+RTI600_DATA_MASK = 0x0FFF        # the 12 data bits, offset binary
+
+# the wiring (the project's channel assignment, see the module text)
+CURRENT_MONITOR = (0, 1, 2)                 # amplifier current monitors, joints 1-3
+TACHOMETER = (3, 4, 5)                      # divided tachometers, joints 1-3
+HAND_CONTROLLER = (8, 9, 10, 11, 12, 13)    # hand controller axes x, y, z, roll, pitch, yaw
 
 # ---- force-sensor A/D controller board ----
 FORCE_BOARD_BASE = 0xFFFFC000
@@ -112,17 +115,3 @@ AD_START = 0xFFFFC012
 RD_START = 0xFFFFC014
 RD_STOP = 0xFFFFC016
 
-# ---- robot facts of the V15 (robots.toml [robots.v15.io]) ----
-_IO = load_io("v15")
-K_DAC = _IO.K_DAC
-COUNTS_PER_REV = _IO.encoder_counts_per_rev
-CURRENT_MONITOR = _IO.rti600_current_monitor
-TACHOMETER = _IO.rti600_tachometer
-HAND_CONTROLLER = _IO.rti600_hand_controller
-CURRENT_MONITOR_A_PER_V = _IO.current_monitor_A_per_V
-TACH_V_PER_KRPM = _IO.tach_V_per_krpm
-TACH_DIVIDER = _IO.tach_divider
-# one software encoder count in joint angle, gear ratio included (io.md: 5e-6 pi rad)
-JOINT_RAD_PER_COUNT = (2.0 * math.pi / COUNTS_PER_REV
-                       * abs(float(load_robot("v15").drives.motor_to_joint[0][0])))
-del _IO

@@ -8,9 +8,11 @@ Force_Data), the eight values, then RD_Stop. AD_Stop stops conversion.
 Raw values are consistent with the wrist wrench through the calibration matrix
 C (6x8): F = C raw / counts_per_unit, forces in lb, torques in in-lb. The
 emulator produces raw = round(pinv(C) w * counts_per_unit), the minimum-norm
-gauge vector of the wrench w, so ``raw_to_wrench(wrench_to_raw(w))`` returns w
-within quantisation. Noise (Gaussian, per axis, in N and N m) is added to the
-wrench of each conversion frame before it is turned into raw values.
+gauge vector of the wrench w, so that C raw gives w back within quantisation.
+Turning raw values into a wrench is the software's job, with its own
+calibration (controller.calibration); the board only makes them. Noise
+(Gaussian, per axis, in N and N m) is added to the wrench of each conversion
+frame before it is turned into raw values.
 
 Timing in virtual time: frame n of a conversion run completes at
 ``start + n / update_hz``; a read of Force_Data (not held by RD_Start) sees the
@@ -27,7 +29,7 @@ import numpy as np
 
 from io_emulator.io_parameters import IoParameters
 
-__all__ = ["ForceBoard", "raw_to_wrench", "wrench_to_raw"]
+__all__ = ["ForceBoard", "wrench_to_raw"]
 
 RAW_MIN, RAW_MAX = -32768, 32767
 
@@ -42,20 +44,13 @@ def wrench_to_raw(wrench, io: IoParameters) -> np.ndarray:
     >>> from io_emulator.io_parameters import load_io
     >>> io = load_io("v15")
     >>> raw = wrench_to_raw([0.0, 0.0, 10.0, 0.0, 0.0, 0.0], io)
-    >>> error = raw_to_wrench(raw, io) - [0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
-    >>> bool(np.abs(error).max() < 0.3)    # within quantisation
+    >>> fz = io.force_calibration[2] @ raw / io.force_raw_counts_per_unit * io.force_lb_to_N
+    >>> bool(abs(fz - 10.0) < 0.3)         # C raw: within quantisation
     True
     """
     w = np.asarray(wrench, dtype=float) / _units(io)
     gauges = _pinv(io) @ w
     return np.clip(np.rint(gauges * io.force_raw_counts_per_unit), RAW_MIN, RAW_MAX).astype(np.int64)
-
-
-def raw_to_wrench(raw, io: IoParameters) -> np.ndarray:
-    """The wrench (N, N m) of eight raw values: C raw, then the unit factors
-    (what the force server of CPU_0 computes before bias and tool transform)."""
-    raw = np.asarray(raw, dtype=float)
-    return io.force_calibration @ (raw / io.force_raw_counts_per_unit) * _units(io)
 
 
 _PINV: dict[int, np.ndarray] = {}

@@ -121,7 +121,7 @@ class HardwareEmulator:
             ReisIoCard(1, self, counts[4:], [None, None], self.inputs, self.binary_outputs),
         )
         self._tool_force = (0.0, 0.0, 0.0)
-        self._hand = [0.0] * len(self.io.rti600_hand_controller)
+        self._hand = [0.0] * len(A.HAND_CONTROLLER)
         self._stuck: dict[int, float] = {}
         self.rti600 = Rti600(self._adc_voltage, self.io.rti600_busy_reads)
         self.force_board = ForceBoard(self.io, self._sensor_wrench, force_rng)
@@ -195,14 +195,14 @@ class HardwareEmulator:
 
     def _signal(self, channel: int) -> float:
         io = self.io
-        if channel in io.rti600_current_monitor:
-            k = io.rti600_current_monitor.index(channel)
+        if channel in A.CURRENT_MONITOR:
+            k = A.CURRENT_MONITOR.index(channel)
             return self._sample()[3][k] / io.current_monitor_A_per_V
-        if channel in io.rti600_tachometer:
-            k = io.rti600_tachometer.index(channel)
+        if channel in A.TACHOMETER:
+            k = A.TACHOMETER.index(channel)
             return self._sample()[2][k] * io.tach_V_per_rad_s
-        if channel in io.rti600_hand_controller:
-            return self._hand[io.rti600_hand_controller.index(channel)]
+        if channel in A.HAND_CONTROLLER:
+            return self._hand[A.HAND_CONTROLLER.index(channel)]
         return 0.0
 
     def _apply_adc_faults(self, channel: int, v: float) -> float:

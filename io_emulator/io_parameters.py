@@ -1,11 +1,13 @@
-"""The I/O facts of a robot, read from its ``[robots.NAME.io]`` table of
-robot_model/robots.toml (the one home of every robot parameter).
+"""The emulated I/O hardware's figures of a robot, read from its
+``[robots.NAME.io]`` table of robot_model/robots.toml (the one home of every
+robot parameter): the D/A, encoder, watchdog, homing and A/D scalings and the
+force sensor's calibration the cards are built with. The control software has
+its own figures (controller/calibration.toml); the manual both share
+(addresses, bit layouts, the RTI-600 wiring) is hil_interface.addresses.
 
 >>> io = load_io("v15")
 >>> io.K_DAC, io.encoder_counts_per_rev
 (0.0049, 4000)
->>> io.rti600_current_monitor
-(0, 1, 2)
 """
 
 from __future__ import annotations
@@ -20,13 +22,12 @@ from robot_model.parameters import ParameterError, robot_section
 
 __all__ = ["IoParameters", "load_io"]
 
-RTI600_CHANNELS = 32
 SENSOR_FRAMES = ("tool", "base")
 
 
 @dataclass(frozen=True)
 class IoParameters:
-    """Scalings, channel assignment and choices of the emulated I/O hardware."""
+    """Scalings and choices of the emulated I/O hardware."""
 
     robot: str
     K_DAC: float
@@ -40,9 +41,6 @@ class IoParameters:
     tach_divider: float
     rti600_conversion_us: float
     rti600_busy_reads: int
-    rti600_current_monitor: tuple[int, int, int]
-    rti600_tachometer: tuple[int, int, int]
-    rti600_hand_controller: tuple[int, ...]
     force_update_hz: float
     force_raw_counts_per_unit: float
     force_sensor_frame: str
@@ -69,17 +67,6 @@ class IoParameters:
     def tach_V_per_rad_s(self) -> float:
         """A/D volts per rad/s of motor speed (tachometer through its divider)."""
         return self.tach_V_per_krpm / 1000.0 * 60.0 / (2.0 * math.pi) * self.tach_divider
-
-    def channel_map(self) -> dict[int, str]:
-        """RTI-600 channel -> signal name, for the wired channels."""
-        names = {}
-        for k, ch in enumerate(self.rti600_current_monitor):
-            names[ch] = f"current_monitor[{k + 1}]"
-        for k, ch in enumerate(self.rti600_tachometer):
-            names[ch] = f"tachometer[{k + 1}]"
-        for k, ch in enumerate(self.rti600_hand_controller):
-            names[ch] = f"hand_controller[{k + 1}]"
-        return names
 
 
 def _num(t: dict, key: str, where: str, *, positive: bool = False, minimum: float | None = None):
@@ -109,14 +96,6 @@ def _vec(t: dict, key: str, where: str, n: int) -> tuple[float, ...]:
     return tuple(float(_num({"x": x}, "x", f"{where}.{key}")) for x in v)
 
 
-def _channels(t: dict, key: str, where: str, n: int | None) -> tuple[int, ...]:
-    v = t.get(key)
-    if not isinstance(v, list) or (n is not None and len(v) != n):
-        raise ParameterError(f"{where}.{key}: expected a list of {n or 'some'} channel numbers")
-    out = tuple(_int({"x": x}, "x", f"{where}.{key}", 0, RTI600_CHANNELS - 1) for x in v)
-    return out
-
-
 @lru_cache(maxsize=None)
 def load_io(robot: str = "v15") -> IoParameters:
     """The I/O parameters of the named robot (its ``io`` table)."""
@@ -144,9 +123,6 @@ def load_io(robot: str = "v15") -> IoParameters:
         tach_divider=float(_num(t, "tach_divider", where, positive=True)),
         rti600_conversion_us=float(_num(t, "rti600_conversion_us", where, minimum=0.0)),
         rti600_busy_reads=_int(t, "rti600_busy_reads", where, 0, 1000),
-        rti600_current_monitor=_channels(t, "rti600_current_monitor", where, 3),
-        rti600_tachometer=_channels(t, "rti600_tachometer", where, 3),
-        rti600_hand_controller=_channels(t, "rti600_hand_controller", where, None),
         force_update_hz=float(_num(t, "force_update_hz", where, positive=True)),
         force_raw_counts_per_unit=float(_num(t, "force_raw_counts_per_unit", where, positive=True)),
         force_sensor_frame=frame,
@@ -161,7 +137,4 @@ def load_io(robot: str = "v15") -> IoParameters:
             raise ParameterError(
                 f"{where}.home_edge_offset_rev[{k}]: {off} must lie strictly between 0 and 1 "
                 "revolution, or the edge would coincide with a reference pulse")
-    wired = (io.rti600_current_monitor + io.rti600_tachometer + io.rti600_hand_controller)
-    if len(set(wired)) != len(wired):
-        raise ParameterError(f"{where}: an RTI-600 channel is assigned twice ({list(wired)})")
     return io

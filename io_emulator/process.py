@@ -33,6 +33,7 @@ import sys
 import threading
 import time
 
+from hil_interface.addresses import HAND_CONTROLLER
 from runtime.node import Node
 from runtime.pacing import RealtimeScheduler, Task
 from runtime.run_config import RunConfig
@@ -170,7 +171,7 @@ class HardwareProcess:
         emu = self.emu
         with emu.lock:
             if cmd == "hand_controller":
-                emu.set_hand_controller(as_vector(msg.get("volts"), len(emu.io.rti600_hand_controller),
+                emu.set_hand_controller(as_vector(msg.get("volts"), len(HAND_CONTROLLER),
                                                   "volts"))
             elif cmd == "tool_force":
                 emu.set_tool_force(as_vector(msg.get("force"), 3, "force"))

@@ -13,6 +13,10 @@ virtual time see busy; any later read, or any read after virtual time has
 advanced, sees the data. A software polling loop therefore sees the busy
 sequence once, as on the card.
 
+This module is the hardware's one conversion (volts to code); the control
+software reads codes back to volts with its own calibration
+(controller.calibration).
+
 >>> code(0.0), code(-10.0), code(9.999), code(5.0), code(-12.0)
 (2048, 0, 4095, 3072, 0)
 """
@@ -22,12 +26,11 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from hil_interface.addresses import RTI600_BUSY
+from hil_interface.addresses import RTI600_BUSY, RTI600_CHANNELS
 from hil_interface.registers import BusError, BusErrorCode
 
-__all__ = ["Rti600", "code", "volts"]
+__all__ = ["BITS", "FULL_SCALE_V", "Rti600", "code"]
 
-CHANNELS = 32
 BITS = 12
 FULL_SCALE_V = 10.0
 _LSB = 2 * FULL_SCALE_V / (1 << BITS)
@@ -37,11 +40,6 @@ def code(voltage: float) -> int:
     """Offset-binary code of a voltage (truncating converter, clipped at the rails)."""
     c = math.floor((voltage + FULL_SCALE_V) / _LSB)
     return 0 if c < 0 else (4095 if c > 4095 else c)
-
-
-def volts(c: int) -> float:
-    """Lower edge of a code's voltage interval."""
-    return (c & 0x0FFF) * _LSB - FULL_SCALE_V
 
 
 class Rti600:
@@ -60,8 +58,9 @@ class Rti600:
         self._select_time = -1
 
     def select(self, value: int, now_ms: int, addr: int) -> None:
-        if value >= CHANNELS:
-            raise BusError(addr, f"RTI-600 channel {value} does not exist (0-{CHANNELS - 1})",
+        if value >= RTI600_CHANNELS:
+            raise BusError(addr, f"RTI-600 channel {value} does not exist "
+                                 f"(0-{RTI600_CHANNELS - 1})",
                            BusErrorCode.VALUE)
         self.data = code(self._sample(value))
         self.channel = value

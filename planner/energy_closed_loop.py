@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.calibration import calibration
 from controller.pi_law import PiGains, PiLaw
 from station.timing import direct_closed_loop
 from robot_model.parameters import ParameterError, Robot, load_robot
@@ -52,9 +53,7 @@ class ClosedLoopModel:
             raise ParameterError(
                 f"robot {self.robot.name!r} has no servo amplifier: no closed-loop model")
         try:
-            from controller.hardware_parameters import hardware_parameters
-
-            hardware_parameters(self.robot)
+            calibration(self.robot)
         except ParameterError as exc:
             raise ParameterError(f"the closed-loop model needs the I/O figures of robot "
                                  f"{self.robot.name!r}: {exc}") from None

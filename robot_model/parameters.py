@@ -34,6 +34,7 @@ __all__ = [
     "SingleLinkArm",
     "derived_robot",
     "load_robot",
+    "robot_lineage",
     "robot_names",
     "robot_section",
     "robot_table",
@@ -205,6 +206,19 @@ def _raw_tables() -> dict:
 
 def robot_names() -> list[str]:
     return list(_raw_tables())
+
+
+def robot_lineage(name: str) -> tuple[str, ...]:
+    """The robot and the robots it starts from (``base``), nearest first:
+    ``("v15-mismatch", "v15")``."""
+    tables, chain = _raw_tables(), [name]
+    if name not in tables:
+        raise ParameterError(f"unknown robot {name!r}; known: {', '.join(tables)}")
+    while (base := tables[chain[-1]].get("base")) is not None:
+        if base in chain or base not in tables:
+            raise ParameterError(f"robot {chain[-1]!r}: base {base!r} is unknown or circular")
+        chain.append(base)
+    return tuple(chain)
 
 
 def robot_section(name: str, section: str) -> dict:

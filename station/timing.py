@@ -35,7 +35,7 @@ from typing import Sequence
 
 import numpy as np
 
-from controller.hardware_parameters import hardware_parameters
+from controller.calibration import calibration
 from controller.joint_angles import JointAngles
 from v15base.errors import UserError
 
@@ -54,8 +54,7 @@ class EncoderModel:
     (the lockstep runner's ``homing="skip"``)."""
 
     def __init__(self, robot, q_known: Sequence[float], motor_angle0: Sequence[float]) -> None:
-        hw = hardware_parameters(robot)
-        self.counts_per_rad = hw.encoder_counts_per_rev / (2.0 * math.pi)
+        self.counts_per_rad = calibration(robot).encoder_counts_per_rev / (2.0 * math.pi)
         self.angles = JointAngles.for_robot(robot)
         self.zero_counts = [math.floor(m * self.counts_per_rad) for m in motor_angle0]
         self.angles.set_posture(q_known, [0, 0, 0])
@@ -105,7 +104,7 @@ def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: boo
     sp = np.asarray(setpoints, dtype=float)
     if sp.ndim != 2 or sp.shape[1] != 3 or not np.all(np.isfinite(sp)):
         raise UserError(f"setpoints: expected a finite (n, 3) array, got shape {sp.shape}")
-    K_DAC = hardware_parameters(plant.robot).K_DAC
+    K_DAC = calibration(plant.robot).K_DAC
     o = plant.outputs()
     q0 = o.q if q_known is None else np.asarray(q_known, dtype=float)
     enc = EncoderModel(plant.robot, q0, o.motor_angle) if quantize else None

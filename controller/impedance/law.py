@@ -44,6 +44,7 @@ from typing import Sequence
 
 import numpy as np
 
+from controller.calibration import calibration
 from controller.impedance.adaptation import DampingAdaptation
 from controller.impedance.inverse_kinematics import PositionIK
 from controller.impedance.model import ImpedanceModel
@@ -92,14 +93,13 @@ class ImpedanceLaw:
 
     def __init__(self, robot="v15", parameters: ImpedanceParameters | None = None,
                  force=None, arm=None, device=None) -> None:
-        from controller.hardware_parameters import hardware_parameters
         from robot_model.parameters import load_robot
         from robot_model.pinocchio_model import PinocchioArm
 
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.arm = arm or PinocchioArm(self.robot)
         self.ik = PositionIK.for_robot(self.robot, self.arm)
-        self._sensor_in_tool = hardware_parameters(self.robot).force_sensor_frame == "tool"
+        self._sensor_in_tool = calibration(self.robot).force_sensor_frame == "tool"
         p = self.validate(parameters or ImpedanceParameters())
         self._p = p
         self.pi = PiLaw.for_robot(self.robot, p.pi)

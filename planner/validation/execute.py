@@ -184,7 +184,7 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
     from controller.master import Mode
     from station.recording.mcap_writer import RecordingWriter
     from runtime.zenoh_layout import encode
-    from planner.validation.measurement import Scaling, code_volts, read_motor_channels
+    from planner.validation.measurement import Scaling, read_motor_channels
     from plant_fmu.plant import Plant
 
     scaling = Scaling.for_robot("v15")
@@ -216,8 +216,8 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
         t = run.time_ms
         cur, tach = read_motor_channels(run.client, scaling)
         put("cpu0/motor/data", {"t_ms": t,
-                                "current_A": np.round(code_volts(cur) * scaling.A_per_V, 6),
-                                "motor_speed_rad_s": np.round(code_volts(tach) / scaling.V_per_rad_s, 6)})
+                                "current_A": np.round(scaling.current(cur), 6),
+                                "motor_speed_rad_s": np.round(scaling.speed(tach), 6)})
         plant_record(run, t)
         put("cpu1/setpoint", {"t_ms": t, "q": q[k], "row": k + 1, "planner": "file"})
         if progress is not None and k % 500 == 0:

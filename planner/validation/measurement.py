@@ -9,8 +9,11 @@ Per sample and joint (plant.md, "energy consumed")::
     p = max(0, K_m i omega) + i^2 (R_a + R_Tr)
 
 integrated at the sampling rate: each sample holds until the next (the last
-one for one sample period), summed over joints 1-3. The voltage of a code is
-the middle of its interval, so a reading is within half a step (LSB/2 =
+one for one sample period), summed over joints 1-3. The measurement is the
+software's: codes become volts, amperes and rad/s through the control
+software's calibration (controller/calibration.toml, not the emulated
+hardware's figures), on the channels of the wiring (hil_interface.addresses).
+The voltage of a code is the middle of its interval, so a reading is within half a step (LSB/2 =
 2.44 mV) of the true voltage: 9.77 mA of current, 0.102 rad/s of motor
 speed. :func:`quantisation_bound` turns that into a worst-case bound on the
 energy: per sample, ``K_m (|i| d_omega + |omega| d_i + d_i d_omega) +
@@ -35,8 +38,8 @@ Plausibility (docs/validation.md):
 >>> s = Scaling.for_robot("v15")
 >>> round(s.delta_i, 6), round(s.delta_omega, 4)
 (0.009766, 0.1023)
->>> int(volts_to_code(code_volts(2048)))
-2048
+>>> float(s.current([2048])[0])              # the middle of code 2048's interval, 4 A/V
+0.009765625
 """
 
 from __future__ import annotations
@@ -46,6 +49,11 @@ from functools import lru_cache
 
 import numpy as np
 
+from controller.calibration import Calibration, calibration
+from controller.processes.cpu0.rti600_server import read_channels
+from hil_interface.addresses import CURRENT_MONITOR, TACHOMETER
+from robot_model.parameters import load_robot
+
 __all__ = [
     "ChannelCheck",
     "ControllerCycles",
@@ -53,35 +61,21 @@ __all__ = [
     "MotorSamples",
     "Scaling",
     "check_channels",
-    "code_volts",
     "measure",
     "quantisation_bound",
     "read_motor_channels",
     "sampled_power",
-    "volts_to_code",
 ]
-
-LSB_V = 20.0 / 4096.0        # RTI-600: 12 bits over +-10 V
-FULL_SCALE_V = 10.0
-
-
-def code_volts(codes) -> np.ndarray:
-    """Voltage in the middle of each 12-bit offset-binary code's interval."""
-    return np.asarray(codes, dtype=float) * LSB_V - FULL_SCALE_V + LSB_V / 2.0
-
-
-def volts_to_code(volts) -> np.ndarray:
-    """The code whose interval middle is ``volts`` (inverse of code_volts,
-    for records that carry the reconstructed volts)."""
-    return np.rint((np.asarray(volts, float) + FULL_SCALE_V - LSB_V / 2.0) / LSB_V).astype(np.int64)
 
 
 @dataclass(frozen=True)
 class Scaling:
     """What the measurement knows about the robot: channel assignment and
-    scalings of the I/O hardware, drive constants of the energy formula,
-    and the servo amplifier card (for the current plausibility check)."""
+    the software's calibration of the I/O hardware, drive constants of the
+    energy formula, and the servo amplifier card (for the current
+    plausibility check)."""
 
+    calibration: Calibration
     current_channels: tuple[int, int, int]
     tach_channels: tuple[int, int, int]
     A_per_V: float
@@ -101,13 +95,10 @@ class Scaling:
     @classmethod
     @lru_cache(maxsize=None)
     def for_robot(cls, robot: str = "v15") -> "Scaling":
-        from io_emulator.io_parameters import load_io
-        from robot_model.parameters import load_robot
-
         r = load_robot(robot)
-        io = load_io(robot)
+        io = calibration(robot)
         d, a = r.drives, r.amplifier
-        return cls(tuple(io.rti600_current_monitor), tuple(io.rti600_tachometer),
+        return cls(io, tuple(CURRENT_MONITOR), tuple(TACHOMETER),
                    float(io.current_monitor_A_per_V), float(io.tach_V_per_rad_s),
                    np.asarray(d.K_m, float), np.asarray(d.R_a, float) + np.asarray(d.R_Tr, float),
                    float(d.i_max), float(a.K_SF), float(a.K_P), float(a.K_tach),
@@ -122,18 +113,28 @@ class Scaling:
     @property
     def delta_i(self) -> float:
         """Largest current error of a reading (half a code step), A."""
-        return LSB_V / 2.0 * self.A_per_V
+        return self.calibration.volts_per_code / 2.0 * self.A_per_V
 
     @property
     def delta_omega(self) -> float:
         """Largest motor speed error of a reading (half a code step), rad/s."""
-        return LSB_V / 2.0 / self.V_per_rad_s
+        return self.calibration.volts_per_code / 2.0 / self.V_per_rad_s
 
     def current(self, codes) -> np.ndarray:
-        return code_volts(codes) * self.A_per_V
+        """Amperes of current-monitor codes."""
+        return self.calibration.volts_of_code(np.asarray(codes, dtype=float)) * self.A_per_V
 
     def speed(self, codes) -> np.ndarray:
-        return code_volts(codes) / self.V_per_rad_s
+        """Motor speeds (rad/s) of tachometer codes."""
+        return self.calibration.volts_of_code(np.asarray(codes, dtype=float)) / self.V_per_rad_s
+
+    def current_code(self, current) -> np.ndarray:
+        """The codes a record's currents (A) were read from."""
+        return self.calibration.code_of_volts(np.asarray(current, dtype=float) / self.A_per_V)
+
+    def speed_code(self, speed) -> np.ndarray:
+        """The codes a record's motor speeds (rad/s) were read from."""
+        return self.calibration.code_of_volts(np.asarray(speed, dtype=float) * self.V_per_rad_s)
 
     def amplifier_current(self, counts, omega, powered) -> np.ndarray:
         """The current the velocity servo gives for D/A counts and motor speed."""
@@ -193,8 +194,6 @@ class ControllerCycles:
 def read_motor_channels(client, scaling: Scaling) -> tuple[list[int], list[int]]:
     """One sample through the RTI-600 registers (select, busy, read), as
     CPU_0's server reads them: (current codes, tachometer codes)."""
-    from controller.processes.cpu0.rti600_server import read_channels
-
     codes = read_channels(client, scaling.channels)
     return codes[:3], codes[3:]
 

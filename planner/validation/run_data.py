@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.validation.measurement import ControllerCycles, MotorSamples, Scaling, volts_to_code
+from planner.validation.measurement import ControllerCycles, MotorSamples, Scaling
 from v15base.errors import UserError
 
 __all__ = ["RunData", "load_run_data", "from_recording"]
@@ -90,8 +90,7 @@ def from_recording(rec, robot: str = "v15") -> RunData:
     cur = np.asarray([m["current_A"] for m in motor], float).reshape(-1, 3)
     spd = np.asarray([m["motor_speed_rad_s"] for m in motor], float).reshape(-1, 3)
     samples = MotorSamples(_array(motor, "t_ms", dtype=np.int64),
-                           volts_to_code(cur / scaling.A_per_V),
-                           volts_to_code(spd * scaling.V_per_rad_s))
+                           scaling.current_code(cur), scaling.speed_code(spd))
     plant_msgs = rec.of("hardware/plant")
     plant_msgs.sort(key=lambda m: m["t_ms"])
     plant = {"t_ms": _array(plant_msgs, "t_ms")}

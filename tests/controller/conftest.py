@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from controller.hardware_parameters import hardware_parameters
+from io_emulator.io_parameters import load_io
 from robot_model.parameters import load_robot
 
 ROBOT = load_robot("v15")
-IO = hardware_parameters("v15")
+IO = load_io("v15")     # the hardware's figures: the physics the expectations follow
 Q_START = np.asarray(ROBOT.postures["pick_place_start"], dtype=float)
 COUNT = 2 * math.pi / IO.encoder_counts_per_rev * 0.01     # rad of joint per encoder count
 T_DIAG = np.abs(np.diag(ROBOT.drives.motor_to_joint))

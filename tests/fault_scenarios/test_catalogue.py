@@ -9,6 +9,7 @@ from __future__ import annotations
 import pytest
 
 from experiments.fault_scenarios.scenario import catalogue_names
+from hil_interface.addresses import CURRENT_MONITOR
 from station.recording.mcap_reader import read_recording
 from runtime.run_config import RunConfig
 from io_emulator.io_parameters import load_io
@@ -71,7 +72,7 @@ def test_cpu1_killed_counts_every_later_cycle_stale_and_holds(catalogue_results)
 @pytest.mark.parametrize("name", ["adc-current-stuck", "adc-current-offset"])
 def test_the_measurement_flags_joint_2s_current_monitor(catalogue_results, name):
     _, d = catalogue_results[name]
-    assert d["details"]["flagged_channels"] == [IO.rti600_current_monitor[1]]
+    assert d["details"]["flagged_channels"] == [CURRENT_MONITOR[1]]
     assert d["details"]["faults_after_onset"] == 0          # the controller does not use it
 
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from controller.hardware_parameters import hardware_parameters
 from controller.pi_law import PiGains
+from io_emulator.io_parameters import load_io
 from robot_model.parameters import load_robot
 
 ROBOT = load_robot("v15")
-IO = hardware_parameters("v15")
+IO = load_io("v15")     # the hardware's figures: the physics the expectations follow
 PERIOD = 0.010
 # joint speed per servo count (rad/s); the tool moves along z by J dq, the
 # same first-order loop per joint: the Cartesian loop has the same gain

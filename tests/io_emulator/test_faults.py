@@ -20,8 +20,8 @@ from .conftest import powered, run_powered
 
 FILES = Path(__file__).resolve().parents[1] / "files" / "faults"
 IO = robot_section("v15", "io")
-HAND0 = IO["rti600_hand_controller"][0]
-TACH1 = IO["rti600_tachometer"][0]
+HAND0 = A.HAND_CONTROLLER[0]
+TACH1 = A.TACHOMETER[0]
 LSB = 20 / 4096
 
 
@@ -32,7 +32,7 @@ def convert(hw, ch):
 
 
 def hand(hw, volts):
-    hw.set_hand_controller([volts] + [0.0] * (len(IO["rti600_hand_controller"]) - 1))
+    hw.set_hand_controller([volts] + [0.0] * (len(A.HAND_CONTROLLER) - 1))
 
 
 def test_adc_stuck_at_a_value_and_at_its_last_reading():

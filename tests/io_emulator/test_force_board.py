@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from hil_interface import addresses as A
-from io_emulator.force_board import raw_to_wrench, wrench_to_raw
+from io_emulator.force_board import wrench_to_raw
 from io_emulator.hardware import HardwareEmulator
 from io_emulator.io_parameters import load_io
 from hil_interface.registers import BusError, BusErrorCode, signed
@@ -25,6 +25,13 @@ def take(hw):
     raw = [signed(hw.read(a, 16)) for a in A.FORCE_DATA_WORDS]
     hw.read(A.RD_STOP, 16)
     return np.array(raw)
+
+
+def raw_to_wrench(raw, io):
+    """io.md's reading of the raw values: F = C raw, forces * 44.48 -> N,
+    torques * 1.1298 -> N m (with the board's own figures)."""
+    units = np.array([io.force_lb_to_N] * 3 + [io.force_inlb_to_Nm] * 3)
+    return io.force_calibration @ (np.asarray(raw, float) / io.force_raw_counts_per_unit) * units
 
 
 def quantisation_bound(io):

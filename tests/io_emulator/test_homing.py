@@ -154,5 +154,5 @@ def test_homing_procedure_of_io_md_finds_home():
         total = 0
         for a, b in zip(readings, readings[1:]):
             total += (b - a + 32768) % 65536 - 32768
-        q_soft = HOME_Q[k] + total * A.JOINT_RAD_PER_COUNT
+        q_soft = HOME_Q[k] + total * 5.0e-6 * math.pi   # io.md: one count, uncoupled joint
         assert q_soft == pytest.approx(hw.plant.outputs().q[k], abs=3e-4)

@@ -54,7 +54,10 @@ def test_constants_match_io_md():
         0x00FC0381, 0x00FC0001, 0x00FC0207)
     assert (A.RTI600_BASE, A.FORCE_DATA, A.AD_STOP, A.AD_START, A.RD_START, A.RD_STOP) == (
         0xFFFFB400, 0xFFFFC000, 0xFFFFC010, 0xFFFFC012, 0xFFFFC014, 0xFFFFC016)
-    assert A.JOINT_RAD_PER_COUNT == pytest.approx(5.0e-6 * 3.141592653589793, rel=1e-12)
+    assert (A.CURRENT_MONITOR, A.TACHOMETER, A.HAND_CONTROLLER) == (
+        (0, 1, 2), (3, 4, 5), (8, 9, 10, 11, 12, 13))
+    wired = A.CURRENT_MONITOR + A.TACHOMETER + A.HAND_CONTROLLER
+    assert len(set(wired)) == len(wired) and all(0 <= c < A.RTI600_CHANNELS for c in wired)
 
 
 @pytest.mark.parametrize("addr,width,direction,code", [

@@ -10,12 +10,10 @@ import pytest
 
 from hil_interface import addresses as A
 from hil_interface.registers import BusError, BusErrorCode
-from robot_model.parameters import robot_section
 
 from .conftest import powered, run_powered
 
-IO = robot_section("v15", "io")
-HAND = IO["rti600_hand_controller"]
+HAND = A.HAND_CONTROLLER
 
 
 def convert(hw, channel):
@@ -45,7 +43,7 @@ def test_offset_binary_scaling(hw, volts, code):
 
 
 def test_all_32_channels_convert(hw):
-    wired = set(IO["rti600_current_monitor"] + IO["rti600_tachometer"] + HAND)
+    wired = set(A.CURRENT_MONITOR + A.TACHOMETER + HAND)
     for ch in range(32):
         code = convert(hw, ch)[1]
         assert 0 <= code <= 4095
@@ -66,12 +64,12 @@ def test_current_monitor_and_tachometer_channels(hw):
     for k in range(3):
         # current monitor: current in A = 4 x monitor volts
         v_cur = out.current[k] / 4.0
-        code = convert(hw, IO["rti600_current_monitor"][k])[1]
+        code = convert(hw, A.CURRENT_MONITOR[k])[1]
         assert code * lsb - 10.0 == pytest.approx(v_cur, abs=lsb)
         # tachometer: 10 V per 1000 rpm, divided by 4
         rpm = out.motor_speed[k] * 60 / (2 * math.pi)
         v_tach = rpm / 1000 * 10 / 4
-        code = convert(hw, IO["rti600_tachometer"][k])[1]
+        code = convert(hw, A.TACHOMETER[k])[1]
         assert code * lsb - 10.0 == pytest.approx(v_tach, abs=lsb)
     assert abs(out.motor_speed[0]) > 10  # the signals are not trivially zero
 
@@ -79,7 +77,7 @@ def test_current_monitor_and_tachometer_channels(hw):
 def test_sample_is_held_at_the_select(hw):
     powered(hw)
     hw.write(A.SERVO_DRIVER[0], 16, 400)
-    hw.write(A.RTI600_BASE, 16, IO["rti600_tachometer"][0])
+    hw.write(A.RTI600_BASE, 16, A.TACHOMETER[0])
     run_powered(hw, 100)  # the motor speeds up, the held sample does not change
     assert hw.read(A.RTI600_BASE, 16) == 2048
 

@@ -169,7 +169,7 @@ def test_the_examples_constants_are_the_robots():
     import importlib.util
     import math
 
-    from controller.hardware_parameters import hardware_parameters
+    from controller.calibration import calibration
     from controller.pi_law import PiGains, servo_direction_matrix
     from hil_interface import addresses as A
     from robot_model.parameters import load_robot
@@ -178,7 +178,7 @@ def test_the_examples_constants_are_the_robots():
     ex = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ex)
     robot = load_robot("v15")
-    hw = hardware_parameters(robot)
+    hw = calibration(robot)
     T = np.asarray(robot.drives.motor_to_joint)
     assert np.array_equal(np.asarray(ex.T), T)
     assert np.allclose(np.asarray(ex.S), servo_direction_matrix(T), atol=1e-12)

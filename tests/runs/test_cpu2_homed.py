@@ -12,13 +12,13 @@ import math
 
 import numpy as np
 
-from controller.hardware_parameters import hardware_parameters
 from controller.homing import HomingSpeeds
+from io_emulator.io_parameters import load_io
 from robot_model.parameters import load_robot
 
 from .conftest import Q_START, read
 
-IO = hardware_parameters("v15")
+IO = load_io("v15")     # the hardware's figures: the physics the expectations follow
 ROBOT = load_robot("v15")
 T_DIAG = np.abs(np.diag(ROBOT.drives.motor_to_joint))
 # each joint's home edge: home_edge_offset_rev motor revolutions on the joint's positive side

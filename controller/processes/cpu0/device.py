@@ -15,6 +15,8 @@ import sys
 import threading
 from typing import Callable
 
+from controller.calibration import calibration
+from hil_interface.registers import BusError
 from runtime.pacing import Task
 from v15base.errors import UserError
 
@@ -43,6 +45,10 @@ class DeviceServer:
 
     :param node: the process node (tasks, events, time stamp, publishers).
     :param client: a :class:`LockedClient` to the hardware.
+
+    ``calibration`` is the software's calibration of the run's robot
+    (controller/calibration.toml), from which a server turns codes into volts
+    and units.
     """
 
     name = "device"
@@ -52,6 +58,7 @@ class DeviceServer:
     def __init__(self, node, client: LockedClient, loop_period_ms: int = 10) -> None:
         self.node = node
         self.client = client
+        self.calibration = calibration(node.config.robot)
         self.loop_period_ms = int(loop_period_ms)
         self.is_open = False
         self.area: dict | None = None      # the shared data area while open
@@ -69,8 +76,6 @@ class DeviceServer:
         if req not in self.REQUESTS:
             return {"ok": False, "request": req, "error": "invalid request",
                     "known": list(self.REQUESTS)}
-        from hil_interface.registers import BusError
-
         try:
             with self._lock:
                 out = getattr(self, f"do_{req.lower()}")(msg)
@@ -144,8 +149,6 @@ class DeviceServer:
 
     def _loop_tick(self, t_ms: int) -> None:
         if self.is_open:
-            from hil_interface.registers import BusError
-
             try:
                 rec = self.sample()
             except BusError as exc:

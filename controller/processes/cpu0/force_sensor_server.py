@@ -8,7 +8,7 @@ Requests (``{"request": NAME, ...}``):
   (read AD_Start), mark open;
 - CLOSE: mark closed, read AD_Stop, free the area;
 - FTSREAD: (open) read RD_Start, the 8 raw values, RD_Stop; F = C raw, then
-  forces * 44.48 -> N and torques * 1.1298 -> N m (robots.toml), minus the
+  forces * 44.48 -> N and torques * 1.1298 -> N m (controller/calibration.toml), minus the
   bias, then the selected tool transform; store and signal new data. Reply
   ``{"t_ms", "wrench": [fx, fy, fz, tx, ty, tz], "raw": [8], "tool"}``;
 - LOOPREAD ``{"enable": bool, "period_ms"}``: a loop task reading
@@ -42,10 +42,8 @@ class ForceSensorServer(DeviceServer):
     REQUESTS = ("OPEN", "CLOSE", "FTSREAD", "LOOPREAD", "BIAS", "TOOL", "SELECT")
 
     def __init__(self, node, client, loop_period_ms: int = 10) -> None:
-        from io_emulator.io_parameters import load_io
-
         super().__init__(node, client, loop_period_ms)
-        self.chain = ForceChain(load_io(node.config.robot))
+        self.chain = ForceChain(self.calibration)
 
     def do_open(self, msg: dict) -> dict:
         out = super().do_open(msg)

@@ -1,5 +1,6 @@
 """The hand controller server of CPU_0: the six-axis hand controller (x, y,
-z, roll, pitch, yaw) on its RTI-600 channels. Requests OPEN, CLOSE, READ,
+z, roll, pitch, yaw) on its RTI-600 channels (hil_interface.addresses
+HAND_CONTROLLER). Requests OPEN, CLOSE, READ,
 LOOPREAD; a reading is ``{"volts": [6], "axes": [6]}`` with axes = volts /
 10 V (full deflection +-1).
 """
@@ -7,7 +8,8 @@ LOOPREAD; a reading is ``{"volts": [6], "axes": [6]}`` with axes = volts /
 from __future__ import annotations
 
 from controller.processes.cpu0.device import DeviceServer
-from controller.processes.cpu0.rti600_server import code_volts, read_channels
+from controller.processes.cpu0.rti600_server import read_channels
+from hil_interface.addresses import HAND_CONTROLLER
 
 __all__ = ["HandControllerServer"]
 
@@ -17,14 +19,10 @@ FULL_SCALE_V = 10.0
 class HandControllerServer(DeviceServer):
     name = "hand"
     label = "hand controller"
-
-    def __init__(self, node, client, loop_period_ms: int = 10) -> None:
-        from io_emulator.io_parameters import load_io
-
-        super().__init__(node, client, loop_period_ms)
-        self.channels = list(load_io(node.config.robot).rti600_hand_controller)
+    channels = list(HAND_CONTROLLER)
 
     def read(self, msg: dict) -> dict:
-        volts = [code_volts(c) for c in read_channels(self.client, self.channels)]
+        to_volts = self.calibration.volts_of_code
+        volts = [to_volts(c) for c in read_channels(self.client, self.channels)]
         return {"volts": [round(v, 6) for v in volts],
                 "axes": [round(max(-1.0, min(1.0, v / FULL_SCALE_V)), 6) for v in volts]}

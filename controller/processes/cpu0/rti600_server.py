@@ -7,32 +7,25 @@ exchange (select, read, read per channel - the second read sees the data at
 the card's conversion time), with a follow-up read for a channel still busy.
 
 READ ``{"channels": [..]}`` (default all 32) replies ``{"channels", "codes",
-"volts"}``; a voltage is the middle of its code's interval.
+"volts"}``; a voltage is the middle of its code's interval (the software's
+calibration, controller.calibration).
 """
 
 from __future__ import annotations
 
 from controller.processes.cpu0.device import DeviceServer
+from hil_interface import addresses as A
+from hil_interface.registers import BusError
 from v15base.errors import UserError
 
-__all__ = ["Rti600Server", "read_channels", "code_volts"]
+__all__ = ["Rti600Server", "read_channels"]
 
-CHANNELS = 32
+CHANNELS = A.RTI600_CHANNELS
 MAX_BUSY_POLLS = 8
-
-
-def code_volts(code: int) -> float:
-    """Middle of the voltage interval of a 12-bit offset-binary code (+-10 V)."""
-    from io_emulator.rti600 import BITS, FULL_SCALE_V, volts
-
-    return volts(code) + FULL_SCALE_V / (1 << BITS)      # half of one code's 20 V / 4096
 
 
 def read_channels(client, channels) -> list[int]:
     """The 12-bit codes of ``channels`` (BusError if the card refuses)."""
-    from hil_interface import addresses as A
-    from hil_interface.registers import BusError
-
     base = A.RTI600_BASE
     codes = []
     ops = []
@@ -69,4 +62,4 @@ class Rti600Server(DeviceServer):
             raise UserError(f"READ channels = {chans!r}: a list of channel numbers 0-31")
         codes = read_channels(self.client, chans)
         return {"channels": list(chans), "codes": codes,
-                "volts": [round(code_volts(c), 6) for c in codes]}
+                "volts": [round(self.calibration.volts_of_code(c), 6) for c in codes]}
