@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.hardware_parameters import hardware_parameters
+from controller.calibration import calibration
 from controller.pi_law import PiGains, PiLaw
 from planner.energy import EnergyResult
 from plant_fmu.plant import Plant
@@ -54,7 +54,7 @@ class ClosedLoopModel:
             raise ParameterError(
                 f"robot {self.robot.name!r} has no servo amplifier: no closed-loop model")
         try:
-            hardware_parameters(self.robot)
+            calibration(self.robot)
         except ParameterError as exc:
             raise ParameterError(f"the closed-loop model needs the I/O figures of robot "
                                  f"{self.robot.name!r}: {exc}") from None

@@ -44,7 +44,7 @@ from typing import Sequence
 
 import numpy as np
 
-from controller.hardware_parameters import hardware_parameters
+from controller.calibration import calibration
 from controller.impedance.adaptation import DampingAdaptation
 from controller.impedance.inverse_kinematics import PositionIK
 from controller.impedance.model import ImpedanceModel
@@ -98,7 +98,7 @@ class ImpedanceLaw:
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.arm = arm or PinocchioArm(self.robot)
         self.ik = PositionIK.for_robot(self.robot, self.arm)
-        self._sensor_in_tool = hardware_parameters(self.robot).force_sensor_frame == "tool"
+        self._sensor_in_tool = calibration(self.robot).force_sensor_frame == "tool"
         p = self.validate(parameters or ImpedanceParameters())
         self._p = p
         self.pi = PiLaw.for_robot(self.robot, p.pi)
