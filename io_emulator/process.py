@@ -29,7 +29,6 @@ power).
 from __future__ import annotations
 
 import socket
-import sys
 import threading
 import time
 
@@ -37,8 +36,11 @@ from runtime.node import Node
 from runtime.pacing import RealtimeScheduler, Task
 from runtime.run_config import RunConfig
 from runtime.zenoh_layout import as_vector, encode, encode_time, qos
+from v15base import log
 
 __all__ = ["HardwareProcess", "main"]
+
+_log = log.logger("hardware")
 
 CAN_CLIENTS = ("cpu0", "cpu2")
 
@@ -109,11 +111,11 @@ class HardwareProcess:
                                 servo_powered=False, safe_stop=True)
                 self.publish_plant(state["t_ms"])
             except Exception as exc:  # noqa: BLE001 - the session may be gone; the stop is not
-                print(f"v15 hardware: safe stop not published ({exc})", file=sys.stderr)
+                _log.warning("safe stop not published (%s)", exc)
         brakes = {True: "brakes on", False: "brakes released", None: "brakes unknown"}
-        print(f"v15 hardware: final state at t = {state['t_ms']} ms: servo power "
-              f"{'on' if state['servo_powered'] else 'off'}, {brakes[state['brake_engaged']]}"
-              + (f" (cut by the hardware: {why})" if was else ""), file=sys.stderr, flush=True)
+        _log.info("final state at t = %s ms: servo power %s, %s%s", state["t_ms"],
+                  "on" if state["servo_powered"] else "off", brakes[state["brake_engaged"]],
+                  f" (cut by the hardware: {why})" if was else "", extra=log.SHOWN)
         return state
 
     # ---- what the hardware publishes ----
@@ -201,8 +203,7 @@ class HardwareProcess:
                 break
             waited += 5.0
             # not an event: the recording of a lockstep run must not depend on start-up time
-            print(f"v15 hardware: waiting for {', '.join(sorted(missing))} ({waited:.0f} s)",
-                  file=sys.stderr, flush=True)
+            _log.warning("waiting for %s (%.0f s)", ", ".join(sorted(missing)), waited)
         if node.stopping:
             return
         from runtime.node import quiet_garbage_collector

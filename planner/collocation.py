@@ -58,7 +58,7 @@ from planner.trajectory import TimeDomainTrajectory
 __all__ = ["Collocation", "CollocationResult", "bump_trajectory", "snap_dwells",
            "warm_start_trajectory", "warp_trajectory"]
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("v15.planner")  # v15base.log names the loggers
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import cached_property, partial
 from multiprocessing import get_context
 
+from v15base import log
 from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 
@@ -47,6 +48,8 @@ __all__ = [
     "problem_spec",
     "worker_problem",
 ]
+
+_log = log.logger("planner")
 
 EXECUTORS = ("local", "dask", "serial")
 CHUNKS_PER_WORKER = 4
@@ -112,6 +115,7 @@ def init_worker(spec=None) -> None:
     """Process-pool initializer: die with the planner (a `v15 plan` killed
     leaves no worker computing on), and build the problem once per worker."""
     die_with_parent()
+    log.configure("planner-worker")
     if spec is not None:
         worker_problem(spec)
 
@@ -144,8 +148,9 @@ def executor_workers(executor) -> int:
     if client is not None:
         try:
             return max(1, sum(client.nthreads().values()))
-        except Exception:  # noqa: BLE001 - a guess only
-            pass
+        except Exception as exc:  # noqa: BLE001 - a guess only: a scheduler gone, a client closed
+            _log.debug("workers of %r unknown (%s: %s); guessing the cores", client,
+                       type(exc).__name__, exc)
     return os.cpu_count() or 1
 
 

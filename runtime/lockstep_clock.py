@@ -48,9 +48,12 @@ from typing import Callable
 
 from runtime.pacing import Task
 from runtime.zenoh_layout import (Layout, RequestFailed, decode, encode, qos, reply,
-                                             request)
+                                             request, undeclare)
+from v15base import log
 
 __all__ = ["ClockMaster", "ClockParticipant", "SeqTracker", "tick_key"]
+
+_log = log.logger("runtime.lockstep")
 
 
 def tick_key(layout: Layout, process: str) -> str:
@@ -175,7 +178,8 @@ class ClockMaster:
     def _on_done(self, sample) -> None:
         try:
             msg = decode(sample.payload)
-        except Exception:  # noqa: BLE001 - a malformed done is ignored
+        except Exception as exc:  # noqa: BLE001 - a malformed done is ignored, not raised into zenoh
+            _log.warning("a malformed done ignored (%s: %s)", type(exc).__name__, exc)
             return
         with self._step:
             if msg.get("t_ms") != self._tick_t or msg.get("process") not in self._waiting:
@@ -212,6 +216,7 @@ class ClockMaster:
                 t = self.t_ms
             reply(query, self.layout.register, {"ok": True, "t_ms": t})
         except Exception as exc:  # noqa: BLE001 - answered, never raised into zenoh
+            _log.info("task registration refused: %s: %s", type(exc).__name__, exc)
             reply(query, self.layout.register, {"ok": False, "error": str(exc)})
         finally:
             query.drop()
@@ -383,10 +388,7 @@ class ClockMaster:
     def close(self) -> None:
         for e in (self._done_sub, self._reg, self._alive, self._tick_pub, self._finished_pub,
                   *self._proc_pubs.values()):
-            try:
-                e.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
+            undeclare(e)
 
 
 class ClockParticipant:
@@ -517,7 +519,4 @@ class ClockParticipant:
 
     def close(self) -> None:
         for e in (self._tick_sub, self._fin_sub, self._done_pub):
-            try:
-                e.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
+            undeclare(e)

@@ -28,6 +28,7 @@ from runtime.pacing import RealtimeScheduler, Task, set_priority
 from runtime.run_config import RunConfig
 from runtime.zenoh_layout import (CountedPublisher, Layout, close_session, decode,
                                              decode_time, encode, qos, reply)
+from v15base import log
 from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 
@@ -68,6 +69,7 @@ class Node:
         from hil_interface.zenoh_config import loopback_config
 
         self.name = name
+        self.log = log.logger(name)
         self.config = config
         self.layout = Layout(config.prefix)
         self.time = TimeStamp()
@@ -125,10 +127,11 @@ class Node:
         """A process event (also faults and operator messages)."""
         msg = {"t_ms": self.time.now_ms(), "process": self.name, "kind": kind, "text": text}
         msg.update(fields)
+        self.log.info("t = %s ms: %s: %s", msg["t_ms"], kind, text)
         try:
             self._events.put(msg)
-        except Exception:  # noqa: BLE001 - a closing session loses the event, not the process
-            pass
+        except Exception as exc:  # noqa: BLE001 - a closing session loses the event, not the process
+            self.log.info("event %s not sent (%s: %s): %s", kind, type(exc).__name__, exc, text)
 
     # ---- subscribing ----
 
@@ -194,19 +197,21 @@ class Node:
                     except UserError as exc:
                         out = {"ok": False, "error": str(exc)}
                     except Exception as exc:  # noqa: BLE001 - the requester gets the reason
+                        self.log.warning("request %s failed", key, exc_info=True)
                         out = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
                     if isinstance(out, dict):
                         reply(query, key, out)
                     else:
                         for item in out:
                             reply(query, key, item)
-                except Exception:  # noqa: BLE001 - the session may be closing
-                    pass
+                except Exception as exc:  # noqa: BLE001 - the session may be closing
+                    self.log.info("request %s not answered (%s: %s)", key, type(exc).__name__, exc)
                 finally:
                     try:
                         query.drop()
-                    except Exception:  # noqa: BLE001
-                        pass
+                    except Exception as exc:  # noqa: BLE001 - zenoh's own error types
+                        self.log.debug("request %s not dropped (%s: %s)", key,
+                                       type(exc).__name__, exc)
 
         t = threading.Thread(target=worker, name=f"{self.name}-serve-{key}", daemon=True)
         t.start()
@@ -376,7 +381,7 @@ class Node:
         # the Zenoh session's threads, started before this, are changed too
         failed = set_priority(self.config.nice, self.config.rt_priority)
         if failed:
-            print(f"v15 {self.name}: {failed}; running at normal priority", file=sys.stderr)
+            self.log.warning("%s; running at normal priority", failed)
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -419,7 +424,8 @@ class Node:
         while not self._stop.wait(self.config.stats_interval_s):
             try:
                 self._stats_pub.put(encode(self.stats()))
-            except Exception:  # noqa: BLE001
+            except Exception as exc:  # noqa: BLE001 - the session closing ends the stats
+                self.log.debug("stats no longer published (%s: %s)", type(exc).__name__, exc)
                 return
 
     def make_executor(self):
@@ -472,9 +478,7 @@ class Node:
                 runner.join(timeout=2.0)
         except Exception as exc:  # noqa: BLE001 - reported, then the process ends
             self.event("error", f"{self.name} failed: {type(exc).__name__}: {exc}")
-            import traceback
-
-            traceback.print_exc()
+            self.log.exception("failed")
             status = 1
         finally:
             self.close()
@@ -504,8 +508,8 @@ class Node:
         def give_up() -> None:
             import faulthandler
 
-            print(f"v15 {self.name}: teardown did not finish within {after_s:g} s; "
-                  "exiting (stacks follow)", file=sys.stderr, flush=True)
+            self.log.error("teardown did not finish within %g s; exiting (stacks follow)",
+                           after_s)
             faulthandler.dump_traceback(file=sys.stderr)
             os._exit(3)
 
@@ -524,9 +528,7 @@ class Node:
             try:
                 fn()
             except Exception:  # noqa: BLE001 - teardown goes on
-                import traceback
-
-                traceback.print_exc()
+                self.log.exception("a teardown step failed")
         self._teardown.clear()
         ex = self.executor
         if isinstance(ex, ClockParticipant):

@@ -30,7 +30,11 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from v15base import log
+
 __all__ = ["JitterStats", "RealtimeScheduler", "Task", "set_priority"]
+
+_log = log.logger("runtime")
 
 _BIN_S = 10e-6          # histogram resolution of the jitter percentiles
 _BINS = 10_000          # 0 .. 100 ms; later goes to the last bin (max kept exactly)
@@ -116,10 +120,8 @@ class Task:
         except Exception as exc:  # noqa: BLE001 - reported through stats / events
             self.errors += 1
             self.last_error = f"{type(exc).__name__}: {exc}"
-            if self.errors == 1:
-                import traceback
-
-                traceback.print_exc()
+            if self.errors == 1:      # the first with its traceback, the rest counted
+                _log.exception("task %s failed at t = %d ms", self.name, t_ms)
         finally:
             self.busy_s += time.perf_counter() - t0
             self.cycles += 1

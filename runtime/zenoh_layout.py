@@ -46,6 +46,7 @@ import threading
 
 import numpy as np
 
+from v15base import log
 from v15base.errors import UserError
 from v15base.json_text import plain
 
@@ -66,7 +67,10 @@ __all__ = [
     "reply",
     "request",
     "request_all",
+    "undeclare",
 ]
+
+_log = log.logger("runtime")
 
 PROCESSES = ("hardware", "cpu0", "cpu1", "cpu2")
 DEVICES = ("rti600", "motor", "hand", "force")
@@ -230,10 +234,7 @@ class CountedPublisher:
             return self.count
 
     def undeclare(self) -> None:
-        try:
-            self._pub.undeclare()
-        except Exception:  # noqa: BLE001 - the session may already be closed
-            pass
+        undeclare(self._pub)
 
 
 # ---------------------------------------------------------------- requests
@@ -277,21 +278,28 @@ def reply(query, key: str, message: dict) -> None:
     query.reply(key, encode(message), encoding=zenoh.Encoding.APPLICATION_JSON)
 
 
+def undeclare(entity) -> None:
+    """Undeclare a publisher, subscriber, queryable or token at teardown; one
+    already gone with its session is logged (DEBUG), teardown goes on."""
+    try:
+        entity.undeclare()
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own error types for a closed session
+        _log.debug("teardown: %s not undeclared (%s: %s)", type(entity).__name__,
+                   type(exc).__name__, exc)
+
+
 def close_session(session, entities: list) -> None:
     """Teardown: undeclare the entities (publishers, subscribers,
     queryables, tokens) and empty the list, then close the session (any of
     them may be gone already: teardown goes on). ``session`` may be None."""
     for e in entities:
-        try:
-            e.undeclare()
-        except Exception:  # noqa: BLE001
-            pass
+        undeclare(e)
     entities.clear()
     if session is not None:
         try:
             session.close()
-        except Exception:  # noqa: BLE001
-            pass
+        except Exception as exc:  # noqa: BLE001 - zenoh raises its own error types
+            _log.debug("teardown: session not closed (%s: %s)", type(exc).__name__, exc)
 
 
 def as_vector(value, n: int, name: str) -> list[float]:

@@ -24,7 +24,7 @@ import time
 
 __all__ = ["ExternalWatch", "endpoints"]
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("v15.station")  # v15base.log names the loggers
 
 
 def endpoints(config, name: str) -> dict:

@@ -37,9 +37,12 @@ from runtime.run_config import RunConfig
 from station.supervisor import Supervisor
 from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
                                              decode, request)
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["Run", "START_ORDER", "STOP_ORDER", "default_recording_path", "prepare"]
+
+_log = log.logger("station")
 
 START_ORDER = ("hardware", "cpu0", "cpu2", "cpu1")
 STOP_ORDER = ("cpu1", "cpu0", "cpu2", "hardware")
@@ -315,8 +318,8 @@ class Run:
         if "cpu2" in self.alive and "cpu2" not in self.config.external:
             try:
                 request(self.session, lay.control("cpu2"), {"command": "servo_off"}, 5.0)
-            except RequestFailed:
-                pass
+            except RequestFailed as exc:      # the hardware's own safe stop follows
+                _log.warning("CPU_2 did not switch the servo power off: %s", exc)
         if "hardware" not in self.alive:
             return False
         deadline = time.monotonic() + 2.0
@@ -349,8 +352,8 @@ class Run:
                 try:
                     final_stats[name] = request(self.session, self.layout.control(name),
                                                 {"command": "stats"}, 5.0)
-                except RequestFailed:
-                    pass
+                except RequestFailed as exc:  # its last published stats stand in
+                    _log.info("final stats of %s not read: %s", name, exc)
         for name, st in self.stats.items():
             final_stats.setdefault(name, st)
         codes = self.supervisor.stop(STOP_ORDER)
@@ -449,8 +452,8 @@ class Run:
         if self.recorder is not None:
             try:
                 self.recorder.close()
-            except Exception:  # noqa: BLE001
-                pass
+            except Exception:  # noqa: BLE001 - teardown goes on: the file is closed below
+                _log.warning("the recorder did not close cleanly", exc_info=True)
         close_session(self.session, self._entities)
         self.session = None
         if self.writer is not None and not self.writer.closed:

@@ -21,12 +21,17 @@ import signal
 import sys
 
 from runtime.run_config import RunConfig
+from v15base import log
+from v15base.errors import UserError
 
 __all__ = ["Supervisor", "child_main"]
+
+_log = log.logger("station")
 
 
 def child_main(name: str, config: RunConfig) -> None:
     """Entry point of a spawned child: the process ``name`` of the run."""
+    log.configure(name)          # the level and the run's log file come through the environment
     spawner = mp.parent_process()
     parent = spawner.pid if spawner is not None else os.getppid()
     if config.supervised:
@@ -38,8 +43,8 @@ def child_main(name: str, config: RunConfig) -> None:
             os._exit(1)
     try:
         os.dup2(2, 1)            # keep the supervisor's stdout for its own output
-    except OSError:
-        pass
+    except OSError as exc:
+        log.logger(name).debug("stdout not redirected to stderr (%s)", exc)
     sys.stdout = sys.stderr
     from controller.processes import process_main
 
@@ -48,14 +53,9 @@ def child_main(name: str, config: RunConfig) -> None:
         code = int(process_main(name)(config) or 0)
     except KeyboardInterrupt:
         code = 130
-    except Exception as exc:  # noqa: BLE001 - one line on stderr, the supervisor reports it
-        from v15base.errors import UserError
-
-        if isinstance(exc, UserError):
-            print(f"v15 {name}: error: {exc}", file=sys.stderr)
-            code = 2
-        else:
-            raise
+    except UserError as exc:    # one line on stderr, the supervisor reports it
+        log.logger(name).error("error: %s", exc, extra=log.SHOWN)
+        code = 2
     sys.stderr.flush()
     os._exit(code)
 
@@ -75,6 +75,7 @@ class Supervisor:
         p = self._ctx.Process(target=child_main, args=(name, self.config), name=f"v15-{name}")
         p.start()
         self.procs[name] = p
+        _log.info("%s started (pid %d)", name, p.pid)
         return p.pid
 
     def pid(self, name: str) -> int | None:
@@ -117,6 +118,7 @@ class Supervisor:
                     pass
                 p.join(5.0)
             self.exit_codes[name] = p.exitcode
+            _log.info("%s stopped (exit code %s)", name, p.exitcode)
         return dict(self.exit_codes)
 
     def kill_all(self) -> None:
@@ -133,10 +135,7 @@ class Supervisor:
 
     def close(self) -> None:
         self.kill_all()
-        try:
-            atexit.unregister(self.kill_all)
-        except Exception:  # noqa: BLE001
-            pass
+        atexit.unregister(self.kill_all)
 
     def __enter__(self) -> "Supervisor":
         return self

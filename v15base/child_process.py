@@ -5,10 +5,15 @@ pool)."""
 
 from __future__ import annotations
 
+import ctypes
 import signal
 import sys
 
+from v15base.log import logger
+
 __all__ = ["die_with_parent"]
+
+PR_SET_PDEATHSIG = 1
 
 
 def die_with_parent() -> None:
@@ -16,10 +21,7 @@ def die_with_parent() -> None:
     if not sys.platform.startswith("linux"):
         return
     try:
-        import ctypes
-
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        PR_SET_PDEATHSIG = 1
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except OSError:
-        pass
+    except OSError as exc:     # no glibc: the parent-pid watches remain
+        logger("runtime").info("no death signal from the parent (%s)", exc)

@@ -5,9 +5,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from station.process_cli import add_run_options, config_from_args, register_process
+from v15base import log
 from v15base.json_text import json_text
 
 __all__ = ["register"]
@@ -36,7 +38,11 @@ def _run(args) -> int:
     _check_ports_free(cfg)
     run = Run(cfg, record=args.record, overwrite=args.overwrite)
     show = not args.json and not args.quiet and sys.stderr.isatty()
-    summary = run_with_signals(run, progress_line if show else None)
+    # the log of every process beside the recording; a refused recording leaves an old log alone
+    refused = run.record_path.exists() and not args.overwrite
+    with (contextlib.nullcontext() if refused
+          else log.log_file(run.record_path.with_suffix(".log"))):
+        summary = run_with_signals(run, progress_line if show else None)
     if show:
         sys.stderr.write("\n")
     if args.json:

@@ -52,9 +52,12 @@ from controller.processes.devices import DeviceControl
 from runtime.node import Node
 from runtime.pacing import Task
 from runtime.run_config import RunConfig
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["Cpu2Process", "describe_parameters", "main"]
+
+_log = log.logger("cpu2")
 
 MAX_REFUSAL_EVENTS = 20   # a flood of bad setpoints is counted, not all reported
 DATA_WAIT_CYCLES = 100    # a law's devices must deliver a first sample within this
@@ -191,6 +194,7 @@ class Cpu2Process:
                 with self._devices_lock:
                     fn(*args)
             except Exception as exc:  # noqa: BLE001 - reported by the tick
+                _log.info("device request %s failed", getattr(fn, "__name__", fn), exc_info=True)
                 job["error"] = str(exc)
             finally:
                 job["done"] = True
@@ -468,8 +472,8 @@ class Cpu2Process:
                 transport = self.client.transport
                 transport.timeout_s = min(getattr(transport, "timeout_s", 0.5), 0.5)
                 self.servo_off()
-        except Exception:  # noqa: BLE001 - the hardware may be gone already
-            pass
+        except Exception as exc:  # noqa: BLE001 - the hardware may be gone already
+            _log.info("servo power not switched off at close (%s: %s)", type(exc).__name__, exc)
         self.client.close()
 
 

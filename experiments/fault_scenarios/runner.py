@@ -31,9 +31,12 @@ import numpy as np
 
 from experiments.fault_scenarios.criteria import Check, Measures, judge, measures_of
 from experiments.fault_scenarios.scenario import Scenario
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["ScenarioResult", "run_scenario", "write_move"]
+
+_log = log.logger("experiments")
 
 PREFIX = "v15"
 PERIOD_MS = 10
@@ -183,16 +186,16 @@ def _stats(run) -> dict:
         out["dropped_requests"] = int(sum(v.get("dropped", 0) for v in can.values()))
         out["dropped_requests_cpu2"] = int(can.get("cpu2", {}).get("dropped", 0))
         out["requests_cpu2"] = int(can.get("cpu2", {}).get("requests", 0))
-    except UserError:
-        pass
+    except UserError as exc:      # the hardware gone: its counts are missing from the result
+        _log.info("the hardware's bus counts not read: %s", exc)
     if "cpu2" in run.alive:
         try:
             st = run.ask(run.layout.control("cpu2"), {"command": "stats"}, timeout_s=5.0)
             if "lost_transactions" in st:
                 out["lost_transactions"] = int(st["lost_transactions"])
             out["stale_setpoints"] = int(st.get("stale_setpoints", 0))
-        except UserError:
-            pass
+        except UserError as exc:  # CPU_2 gone: its counts are missing from the result
+            _log.info("CPU_2's counts not read: %s", exc)
     return out
 
 

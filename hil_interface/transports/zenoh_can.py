@@ -69,7 +69,7 @@ from v15base.errors import UserError
 
 __all__ = ["ZenohCanBus", "ZenohCanConfigError", "decode_frame", "decode_records", "encode_frame"]
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("v15.can")  # v15base.log names the loggers
 
 
 class ZenohCanConfigError(can.CanInitializationError, UserError, ValueError):
@@ -374,6 +374,7 @@ class ZenohCanBus(BusABC):
                 continue
             try:
                 entity.undeclare()
-            except Exception:  # noqa: BLE001 - the session is going away anyway
-                pass
+            except Exception as exc:  # noqa: BLE001 - the session is going away anyway
+                log.debug("zenoh CAN bus %s: %s not undeclared (%s: %s)", self.channel,
+                          type(entity).__name__, type(exc).__name__, exc)
         self._session.close()

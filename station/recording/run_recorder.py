@@ -18,9 +18,12 @@ import threading
 from typing import Callable
 
 from station.recording.mcap_writer import RecordingWriter
-from runtime.zenoh_layout import Layout, decode
+from runtime.zenoh_layout import Layout, decode, undeclare
+from v15base import log
 
 __all__ = ["RunRecorder"]
+
+_log = log.logger("station.recorder")
 
 
 class _Msg:
@@ -43,6 +46,7 @@ class RunRecorder:
         self.writer = writer
         self.lockstep = lockstep
         self.on_message = on_message
+        self.display_errors = 0       # on_message calls that raised (the first is logged)
         self._lock = threading.Lock()
         self._pending: list[_Msg] = []
         self._marks: list[dict] = []
@@ -61,7 +65,8 @@ class RunRecorder:
         data = sample.payload.to_bytes()
         try:
             msg = json.loads(data)
-        except ValueError:
+        except ValueError as exc:
+            _log.warning("%s: a message that is not JSON, not recorded (%s)", sample.key_expr, exc)
             return
         if not isinstance(msg, dict):
             return
@@ -72,7 +77,10 @@ class RunRecorder:
             try:
                 self.on_message(key, msg)
             except Exception:  # noqa: BLE001 - progress display must not stop recording
-                pass
+                self.display_errors += 1
+                if self.display_errors == 1:
+                    _log.warning("the run's display failed on %s (recording goes on)", key,
+                                 exc_info=True)
         with self._lock:
             if m.seq > self.received.get(key, 0):
                 self.received[key] = m.seq
@@ -85,7 +93,8 @@ class RunRecorder:
     def _on_tick(self, sample) -> None:
         try:
             seq = decode(sample.payload).get("seq") or {}
-        except Exception:  # noqa: BLE001
+        except Exception as exc:  # noqa: BLE001 - never raised into zenoh
+            _log.warning("a malformed tick mark ignored (%s: %s)", type(exc).__name__, exc)
             return
         with self._lock:
             self._marks.append(seq)
@@ -94,7 +103,9 @@ class RunRecorder:
     def _on_finished(self, sample) -> None:
         try:
             seq = decode(sample.payload).get("seq") or {}
-        except Exception:  # noqa: BLE001
+        except Exception as exc:  # noqa: BLE001 - never raised into zenoh
+            _log.warning("a malformed finish mark: its counts ignored (%s: %s)",
+                         type(exc).__name__, exc)
             seq = {}
         with self._lock:
             self.final_counts = seq
@@ -142,9 +153,6 @@ class RunRecorder:
 
     def close(self) -> None:
         for s in self._subs:
-            try:
-                s.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
+            undeclare(s)
         self._subs.clear()
         self.drain()

@@ -92,7 +92,7 @@ def test_a_taken_port_and_a_missing_peer_are_errors_not_silence(caplog):
         ZenohCanBus(channel="t/alone", connect=[nobody], wait_for_peer_s=0.3)
     assert time.monotonic() - t0 < 5
     assert ZenohCanBus.live() == 0
-    with caplog.at_level(logging.WARNING, logger="hil_interface.transports.zenoh_can"):
+    with caplog.at_level(logging.WARNING, logger="v15.can"):
         with ZenohCanBus(channel="t/alone", connect=[nobody]):
             time.sleep(1.3)
     assert any("no peer reachable" in r.getMessage() for r in caplog.records)

@@ -30,9 +30,12 @@ import numpy as np
 
 from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
                                              decode, request)
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["Bridge", "probe"]
+
+_log = log.logger("ui")
 
 HISTORY = 20000
 EVENTS = 1000
@@ -115,8 +118,8 @@ class Bridge:
                 b.controller_period_ms = int(task["period_ms"])
                 b.gains = type(b.gains)(period=b.controller_period_ms / 1000.0).validated()
             b.mode = st.get("mode")
-        except RequestFailed:
-            pass
+        except RequestFailed as exc:     # the page keeps its defaults
+            _log.info("CPU_2's status not read at attach: %s", exc)
         b.note("ui", "message", "operator interface attached to the running system",
                channel="dialogue")
         return b
@@ -142,6 +145,7 @@ class Bridge:
         try:
             run.start()
         except Exception as exc:  # noqa: BLE001 - shown on the page
+            _log.warning("the system did not start", exc_info=not isinstance(exc, UserError))
             self.system, self.system_text = "failed", f"the system did not start: {exc}"
             return
         self._connect(run.session)
@@ -164,7 +168,8 @@ class Bridge:
             self.system_text = (f"run finished: {self.summary['duration_s']:g} s, "
                                 f"{self.summary['cycles']} cycles, recording "
                                 f"{self.summary['recording']}")
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:  # noqa: BLE001 - shown on the page
+            _log.warning("run stopped with an error", exc_info=True)
             self.system_text = f"run stopped with an error: {exc}"
         self.system = "finished"
         self.session = None
@@ -275,8 +280,8 @@ class Bridge:
                     setattr(self, attr, request(session, key, msg, 2.0))
                     if attr == "cpu2" and isinstance(self.cpu2.get("law"), str):
                         self.controller_name = self.cpu2["law"]
-                except Exception:  # noqa: BLE001 - a process gone: its status stays old
-                    pass
+                except Exception as exc:  # noqa: BLE001 - a process gone: its status stays old
+                    _log.debug("status of %s not read (%s: %s)", attr, type(exc).__name__, exc)
             self._stop.wait(POLL_S)
 
     # ---- what the server uses ----

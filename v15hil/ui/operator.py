@@ -36,7 +36,7 @@ import numpy as np
 
 from v15base.errors import UserError
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("v15.ui")  # v15base.log names the loggers
 
 __all__ = ["Operator", "SETPOINT_SUFFIXES", "running_impedance"]
 
@@ -523,4 +523,5 @@ class Operator:
                     b.note("ui", "scenario", f"operator: switch planner to {p['name']}: "
                            + ("accepted" if reply.get("ok") else f"refused: {reply.get('error')}"))
             except Exception as exc:  # noqa: BLE001 - reported on the page, the server goes on
+                log.info("scenario %s: %s failed", sc.name, inj.action, exc_info=True)
                 b.note("ui", "error", f"scenario {sc.name}: {inj.action}: {exc}")

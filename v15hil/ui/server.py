@@ -33,7 +33,7 @@ from v15base.errors import UserError
 __all__ = ["STATIC", "UiServer", "check_bind", "make_app", "make_info", "new_token"]
 
 STATIC = Path(__file__).with_name("static")
-log = logging.getLogger(__name__)
+log = logging.getLogger("v15.ui")  # v15base.log names the loggers
 PUSH_S = 0.1
 TOKEN_HEADER = "X-V15-Token"
 TOKEN_COOKIE = "v15_token"

@@ -11,11 +11,11 @@ know).
 
 from __future__ import annotations
 
-import sys
 import threading
 from typing import Callable
 
 from runtime.pacing import Task
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["DeviceServer", "LockedClient"]
@@ -155,12 +155,14 @@ class DeviceServer:
                 if self.lost_samples == 1 or self.lost_samples % 1000 == 0:
                     text = (f"cpu0 {self.name}: loop sample lost ({exc}); "
                             f"{self.lost_samples} lost so far")
-                    print(f"v15 {text}", file=sys.stderr, flush=True)
+                    device_log = log.logger(f"cpu0.{self.name}")
+                    device_log.warning("loop sample lost (%s); %d lost so far", exc,
+                                       self.lost_samples)
                     try:
                         self.node.event("device_lost", text, device=self.name,
                                         lost=self.lost_samples)
                     except Exception as err:  # noqa: BLE001 - the session may be closing
-                        print(f"v15 cpu0: event not sent ({err})", file=sys.stderr)
+                        device_log.warning("event not sent (%s)", err)
                 return
             self.data_pub.put(dict(rec))
 

@@ -19,9 +19,12 @@ import numpy as np
 
 from controller.processes.cpu1.hold import HoldPlanner
 from controller.processes.cpu1.planner import Planner, Setpoint
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["SwitchPathPlanner"]
+
+_log = log.logger("cpu1")
 
 
 class SwitchPathPlanner:
@@ -66,6 +69,7 @@ class SwitchPathPlanner:
                 if d not in old.devices:
                     self.devices.open(d)
         except Exception as exc:  # noqa: BLE001 - the switch fails, hold stays
+            _log.info("planner switch: devices not changed", exc_info=True)
             job["error"] = str(exc)
         finally:
             job["done"] = True
