@@ -16,7 +16,6 @@ v15base.errors.UserError: fault adc_offset: missing parameter 'offset_V'
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,30 +24,31 @@ from typing import Any, Iterable
 from hil_interface.binary_io import INPUT_BITS
 from v15base.errors import UserError
 from v15base.text_file import read_text_file
+from v15base.toml_fields import is_number, is_whole
 
 __all__ = ["FAULT_KINDS", "FaultSchedule", "FaultSpec", "load_faults", "parse_faults"]
 
 
 def _channel(v):
-    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 31:
+    if not is_whole(v, 0, 31):
         raise ValueError("an RTI-600 channel number 0-31")
     return v
 
 
 def _joint(v):
-    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 3:
+    if not is_whole(v, 1, 3):
         raise ValueError("a modelled joint number 1-3")
     return v
 
 
 def _encoder(v):
-    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 6:
+    if not is_whole(v, 1, 6):
         raise ValueError("a joint number 1-6")
     return v
 
 
 def _card(v):
-    if isinstance(v, bool) or v not in (0, 1):
+    if not is_whole(v, 0, 1):
         raise ValueError("card 0 or 1")
     return v
 
@@ -65,13 +65,7 @@ MAX_FAULTS = 10_000
 
 
 def _real(v, bound: float = MAX_VOLTS, unit: str = "V"):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ValueError("a finite number")
-    try:
-        finite = math.isfinite(v)
-    except OverflowError:
-        finite = False
-    if not finite:
+    if not is_number(v):
         raise ValueError("a finite number")
     if abs(v) > bound:
         raise ValueError(f"a number within +-{bound:g} {unit}")
@@ -105,19 +99,19 @@ def _fraction(v):
 
 
 def _count(v):
-    if isinstance(v, bool) or not isinstance(v, int) or not -32768 <= v <= 32767:
+    if not is_whole(v, -32768, 32767):
         raise ValueError("an integer count in -32768..32767")
     return v
 
 
 def _every(v):
-    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_EVERY:
+    if not is_whole(v, 1, MAX_EVERY):
         raise ValueError(f"an integer in 1..{MAX_EVERY}")
     return v
 
 
 def _ms(v):
-    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_MS:
+    if not is_whole(v, 0, MAX_MS):
         raise ValueError(f"whole milliseconds in 0..{MAX_MS}")
     return v
 

@@ -16,7 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from robot_model.parameters import ParameterError, robot_section
+from robot_model.parameters import ParameterError, RobotFields, robot_section
 
 __all__ = ["IoParameters", "load_io"]
 
@@ -82,78 +82,40 @@ class IoParameters:
         return names
 
 
-def _num(t: dict, key: str, where: str, *, positive: bool = False, minimum: float | None = None):
-    if key not in t:
-        raise ParameterError(f"{where}.{key}: missing")
-    v = t[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ParameterError(f"{where}.{key}: expected a finite number, got {v!r}")
-    if positive and v <= 0:
-        raise ParameterError(f"{where}.{key}: must be positive, got {v}")
-    if minimum is not None and v < minimum:
-        raise ParameterError(f"{where}.{key}: {v} is below {minimum}")
-    return v
-
-
-def _int(t: dict, key: str, where: str, lo: int, hi: int) -> int:
-    v = _num(t, key, where)
-    if int(v) != v or not lo <= v <= hi:
-        raise ParameterError(f"{where}.{key}: expected an integer in [{lo}, {hi}], got {v}")
-    return int(v)
-
-
-def _vec(t: dict, key: str, where: str, n: int) -> tuple[float, ...]:
-    v = t.get(key)
-    if not isinstance(v, list) or len(v) != n:
-        raise ParameterError(f"{where}.{key}: expected a list of {n} numbers")
-    return tuple(float(_num({"x": x}, "x", f"{where}.{key}")) for x in v)
-
-
-def _channels(t: dict, key: str, where: str, n: int | None) -> tuple[int, ...]:
-    v = t.get(key)
-    if not isinstance(v, list) or (n is not None and len(v) != n):
-        raise ParameterError(f"{where}.{key}: expected a list of {n or 'some'} channel numbers")
-    out = tuple(_int({"x": x}, "x", f"{where}.{key}", 0, RTI600_CHANNELS - 1) for x in v)
-    return out
-
-
 @lru_cache(maxsize=None)
 def load_io(robot: str = "v15") -> IoParameters:
     """The I/O parameters of the named robot (its ``io`` table)."""
     where = f"robots.{robot}.io"
     t = robot_section(robot, "io")
-    C = np.asarray(t.get("force_calibration"), dtype=float)
-    if C.shape != (6, 8) or not np.all(np.isfinite(C)):
-        raise ParameterError(f"{where}.force_calibration: expected 6 rows of 8 numbers")
+    f = RobotFields(t, where)
+    C = f.array("force_calibration", (6, 8))         # read-only
     if np.linalg.matrix_rank(C) < 6:
-        raise ParameterError(f"{where}.force_calibration: rank below 6")
-    C.setflags(write=False)
-    frame = t.get("force_sensor_frame", "tool")
-    if frame not in SENSOR_FRAMES:
-        raise ParameterError(f"{where}.force_sensor_frame: {frame!r} is not one of {SENSOR_FRAMES}")
+        f.fail("force_calibration", "rank below 6")
+    frame = f.string("force_sensor_frame", "tool", choices=SENSOR_FRAMES)
+    channels = {"minimum": 0, "maximum": RTI600_CHANNELS - 1, "what": "channel numbers"}
     io = IoParameters(
         robot=robot,
-        K_DAC=float(_num(t, "K_DAC", where, positive=True)),
-        dac_bits=_int(t, "dac_bits", where, 2, 16),
-        encoder_counts_per_rev=_int(t, "encoder_counts_per_rev", where, 1, 1 << 20),
-        watchdog_full_scale_ms=float(_num(t, "watchdog_full_scale_ms", where, positive=True)),
-        home_q=_vec(t, "home_q", where, 3),
-        home_edge_offset_rev=_vec(t, "home_edge_offset_rev", where, 3),
-        current_monitor_A_per_V=float(_num(t, "current_monitor_A_per_V", where, positive=True)),
-        tach_V_per_krpm=float(_num(t, "tach_V_per_krpm", where, positive=True)),
-        tach_divider=float(_num(t, "tach_divider", where, positive=True)),
-        rti600_conversion_us=float(_num(t, "rti600_conversion_us", where, minimum=0.0)),
-        rti600_busy_reads=_int(t, "rti600_busy_reads", where, 0, 1000),
-        rti600_current_monitor=_channels(t, "rti600_current_monitor", where, 3),
-        rti600_tachometer=_channels(t, "rti600_tachometer", where, 3),
-        rti600_hand_controller=_channels(t, "rti600_hand_controller", where, None),
-        force_update_hz=float(_num(t, "force_update_hz", where, positive=True)),
-        force_raw_counts_per_unit=float(_num(t, "force_raw_counts_per_unit", where, positive=True)),
+        K_DAC=f.number("K_DAC", positive=True),
+        dac_bits=f.integer("dac_bits", minimum=2, maximum=16),
+        encoder_counts_per_rev=f.integer("encoder_counts_per_rev", minimum=1, maximum=1 << 20),
+        watchdog_full_scale_ms=f.number("watchdog_full_scale_ms", positive=True),
+        home_q=tuple(f.numbers("home_q", 3)),
+        home_edge_offset_rev=tuple(f.numbers("home_edge_offset_rev", 3)),
+        current_monitor_A_per_V=f.number("current_monitor_A_per_V", positive=True),
+        tach_V_per_krpm=f.number("tach_V_per_krpm", positive=True),
+        tach_divider=f.number("tach_divider", positive=True),
+        rti600_conversion_us=f.number("rti600_conversion_us", minimum=0.0),
+        rti600_busy_reads=f.integer("rti600_busy_reads", minimum=0, maximum=1000),
+        rti600_current_monitor=tuple(f.integers("rti600_current_monitor", 3, **channels)),
+        rti600_tachometer=tuple(f.integers("rti600_tachometer", 3, **channels)),
+        rti600_hand_controller=tuple(f.integers("rti600_hand_controller", **channels)),
+        force_update_hz=f.number("force_update_hz", positive=True),
+        force_raw_counts_per_unit=f.number("force_raw_counts_per_unit", positive=True),
         force_sensor_frame=frame,
-        force_noise_N=float(_num(t, "force_noise_N", where, minimum=0.0)),
-        force_noise_Nm=float(_num(t, "force_noise_Nm", where, minimum=0.0)),
-        force_lb_to_N=float(_num(t, "force_lb_to_N", where, positive=True)),
-        force_inlb_to_Nm=float(_num(t, "force_inlb_to_Nm", where, positive=True)),
+        force_noise_N=f.number("force_noise_N", minimum=0.0),
+        force_noise_Nm=f.number("force_noise_Nm", minimum=0.0),
+        force_lb_to_N=f.number("force_lb_to_N", positive=True),
+        force_inlb_to_Nm=f.number("force_inlb_to_Nm", positive=True),
         force_calibration=C,
     )
     for k, off in enumerate(io.home_edge_offset_rev):

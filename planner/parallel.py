@@ -36,6 +36,7 @@ from multiprocessing import get_context
 from v15base import log
 from v15base.child_process import die_with_parent
 from v15base.errors import UserError
+from v15base.toml_fields import is_whole
 
 __all__ = [
     "EXECUTORS",
@@ -175,7 +176,7 @@ def evaluate_all(executor, problem, trajectories) -> list:
 def _check_workers(workers) -> int:
     if workers is None:
         return os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if not is_whole(workers, 1):
         raise ExecutorError(f"--workers must be a whole number of at least 1, got {workers!r}")
     return workers
 

@@ -77,34 +77,8 @@ class _Fields(Fields):
             return f"[{key}]"
         return f"[{self.where}].{key}" if key else f"[{self.where}]"
 
-    raw = Fields.get
-
-    def array(self, key: str, shape: tuple, default=...) -> np.ndarray | None:
-        v = self.raw(key, default)
-        if v is None or (default is not ... and v is default):
-            return v
-        try:
-            a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError, OverflowError, RecursionError):
-            self.fail(key, f"expected numbers, got {str(v)[:80]}")
-        if a.ndim != len(shape) or any(s is not None and a.shape[i] != s
-                                       for i, s in enumerate(shape)):
-            self.fail(key, f"expected shape {_shape_text(shape)}, got {list(a.shape)}")
-        if not np.all(np.isfinite(a)):
-            self.fail(key, "values must be finite")
-        return a
-
-    def table(self, key: str, required: bool = False) -> "_Fields":
-        v = self.raw(key, None if not required else ...)
-        if v is None:
-            v = {}
-        if not isinstance(v, dict):
-            self.fail(key, "expected a table")
-        return _Fields(self.source, v, f"{self.where}.{key}" if self.where else key)
-
-
-def _shape_text(shape) -> str:
-    return "[" + ", ".join("n" if s is None else str(s) for s in shape) + "]"
+    def child(self, table: dict, key: str) -> "_Fields":
+        return _Fields(self.source, table, f"{self.where}.{key}" if self.where else key)
 
 
 # ---------------------------------------------------------------- the problem
@@ -533,7 +507,7 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
     ph = top.table("phase")
     axis_fraction = ph.number("axis_fraction", 0.5, positive=True, maximum=1.0)
     pps = ph.integer("points_per_segment", 64, minimum=4, maximum=BOUNDS["samples"])
-    joints = ph.raw("joint", None)
+    joints = ph.get("joint", None)
     phase = None
     if joints is not None:
         if not isinstance(joints, list) or len(joints) != J:

@@ -13,6 +13,7 @@ planner) takes its figures from here.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from v15base.errors import UserError
+from v15base.toml_fields import Fields
 
 __all__ = [
     "Amplifier",
@@ -31,6 +33,7 @@ __all__ = [
     "ParameterError",
     "ROBOTS_TOML",
     "Robot",
+    "RobotFields",
     "SingleLinkArm",
     "derived_robot",
     "load_robot",
@@ -46,36 +49,24 @@ class ParameterError(UserError, ValueError):
     """A robot description is missing a field or holds a value out of range."""
 
 
-def _array(table: dict, key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
-    if key not in table:
-        raise ParameterError(f"{where}.{key}: missing")
-    try:
-        value = np.asarray(table[key], dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise ParameterError(f"{where}.{key}: not numeric ({exc})") from None
-    if value.shape != shape:
-        raise ParameterError(f"{where}.{key}: expected shape {shape}, got {value.shape}")
-    if not np.all(np.isfinite(value)):
-        raise ParameterError(f"{where}.{key}: not finite")
-    value.setflags(write=False)
-    return value
+class RobotFields(Fields):
+    """A table of robots.toml, named as in the file: ``robots.v15.drives.K_m``;
+    its arrays are read-only, their shapes written as numpy writes them."""
 
+    def __init__(self, table, where: str) -> None:
+        super().__init__("", table, where, ParameterError, sep=".")
 
-def _scalar(table: dict, key: str, where: str, *, minimum: float | None = None) -> float:
-    if key not in table:
-        raise ParameterError(f"{where}.{key}: missing")
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{where}.{key}: expected a number, got {value!r}")
-    try:
-        finite = bool(np.isfinite(float(value)))
-    except OverflowError:
-        finite = False
-    if not finite:
-        raise ParameterError(f"{where}.{key}: {value!r} is not a finite number")
-    if minimum is not None and value < minimum:
-        raise ParameterError(f"{where}.{key}: {value} is below {minimum}")
-    return float(value)
+    def shape_text(self, shape) -> str:
+        return str(tuple(shape))
+
+    def array(self, key: str, shape: tuple, default=...) -> np.ndarray:
+        value = super().array(key, shape, default)
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+        return value
+
+    def child(self, table: dict, key: str) -> "RobotFields":
+        return RobotFields(table, self.name(key))
 
 
 def inertia_matrix(six: np.ndarray) -> np.ndarray:
@@ -249,8 +240,6 @@ def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
     """A three-joint robot called ``name``: robot ``base``'s table with
     ``overrides`` laid over it as robots.toml's own ``base`` does (a truth
     plant of planner/validation); ParameterError names what is wrong."""
-    import dataclasses
-
     try:
         robot = _build_robot(name, _overlay(_merged(base), copy.deepcopy(overrides)))
     except (AttributeError, TypeError, ValueError, OverflowError, np.linalg.LinAlgError) as exc:
@@ -263,83 +252,69 @@ def derived_robot(name: str, base: str, overrides: dict) -> "Robot":
 
 def _build_robot(name: str, t: dict) -> Robot:
     where = f"robots.{name}"
-    kin_t = t.get("kinematics", {})
+    top = RobotFields(t, where)
+    kt = top.table("kinematics")
     kin = Kinematics(
-        joint_xyz=_array(kin_t, "joint_xyz", (3, 3), f"{where}.kinematics"),
-        joint_rpy=_array(kin_t, "joint_rpy", (3, 3), f"{where}.kinematics"),
-        tool_xyz=_array(kin_t, "tool_xyz", (3,), f"{where}.kinematics"),
+        joint_xyz=kt.array("joint_xyz", (3, 3)),
+        joint_rpy=kt.array("joint_rpy", (3, 3)),
+        tool_xyz=kt.array("tool_xyz", (3,)),
     )
-    lt = t.get("links", {})
+    lt = top.table("links")
     links = Links(
-        mass=_array(lt, "mass", (3,), f"{where}.links"),
-        com=_array(lt, "com", (3, 3), f"{where}.links"),
-        inertia=_array(lt, "inertia", (3, 6), f"{where}.links"),
+        mass=lt.array("mass", (3,)),
+        com=lt.array("com", (3, 3)),
+        inertia=lt.array("inertia", (3, 6)),
     )
     if np.any(links.mass < 0):
         raise ParameterError(f"{where}.links.mass: negative")
     for k in range(3):
         if np.any(np.linalg.eigvalsh(links.inertia_tensor(k)) < -1e-12):
             raise ParameterError(f"{where}.links.inertia[{k}]: not positive semi-definite")
-    dt = t.get("drives", {})
-    amp_kind = dt.get("amplifier", "pwm")
-    if amp_kind not in ("pwm", "linear"):
-        raise ParameterError(f"{where}.drives.amplifier: {amp_kind!r} is not 'pwm' or 'linear'")
-    K_m = _array(dt, "K_m", (3,), f"{where}.drives")
-    i_max = _scalar(dt, "i_max", f"{where}.drives", minimum=0.0)
-    tau_max = (
-        _array(dt, "tau_max", (3,), f"{where}.drives") if "tau_max" in dt else K_m * i_max
-    )
-    T = _array(dt, "motor_to_joint", (3, 3), f"{where}.drives")
+    dt = top.table("drives")
+    amp_kind = dt.string("amplifier", "pwm", choices=("pwm", "linear"))
+    K_m = dt.array("K_m", (3,))
+    i_max = dt.number("i_max", minimum=0.0)
+    tau_max = dt.array("tau_max", (3,), None)
+    T = dt.array("motor_to_joint", (3, 3))
     if abs(np.linalg.det(T)) < 1e-15:
-        raise ParameterError(f"{where}.drives.motor_to_joint: singular")
-    braked = dt.get("braked_joints", [False, False, False])
-    if len(braked) != 3 or not all(isinstance(b, bool) for b in braked):
-        raise ParameterError(f"{where}.drives.braked_joints: expected three booleans")
+        dt.fail("motor_to_joint", "singular")
     drives = Drives(
         amplifier=amp_kind,
-        R_a=_array(dt, "R_a", (3,), f"{where}.drives"),
-        R_Tr=_array(dt, "R_Tr", (3,), f"{where}.drives"),
+        R_a=dt.array("R_a", (3,)),
+        R_Tr=dt.array("R_Tr", (3,)),
         K_m=K_m,
-        J_a=_array(dt, "J_a", (3,), f"{where}.drives"),
-        V_cc=_scalar(dt, "V_cc", f"{where}.drives", minimum=0.0),
-        I_quiescent=_scalar(dt, "I_quiescent", f"{where}.drives", minimum=0.0),
+        J_a=dt.array("J_a", (3,)),
+        V_cc=dt.number("V_cc", minimum=0.0),
+        I_quiescent=dt.number("I_quiescent", minimum=0.0),
         i_max=i_max,
-        tau_max=tau_max,
+        tau_max=K_m * i_max if tau_max is None else tau_max,
         motor_to_joint=T,
-        braked_joints=tuple(braked),
+        braked_joints=tuple(dt.booleans("braked_joints", 3, [False, False, False])),
     )
-    ft = t.get("friction", {})
-    base = {k: _array(ft, k, (3,), f"{where}.friction") for k in ("tau_mu", "K_f", "K_f2")}
-    improved = {
-        f"improved_{k}": (
-            _array(ft, f"improved_{k}", (3,), f"{where}.friction")
-            if f"improved_{k}" in ft
-            else base[k]
-        )
-        for k in ("tau_mu", "K_f", "K_f2")
-    }
+    ft = top.table("friction")
+    base = {k: ft.array(k, (3,)) for k in ("tau_mu", "K_f", "K_f2")}
+    improved = {f"improved_{k}": ft.array(f"improved_{k}", (3,), base[k])
+                for k in ("tau_mu", "K_f", "K_f2")}
     friction = Friction(
         **base,
         **improved,
-        use_improved=bool(ft.get("use_improved", False)),
-        stiction_band=_scalar(ft, "stiction_band", f"{where}.friction", minimum=0.0),
+        use_improved=ft.boolean("use_improved", False),
+        stiction_band=ft.number("stiction_band", minimum=0.0),
     )
     amplifier = None
     if "amplifier" in t:
-        at = t["amplifier"]
-        amplifier = Amplifier(
-            **{k: _scalar(at, k, f"{where}.amplifier", minimum=0.0)
-               for k in ("K_P", "K_tach", "K_SF", "v_in_max")}
-        )
-    step = _scalar(t.get("simulation", {"step_size": 1e-3}), "step_size",
-                   f"{where}.simulation", minimum=1e-6)
+        at = top.table("amplifier")
+        amplifier = Amplifier(**{k: at.number(k, minimum=0.0)
+                                 for k in ("K_P", "K_tach", "K_SF", "v_in_max")})
+    step = RobotFields(t.get("simulation", {"step_size": 1e-3}), f"{where}.simulation").number(
+        "step_size", minimum=1e-6)
     postures = {
         k: np.asarray(v, dtype=float) for k, v in t.get("postures", {}).items()
     }
     return Robot(
         name=name,
         description=t.get("description", ""),
-        gravity=_array(t, "gravity", (3,), where),
+        gravity=top.array("gravity", (3,)),
         kinematics=kin,
         links=links,
         drives=drives,
@@ -354,13 +329,13 @@ def _build_robot(name: str, t: dict) -> Robot:
 def load_robot(name: str = "v15") -> Robot | SingleLinkArm:
     """The named robot of robots.toml (v15, v15-mismatch, three-link, single-link)."""
     t = _merged(name)
-    where = f"robots.{name}"
     if t.get("joints", 3) == 1:
+        arm = RobotFields(t, f"robots.{name}")
         return SingleLinkArm(
             name=name,
             description=t.get("description", ""),
-            point_mass=_scalar(t, "point_mass", where, minimum=0.0),
-            length=_scalar(t, "length", where, minimum=0.0),
-            tau_max=_scalar(t, "tau_max", where, minimum=0.0),
+            point_mass=arm.number("point_mass", minimum=0.0),
+            length=arm.number("length", minimum=0.0),
+            tau_max=arm.number("tau_max", minimum=0.0),
         )
     return _build_robot(name, t)

@@ -20,8 +20,10 @@ import os
 import signal
 import sys
 
+from controller.processes import process_main
 from runtime.run_config import RunConfig
 from v15base import log
+from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 
 __all__ = ["Supervisor", "child_main"]
@@ -36,8 +38,6 @@ def child_main(name: str, config: RunConfig) -> None:
     parent = spawner.pid if spawner is not None else os.getppid()
     if config.supervised:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        from v15base.child_process import die_with_parent
-
         die_with_parent()           # from the first moment: start-up can take a while
         if os.getppid() != parent:  # the parent died before that
             os._exit(1)
@@ -46,8 +46,6 @@ def child_main(name: str, config: RunConfig) -> None:
     except OSError as exc:
         log.logger(name).debug("stdout not redirected to stderr (%s)", exc)
     sys.stdout = sys.stderr
-    from controller.processes import process_main
-
     code = 1
     try:
         code = int(process_main(name)(config) or 0)

@@ -1,7 +1,14 @@
-"""Typed, checked access to one table of a TOML file (problem files, fault
-scenario files): every value read is checked for its type and range, every
-error names the file, the table and the key, and :meth:`Fields.done` refuses
-keys nobody read (a misspelt key is an error, not a silent default).
+"""The one validator of TOML fields: typed, checked access to one table of a
+TOML file (robots.toml and its I/O tables, problem files, fault scenario
+files): every value read is checked for its type and range, every error is
+one line naming the file, the table and the key, and :meth:`Fields.done`
+refuses keys nobody read (a misspelt key is an error, not a silent default).
+:func:`is_number` and :func:`is_whole` are the same checks for one value (a
+fault snippet's parameters).
+
+Names: ``source: where: key`` (``sep=": "``, the default), or the dotted
+``robots.v15.io.K_DAC`` of robots.toml (``source=""``, ``sep="."``); a file
+format with names of its own overrides :meth:`Fields.name`.
 
 >>> class Bad(ValueError): pass
 >>> f = Fields("demo.toml", {"gain": 2, "name": "x"}, "[pi]", Bad)
@@ -14,13 +21,22 @@ keys nobody read (a misspelt key is an error, not a silent default).
 ... except Bad as exc:
 ...     print(exc)
 demo.toml: [pi]: gain: must be at least 0, got -1
+>>> try:
+...     Fields("", {"bits": 40}, "robots.v15.io", Bad, sep=".").integer("bits", maximum=16)
+... except Bad as exc:
+...     print(exc)
+robots.v15.io.bits: must be at most 16, got 40
+>>> is_whole(True), is_whole(3, 0, 31), is_number(float("nan"))
+(False, True, False)
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["Fields"]
+import numpy as np
+
+__all__ = ["Fields", "is_number", "is_whole"]
 
 
 def _finite(v) -> bool:
@@ -31,14 +47,26 @@ def _finite(v) -> bool:
         return False
 
 
+def is_number(v) -> bool:
+    """A finite int or float of TOML (a boolean is not a number)."""
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and _finite(v)
+
+
+def is_whole(v, minimum: int | None = None, maximum: int | None = None) -> bool:
+    """A TOML integer (not a boolean, not 4.0) within [minimum, maximum]."""
+    return (not isinstance(v, bool) and isinstance(v, int)
+            and (minimum is None or v >= minimum) and (maximum is None or v <= maximum))
+
+
 class Fields:
     """One table ``t`` of the file ``source``, known as ``where`` in messages;
     errors are raised as ``error`` (a :class:`~v15base.errors.UserError`
     subclass). A ``default`` of ``...`` means the key is required; a default
     given is returned as it is when the key is absent."""
 
-    def __init__(self, source: str, table, where: str, error: type[Exception]) -> None:
-        self.source, self.where, self.error = source, where, error
+    def __init__(self, source: str, table, where: str, error: type[Exception], *,
+                 sep: str = ": ") -> None:
+        self.source, self.where, self.error, self.sep = source, where, error, sep
         if not isinstance(table, dict):
             self.fail(None, f"expected a table, got {table!r}")
         self.t = table
@@ -46,10 +74,17 @@ class Fields:
 
     def name(self, key) -> str:
         """How ``key`` of this table is named in a message."""
-        return self.where if key is None else f"{self.where}: {key}"
+        if key is None:
+            return self.where
+        return f"{self.where}{self.sep}{key}" if self.where else str(key)
+
+    def shape_text(self, shape) -> str:
+        """An array's shape in a message: ``[3]``, ``[n, 3]`` (None: any length)."""
+        return "[" + ", ".join("n" if s is None else str(s) for s in shape) + "]"
 
     def fail(self, key, msg: str):
-        raise self.error(f"{self.source}: {self.name(key)}: {msg}")
+        prefix = f"{self.source}: " if self.source else ""
+        raise self.error(f"{prefix}{self.name(key)}: {msg}")
 
     def has(self, key: str) -> bool:
         return key in self.t
@@ -73,7 +108,7 @@ class Fields:
         v, present = self._given(key, default)
         if not present:
             return v
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+        if not is_number(v):
             self.fail(key, f"expected a finite number, got {v!r}")
         if positive and v <= 0:
             self.fail(key, f"must be positive, got {v}")
@@ -87,7 +122,7 @@ class Fields:
         v, present = self._given(key, default)
         if not present:
             return v
-        if isinstance(v, bool) or not isinstance(v, int):
+        if not is_whole(v):
             self.fail(key, f"expected a whole number, got {v!r}")
         if minimum is not None and v < minimum:
             self.fail(key, f"must be at least {minimum}, got {v}")
@@ -115,13 +150,65 @@ class Fields:
         v, present = self._given(key, default)
         if not present:
             return v
-        if not isinstance(v, list) or not all(
-                not isinstance(x, bool) and isinstance(x, (int, float)) and _finite(x)
-                for x in v):
+        if not isinstance(v, list) or not all(is_number(x) for x in v):
             self.fail(key, f"expected a list of finite numbers, got {v!r}")
         if n is not None and len(v) != n:
             self.fail(key, f"expected {n} numbers, got {len(v)}")
         return [float(x) for x in v]
+
+    def integers(self, key: str, n: int | None = None, default=..., *, minimum=None,
+                 maximum=None, what: str = "whole numbers") -> list[int]:
+        """A list of ``n`` (any number if None) whole numbers within [minimum,
+        maximum]; ``what`` names them in the message."""
+        v, present = self._given(key, default)
+        if not present:
+            return v
+        within = ("" if minimum is None or maximum is None else f" in {minimum}..{maximum}")
+        if not isinstance(v, list) or not all(is_whole(x, minimum, maximum) for x in v):
+            self.fail(key, f"expected a list of {what}{within}, got {v!r}")
+        if n is not None and len(v) != n:
+            self.fail(key, f"expected {n} {what}, got {len(v)}")
+        return [int(x) for x in v]
+
+    def booleans(self, key: str, n: int | None = None, default=...) -> list[bool]:
+        v, present = self._given(key, default)
+        if not present:
+            return v
+        if not isinstance(v, list) or not all(isinstance(x, bool) for x in v) or (
+                n is not None and len(v) != n):
+            self.fail(key, f"expected {n or 'a list of'} booleans, got {v!r}")
+        return list(v)
+
+    def array(self, key: str, shape: tuple, default=...) -> np.ndarray:
+        """A finite float array of ``shape`` (None: a dimension of any length)."""
+        v, present = self._given(key, default)
+        if not present:
+            return v
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError, OverflowError, RecursionError):
+            self.fail(key, f"expected numbers, got {str(v)[:80]}")
+        if a.ndim != len(shape) or any(s is not None and a.shape[i] != s
+                                       for i, s in enumerate(shape)):
+            self.fail(key, f"expected shape {self.shape_text(shape)}, "
+                           f"got {self.shape_text(a.shape)}")
+        if not np.all(np.isfinite(a)):
+            self.fail(key, "values must be finite")
+        return a
+
+    def table(self, key: str, required: bool = False) -> "Fields":
+        """The sub-table ``key`` (an empty one if it is absent and not
+        ``required``), read through its own Fields (:meth:`child`)."""
+        v = self.get(key, ... if required else None)
+        if v is None:
+            v = {}
+        if not isinstance(v, dict):
+            self.fail(key, f"expected a table, got {v!r}")
+        return self.child(v, key)
+
+    def child(self, table: dict, key: str) -> "Fields":
+        """The Fields of the sub-table ``key`` (named as this table names its keys)."""
+        return Fields(self.source, table, self.name(key), self.error, sep=self.sep)
 
     def done(self) -> None:
         """Refuse the keys of the table that nobody read."""

@@ -200,12 +200,8 @@ def _expect(src: str, raw) -> dict:
                 t.fail(key, f"[min, max] with min <= max, got {v}")
             out[key] = v
         elif kind in ("ints", "joints"):
-            v = t.get(key)
             lo, hi = (1, 3) if kind == "joints" else (0, 31)
-            if not isinstance(v, list) or not all(isinstance(x, int) and not isinstance(x, bool)
-                                                  and lo <= x <= hi for x in v):
-                t.fail(key, f"expected a list of whole numbers in {lo}..{hi}, got {v!r}")
-            out[key] = list(v)
+            out[key] = t.integers(key, minimum=lo, maximum=hi)
     t.done()
     out.setdefault("records_lost_max", 0)
     return out

@@ -20,6 +20,7 @@ from collections import deque
 from controller.force_sensor import (BIAS_SAMPLES, ForceArea, ForceChain, read_raw,
                                      start_conversion, stop_conversion)
 from v15base.errors import UserError
+from v15base.toml_fields import is_whole
 
 __all__ = ["ForceLoop"]
 
@@ -32,7 +33,7 @@ class ForceLoop:
 
     def __init__(self, client, chain: ForceChain | None = None, area: ForceArea | None = None,
                  robot="v15", delay: int = 0) -> None:
-        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 100:
+        if not is_whole(delay, 0, 100):
             raise UserError(f"force loop delay = {delay!r}: whole ticks in 0..100")
         self.delay = delay
         self._queue: deque = deque()
@@ -56,7 +57,7 @@ class ForceLoop:
 
     def begin_bias(self, samples: int = BIAS_SAMPLES) -> None:
         """BIAS: average the next ``samples`` readings into the bias."""
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        if not is_whole(samples, 1):
             raise UserError(f"BIAS samples = {samples!r}: a whole number >= 1")
         self._bias_raws, self._bias_n = [], samples
 

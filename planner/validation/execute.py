@@ -32,6 +32,7 @@ import numpy as np
 from planner.validation.run_data import RunData, from_recording
 from planner.validation.truth import Truth, load_truth
 from v15base.errors import UserError
+from v15base.toml_fields import is_whole
 
 __all__ = ["ENGINES", "Execution", "execute", "load_setpoints"]
 
@@ -104,8 +105,7 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
     text); the file and the truth are checked before anything moves."""
     if engine not in ENGINES:
         raise UserError(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
-    if isinstance(sample_period_ms, bool) or not isinstance(sample_period_ms, int) \
-            or not 1 <= sample_period_ms <= 1000:
+    if not is_whole(sample_period_ms, 1, 1000):
         raise UserError(f"sample period {sample_period_ms!r} ms: whole milliseconds in 1..1000")
     sp, period_ms = load_setpoints(path)
     truth = truth if isinstance(truth, Truth) else load_truth(truth)
