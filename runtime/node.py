@@ -197,7 +197,7 @@ class Node:
                     except UserError as exc:
                         out = {"ok": False, "error": str(exc)}
                     except Exception as exc:  # noqa: BLE001 - the requester gets the reason
-                        self.log.warning("request %s failed", key, exc_info=True)
+                        self.log.info("request %s failed", key, exc_info=True)
                         out = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
                     if isinstance(out, dict):
                         reply(query, key, out)

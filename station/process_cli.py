@@ -19,6 +19,7 @@ import os
 
 from controller.law import check_law
 from runtime.run_config import PLANNERS, Ports, RunConfig
+from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["add_law_param_option", "add_run_options", "config_from_args", "parse_params",
@@ -147,6 +148,7 @@ def _process(args) -> int:
     from station.run import prepare
 
     cfg = prepare(config_from_args(args, supervised=False), need_end=args.name == "hardware")
+    log.configure(args.name)      # its records name the process it plays
     return int(process_main(args.name)(cfg) or 0)
 
 
