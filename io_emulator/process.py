@@ -33,7 +33,12 @@ import sys
 import threading
 import time
 
-from runtime.node import Node
+from hil_interface.transports.zenoh_can import ZenohCanBus
+from io_emulator.hardware import HardwareEmulator
+from io_emulator.server import CanRegisterServer
+from runtime.lockstep_clock import ClockMaster
+from runtime.messages import WorldRequest, convert
+from runtime.node import Node, quiet_garbage_collector
 from runtime.pacing import RealtimeScheduler, Task
 from runtime.run_config import RunConfig
 from runtime.zenoh_layout import as_vector, encode, encode_time, qos
@@ -47,10 +52,6 @@ class HardwareProcess:
     """The emulator, its CAN servers and its clock in one process."""
 
     def __init__(self, node: Node) -> None:
-        from io_emulator.hardware import HardwareEmulator
-        from io_emulator.server import CanRegisterServer
-        from hil_interface.transports.zenoh_can import ZenohCanBus
-
         self.node = node
         cfg = self.config = node.config
         lay = node.layout
@@ -166,18 +167,19 @@ class HardwareProcess:
 
     def on_world(self, msg: dict) -> dict:
         """Set what the world does to the robot (see docs/zenoh_layout.md)."""
-        cmd = msg.get("command")
+        req = convert(msg, WorldRequest)
+        cmd = req.command
         emu = self.emu
         with emu.lock:
             if cmd == "hand_controller":
-                emu.set_hand_controller(as_vector(msg.get("volts"), len(emu.io.rti600_hand_controller),
+                emu.set_hand_controller(as_vector(req.volts, len(emu.io.rti600_hand_controller),
                                                   "volts"))
             elif cmd == "tool_force":
-                emu.set_tool_force(as_vector(msg.get("force"), 3, "force"))
+                emu.set_tool_force(as_vector(req.force, 3, "force"))
             elif cmd == "input":
-                emu.set_input(str(msg.get("name")), bool(msg.get("level")))
+                emu.set_input(str(req.name), bool(req.level))
             elif cmd == "faults":
-                emu.apply_faults(msg.get("faults") or [])
+                emu.apply_faults(req.faults or [])
             elif cmd != "status":
                 return {"ok": False, "error": "invalid request", "request": cmd}
         return dict(self.status(), ok=True)
@@ -205,8 +207,6 @@ class HardwareProcess:
                   file=sys.stderr, flush=True)
         if node.stopping:
             return
-        from runtime.node import quiet_garbage_collector
-
         quiet_garbage_collector()
         stop = threading.Event()
         threading.Thread(target=lambda: (node.wait_stopped(), stop.set()), daemon=True).start()
@@ -248,8 +248,6 @@ class HardwareProcess:
         runner.join(timeout=2.0)
 
     def _make_master(self) -> None:
-        from runtime.lockstep_clock import ClockMaster
-
         node = self.node
         cfg = self.config
         step = cfg.plant_publish_ms

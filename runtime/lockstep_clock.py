@@ -41,16 +41,22 @@ shutdown's servo power-off).
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
 from typing import Callable
 
+import zenoh
+
+from runtime.messages import (Done, Finished, MessageRefused, Register, RegisterReply, Tick,
+                              convert, parse)
 from runtime.pacing import Task
-from runtime.zenoh_layout import (Layout, RequestFailed, decode, encode, qos, reply,
-                                             request)
+from runtime.zenoh_layout import Layout, RequestFailed, encode, qos, reply, request
 
 __all__ = ["ClockMaster", "ClockParticipant", "SeqTracker", "tick_key"]
+
+log = logging.getLogger(__name__)
 
 
 def tick_key(layout: Layout, process: str) -> str:
@@ -128,8 +134,6 @@ class ClockMaster:
                  own_counts: Callable[[], dict], event: Callable[..., None],
                  duration_ms: int | None = None, task_timeout_s: float = 30.0,
                  mark_ms: int = 100) -> None:
-        import zenoh
-
         self._zenoh = zenoh
         self.session = session
         self.layout = layout
@@ -143,7 +147,7 @@ class ClockMaster:
         self.t_ms = 0
         self.ticks = 0
         self.tasks: dict[tuple[str, str], Task] = {}     # (process, task) -> Task
-        self._pending: list[tuple[str, dict]] = []
+        self._pending: list[Register] = []
         self._lock = threading.Lock()
         self.seq: dict[str, int] = {}
         self.dead: set[str] = set()
@@ -174,14 +178,15 @@ class ClockMaster:
 
     def _on_done(self, sample) -> None:
         try:
-            msg = decode(sample.payload)
-        except Exception:  # noqa: BLE001 - a malformed done is ignored
+            msg = parse(sample.payload, Done)
+        except MessageRefused as exc:       # refused; the tick waits on for a good one
+            log.warning("%s", exc)
             return
         with self._step:
-            if msg.get("t_ms") != self._tick_t or msg.get("process") not in self._waiting:
+            if msg.t_ms != self._tick_t or msg.process not in self._waiting:
                 return
-            self._merge(msg.get("seq") or {})
-            self._waiting.discard(msg["process"])
+            self._merge(msg.seq)
+            self._waiting.discard(msg.process)
             if not self._waiting:
                 # the last done of the tick: advance and publish the next tick
                 # here, without a hand-over to the master's thread
@@ -200,15 +205,13 @@ class ClockMaster:
 
     def _on_register(self, query) -> None:
         try:
-            msg = decode(query.payload)
-            op = msg.get("op")
-            if op not in ("add", "remove"):
-                raise ValueError(f"unknown op {op!r}")
-            if op == "add":
-                Task(str(msg["task"]), int(msg["period_ms"]), lambda t: None,
-                     int(msg.get("phase_ms", 0)))   # validates
+            msg = parse(query.payload, Register)
+            if msg.op == "add":
+                if not isinstance(msg.period_ms, int):
+                    raise MessageRefused("register message refused: period_ms: missing")
+                Task(msg.task, msg.period_ms, lambda t: None, msg.phase_ms)   # validates
             with self._lock:
-                self._pending.append((op, msg))
+                self._pending.append(msg)
                 t = self.t_ms
             reply(query, self.layout.register, {"ok": True, "t_ms": t})
         except Exception as exc:  # noqa: BLE001 - answered, never raised into zenoh
@@ -222,14 +225,13 @@ class ClockMaster:
         with self._lock:
             pending, self._pending = self._pending, []
             dead = set(self.dead)
-        for op, msg in pending:
-            key = (str(msg["process"]), str(msg["task"]))
-            if op == "add":
-                self.tasks[key] = Task(key[1], int(msg["period_ms"]), lambda t: None,
-                                       int(msg.get("phase_ms", 0)))
+        for msg in pending:
+            key = (msg.process, msg.task)
+            if msg.op == "add":
+                self.tasks[key] = Task(key[1], msg.period_ms, lambda t: None, msg.phase_ms)
             else:
                 self.tasks.pop(key, None)
-            for k, v in (msg.get("seq") or {}).items():
+            for k, v in msg.seq.items():
                 if v > self.seq.get(k, 0):
                     self.seq[k] = v
         gone = sorted({k[0] for k in self.tasks if k[0] in dead})
@@ -441,12 +443,12 @@ class ClockParticipant:
     def _on_finished(self, sample) -> None:
         self._ticks.put(b"F" + sample.payload.to_bytes())
 
-    def _finish(self, msg: dict) -> None:
+    def _finish(self, msg: Finished) -> None:
         """The last tick ran: hand over everything announced (an upload area
         gets the state of the last cycles too)."""
-        self.t_ms = int(msg.get("t_ms", self.t_ms))
+        self.t_ms = msg.t_ms
         self.on_time(self.t_ms)
-        announced = msg.get("seq") or {}
+        announced = msg.seq
         self.tracker.wait(announced, min(self.input_timeout_s, 5.0))
         if self.deliver is not None:
             self.deliver(announced)
@@ -463,8 +465,9 @@ class ClockParticipant:
                     raise
                 time.sleep(0.05)
                 continue
-            if not r.get("ok"):
-                raise RequestFailed(f"lockstep registration refused: {r.get('error')}")
+            answer = convert(r, RegisterReply)
+            if not answer.ok:
+                raise RequestFailed(f"lockstep registration refused: {answer.error}")
             return r
 
     def add(self, task: Task) -> None:
@@ -491,23 +494,28 @@ class ClockParticipant:
                 raw = self._ticks.get(timeout=0.1)
             except queue.Empty:
                 continue
-            if raw[:1] == b"F":
-                self._finish(decode(raw[1:]))
+            try:
+                if raw[:1] == b"F":
+                    self._finish(parse(raw[1:], Finished))
+                    continue
+                msg = parse(raw, Tick)
+            except MessageRefused as exc:      # refused; the next good tick goes on
+                log.warning("%s", exc)
+                self.event("error", str(exc))
                 continue
-            msg = decode(raw)
-            names = (msg.get("due") or {}).get(self.process)
+            names = msg.due.get(self.process)
             if names is None:
                 continue
-            t = int(msg["t_ms"])
+            t = msg.t_ms
             self.t_ms = t
-            short = self.tracker.wait(msg.get("seq") or {}, self.input_timeout_s)
+            short = self.tracker.wait(msg.seq, self.input_timeout_s)
             if short:
                 self.event("error", f"tick {t} ms: inputs missing after "
                                     f"{self.input_timeout_s:g} s: {short}")
             self.on_time(t)
             if self.deliver is not None:
-                self.deliver(msg.get("seq") or {})
-            self._note_lost(msg.get("lost") or ())
+                self.deliver(msg.seq)
+            self._note_lost(msg.lost)
             with self._lock:
                 due = [self.tasks[n] for n in names if n in self.tasks]
             for task in due:

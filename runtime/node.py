@@ -13,7 +13,9 @@ tasks until stopped, and tears everything down.
 
 from __future__ import annotations
 
+import faulthandler
 import gc
+import logging
 import os
 import queue
 import signal
@@ -21,17 +23,25 @@ import socket
 import sys
 import threading
 import time
+import traceback
 from typing import Callable
 
+import msgspec
+import zenoh
+
+from hil_interface.zenoh_config import loopback_config
 from runtime.lockstep_clock import ClockParticipant, SeqTracker
+from runtime.messages import ControlRequest, MessageRefused, Start, convert, parse
 from runtime.pacing import RealtimeScheduler, Task, set_priority
 from runtime.run_config import RunConfig
-from runtime.zenoh_layout import (CountedPublisher, Layout, close_session, decode,
-                                             decode_time, encode, qos, reply)
+from runtime.zenoh_layout import (CountedPublisher, Layout, RequestFailed, close_session, decode,
+                                  decode_time, encode, qos, reply, request)
 from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 
 __all__ = ["Node", "TimeStamp"]
+
+log = logging.getLogger(__name__)
 
 TEARDOWN_S = 4.0     # within the supervisor's 5 s grace before SIGKILL
 
@@ -59,14 +69,19 @@ class TimeStamp:
         return self.t_ms
 
 
+def _seq_of(payload) -> int | None:
+    """The ``seq`` of a refused message, if it has one (it still counts)."""
+    try:
+        seq = decode(payload).get("seq")
+    except UserError:
+        return None
+    return seq if isinstance(seq, int) and not isinstance(seq, bool) else None
+
+
 class Node:
     """One process of a run (see the module text)."""
 
     def __init__(self, name: str, config: RunConfig) -> None:
-        import zenoh
-
-        from hil_interface.zenoh_config import loopback_config
-
         self.name = name
         self.config = config
         self.layout = Layout(config.prefix)
@@ -90,7 +105,7 @@ class Node:
         self._start_event = threading.Event()
         self._teardown: list[Callable[[], None]] = []
         self._ready_token = None
-        self._inboxes: dict[str, tuple[list, Callable[[dict], None]]] = {}
+        self._inboxes: dict[str, tuple[list, Callable, Callable | None]] = {}
         self._inbox_lock = threading.Lock()
         self._signalled = False
         listen, connect = config.ports.session(name)
@@ -132,31 +147,58 @@ class Node:
 
     # ---- subscribing ----
 
-    def subscribe(self, key: str, callback: Callable[[dict], None], consumed: bool = False) -> None:
-        """Decoded messages of ``key`` to ``callback`` (a zenoh thread: keep it
-        short). ``consumed``: lockstep ticks wait for this stream's announced
+    def subscribe(self, key: str, callback: Callable, consumed: bool = False,
+                  schema: type | None = None, raw: bool = False,
+                  refused: Callable[[MessageRefused, int | None], None] | None = None) -> None:
+        """Messages of ``key`` to ``callback`` (a zenoh thread: keep it
+        short), decoded through ``schema`` (a type of :mod:`runtime.messages`:
+        the callback gets the typed message; ``raw``: the checked dict; no
+        schema: the dict). A message that does not fit is refused: one line
+        to the log, and ``refused(error, seq)`` if given (in lockstep at the
+        tick that may see it, as the callback would be); the process goes
+        on. ``consumed``: lockstep ticks wait for this stream's announced
         count (the callback has run for every message counted)."""
         tracker = self.tracker
         if consumed:
             tracker.consume(key)
         held = consumed and self.config.lockstep
         if held:
-            self._inboxes[key] = ([], callback)
+            self._inboxes[key] = ([], callback, refused)
             inbox_lock = self._inbox_lock
 
         def on_sample(sample) -> None:
             try:
-                msg = decode(sample.payload)
-            except UserError:
+                if schema is None:
+                    msg = decode(sample.payload)
+                    seq = msg.get("seq")
+                elif raw:
+                    msg = decode(sample.payload)
+                    seq = convert(msg, schema).seq
+                else:
+                    msg = parse(sample.payload, schema)
+                    seq = msg.seq
+            except UserError as exc:
+                seq = _seq_of(sample.payload)
+                log.warning("%s: %s", key, exc)
+                if not isinstance(exc, MessageRefused):
+                    exc = MessageRefused(str(exc))
+                if held and seq:
+                    with inbox_lock:
+                        self._inboxes[key][0].append((seq, exc))
+                elif refused is not None:
+                    refused(exc, seq)
+                if seq:                       # counted: lockstep does not wait for it
+                    tracker.note(str(sample.key_expr), seq)
                 return
-            seq = msg.get("seq")
+            if not isinstance(seq, int):
+                seq = 0
             if held:
                 # lockstep: handed over by the tick that may see it (deliver)
                 with inbox_lock:
-                    self._inboxes[key][0].append(msg)
+                    self._inboxes[key][0].append((seq, msg))
             else:
                 callback(msg)
-            if isinstance(seq, int):
+            if seq:
                 tracker.note(str(sample.key_expr), seq)
 
         self._entities.append(self.session.declare_subscriber(key, on_sample))
@@ -164,14 +206,18 @@ class Node:
     def deliver(self, announced: dict) -> None:
         """Lockstep: hand the consumed messages a tick may see (seq up to the
         announced count) to their callbacks, in order; later ones wait."""
-        for key, (inbox, callback) in self._inboxes.items():
+        for key, (inbox, callback, refused) in self._inboxes.items():
             limit = announced.get(key, 0)
             with self._inbox_lock:
-                ready = [m for m in inbox if m.get("seq", 0) <= limit]
-                inbox[:] = [m for m in inbox if m.get("seq", 0) > limit]
-            ready.sort(key=lambda m: m.get("seq", 0))
-            for m in ready:
-                callback(m)
+                ready = [m for m in inbox if m[0] <= limit]
+                inbox[:] = [m for m in inbox if m[0] > limit]
+            ready.sort(key=lambda m: m[0])
+            for seq, m in ready:
+                if isinstance(m, MessageRefused):
+                    if refused is not None:
+                        refused(m, seq)
+                else:
+                    callback(m)
 
     # ---- requests ----
 
@@ -218,7 +264,7 @@ class Node:
         self._control[command] = handler
 
     def _on_control(self, msg: dict) -> dict:
-        command = msg.get("command")
+        command = convert(msg, ControlRequest).command
         handler = self._control.get(command)
         if handler is None:
             return {"ok": False, "error": "invalid request", "request": command,
@@ -329,35 +375,38 @@ class Node:
 
     def _on_start(self, sample) -> None:
         try:
-            msg = decode(sample.payload)
-        except UserError:
+            msg = parse(sample.payload, Start)
+        except MessageRefused as exc:
+            log.warning("%s", exc)
             return
         self._accept_start(msg)
 
-    def _accept_start(self, msg: dict) -> None:
-        if self.start_message is None and msg.get("mode") == self.config.mode:
-            same_host = msg.get("host") == socket.gethostname()
-            epoch = (float(msg["epoch_monotonic"]) if same_host
-                     else time.monotonic() + float(msg.get("lead_s", 0.0)))
-            msg = dict(msg, epoch_local=epoch)
-            self.start_message = msg
+    def _accept_start(self, msg: Start) -> None:
+        if self.start_message is None and msg.mode == self.config.mode:
+            same_host = msg.host == socket.gethostname()
+            if same_host and msg.epoch_monotonic is None:
+                log.warning("start message refused: epoch_monotonic: missing")
+                return
+            epoch = msg.epoch_monotonic if same_host else time.monotonic() + msg.lead_s
+            self.start_message = dict(msgspec.structs.asdict(msg), epoch_local=epoch)
             self._start_event.set()
-        elif msg.get("mode") not in (None, self.config.mode):
-            self.event("error", f"the run started in {msg.get('mode')} mode, this process is "
+        elif msg.mode not in (None, self.config.mode):
+            self.event("error", f"the run started in {msg.mode} mode, this process is "
                                 f"configured for {self.config.mode}")
 
     def wait_start(self) -> dict | None:
         """The run's start message (also asked for, for a late joiner)."""
-        from runtime.zenoh_layout import RequestFailed, request
-
         while not self._stop.is_set():
             if self._start_event.wait(0.2):
                 return self.start_message
             try:
-                msg = request(self.session, self.layout.start, {}, timeout_s=0.3)
+                msg = convert(request(self.session, self.layout.start, {}, timeout_s=0.3), Start)
             except RequestFailed:
                 continue
-            if msg.get("started"):
+            except MessageRefused as exc:
+                log.warning("%s", exc)
+                continue
+            if msg.started:
                 self._accept_start(msg)
         return None
 
@@ -472,8 +521,6 @@ class Node:
                 runner.join(timeout=2.0)
         except Exception as exc:  # noqa: BLE001 - reported, then the process ends
             self.event("error", f"{self.name} failed: {type(exc).__name__}: {exc}")
-            import traceback
-
             traceback.print_exc()
             status = 1
         finally:
@@ -502,8 +549,6 @@ class Node:
             return
 
         def give_up() -> None:
-            import faulthandler
-
             print(f"v15 {self.name}: teardown did not finish within {after_s:g} s; "
                   "exiting (stacks follow)", file=sys.stderr, flush=True)
             faulthandler.dump_traceback(file=sys.stderr)
@@ -524,8 +569,6 @@ class Node:
             try:
                 fn()
             except Exception:  # noqa: BLE001 - teardown goes on
-                import traceback
-
                 traceback.print_exc()
         self._teardown.clear()
         ex = self.executor

@@ -14,14 +14,27 @@ started by hand; ``Ports.free()`` picks free ports for one run.
 (7448, 7453)
 >>> p.session("cpu1")[0]
 ['tcp/127.0.0.1:7450']
+
+The fields of :class:`RunConfig` are typed and constrained in their
+annotations (``Annotated[int, Meta(ge=1, le=10000)]``, ``Literal`` choices),
+and checked by msgspec, the schema library of the run's messages
+(:mod:`runtime.messages`), whenever a configuration is made or replaced; a
+refusal is one line naming the field (:data:`REFUSALS`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import typing
 from dataclasses import dataclass, field
+from typing import Annotated, Any, Literal
+
+import msgspec
+from msgspec import Meta
 
 from hil_interface.zenoh_config import free_port, loopback_endpoint
+from robot_model.parameters import load_robot
+from runtime.messages import field_of
 from v15base.errors import UserError
 
 __all__ = ["MODES", "PLANNERS", "Ports", "RunConfig"]
@@ -29,6 +42,8 @@ __all__ = ["MODES", "PLANNERS", "Ports", "RunConfig"]
 MODES = ("realtime", "lockstep")
 PLANNERS = ("hold", "sinewave", "file", "hand")
 SESSIONS = ("supervisor", "hardware", "cpu0", "cpu1", "cpu2")
+
+Millis = Annotated[int, Meta(ge=1, le=10000)]      # a period: whole milliseconds in 1..10000
 
 
 @dataclass(frozen=True)
@@ -82,75 +97,60 @@ class RunConfig:
     """
 
     ports: Ports
-    mode: str = "realtime"
+    mode: Literal["realtime", "lockstep"] = "realtime"
     prefix: str = "v15"
     robot: str = "v15"
     q_start: tuple[float, float, float] | None = None
-    seed: int = 0
-    duration_s: float | None = None
+    seed: Any = 0
+    duration_s: Annotated[float, Meta(gt=0)] | None = None
     controller: str = "pi"
     controller_params: dict = field(default_factory=dict)  # NAME: value of the law (--param)
-    controller_period_ms: int = 10
+    controller_period_ms: Millis = 10
     controller_phase_ms: int | None = None
-    homing: str = "skip"
-    planner: str = "hold"
+    homing: Literal["skip", "run"] = "skip"
+    planner: Literal["hold", "sinewave", "file", "hand"] = "hold"
     planner_params: dict = field(default_factory=dict)
-    setpoints: str | None = None
-    planner_period_ms: int = 10
-    plant_publish_ms: int = 10
+    setpoints: Any = None
+    planner_period_ms: Millis = 10
+    plant_publish_ms: Millis = 10
     loopread: tuple[str, ...] = ("motor",)
-    loop_period_ms: int = 10
+    loop_period_ms: Millis = 10
     can_timeout_ms: float | None = None
     faults: list = field(default_factory=list)
     plant_overrides: dict = field(default_factory=dict)   # FMU parameters of a "truth" plant
     setpoint_delay: dict = field(default_factory=dict)    # injected delay on the setpoint path (cpu2)
     expect: tuple[str, ...] = ("cpu0", "cpu1", "cpu2")
-    external: tuple[str, ...] = ()   # processes an outside program plays (v15 run --external)
+    # processes an outside program plays (v15 run --external)
+    external: tuple[Literal["cpu0", "cpu1", "cpu2"], ...] = ()
     supervised: bool = False
     stats_interval_s: float = 1.0
     start_lead_s: float = 0.2
     task_timeout_s: float = 30.0
-    nice: int = 0
-    rt_priority: int = 0        # real time: SCHED_FIFO priority 1..99 of every process (0: off)
+    nice: Annotated[int, Meta(ge=-20, le=19)] = 0
+    # real time: SCHED_FIFO priority 1..99 of every process (0: off)
+    rt_priority: Annotated[int, Meta(ge=0, le=99)] = 0
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise UserError(f"time mode {self.mode!r}: expected one of {', '.join(MODES)}")
-        if self.planner not in PLANNERS:
-            raise UserError(f"planner {self.planner!r}: expected one of {', '.join(PLANNERS)}")
-        if self.homing not in ("skip", "run"):
-            raise UserError(f"homing {self.homing!r}: expected 'skip' or 'run'")
-        if isinstance(self.nice, bool) or not isinstance(self.nice, int) or not -20 <= self.nice <= 19:
-            raise UserError(f"nice {self.nice!r}: an integer in -20..19")
-        if isinstance(self.rt_priority, bool) or not isinstance(self.rt_priority, int) \
-                or not 0 <= self.rt_priority <= 99:
-            raise UserError(f"real-time priority {self.rt_priority!r}: an integer in 0..99 "
-                            "(0: the normal scheduler)")
-        for name in ("controller_period_ms", "planner_period_ms", "plant_publish_ms",
-                     "loop_period_ms"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10000:
-                raise UserError(f"{name.replace('_', ' ')} = {v!r}: whole milliseconds in 1..10000")
-        if not isinstance(self.controller_params, dict):
-            raise UserError(f"controller parameters {self.controller_params!r}: expected "
-                            "NAME: value pairs")
-        if self.duration_s is not None and not (self.duration_s > 0):
-            raise UserError(f"duration {self.duration_s!r} s: must be positive")
+        q = self.q_start
+        if q is None:
+            q = load_robot(self.robot).postures["pick_place_start"]
+        if hasattr(q, "tolist"):       # a numpy array of angles
+            q = q.tolist()
+        if isinstance(q, (list, tuple)):
+            q = [x.item() if hasattr(x, "item") else x for x in q]
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        values["q_start"] = q
+        try:
+            checked = msgspec.convert(values, _schema())
+        except msgspec.ValidationError as exc:
+            raise UserError(_refusal(exc, values)) from None
+        # the checked values of the sequences (angles as floats, lists as tuples)
+        self.q_start = checked.q_start
+        self.loopread = checked.loopread
+        self.expect = checked.expect
+        self.external = checked.external
         if self.planner == "file" and not self.setpoints:
             raise UserError("the file planner needs a setpoint file (--setpoints FILE)")
-        if self.q_start is None:
-            from robot_model.parameters import load_robot
-
-            self.q_start = tuple(float(x) for x in load_robot(self.robot).postures["pick_place_start"])
-        if len(self.q_start) != 3:
-            raise UserError(f"start posture: expected 3 joint angles, got {self.q_start!r}")
-        self.q_start = tuple(float(x) for x in self.q_start)
-        self.loopread = tuple(self.loopread)
-        self.expect = tuple(self.expect)
-        self.external = tuple(self.external)
-        for name in self.external:
-            if name not in ("cpu0", "cpu1", "cpu2"):
-                raise UserError(f"--external {name!r}: expected cpu0, cpu1 or cpu2")
         if self.external and self.lockstep:
             raise UserError("--external needs --realtime: an outside program does not follow "
                             "the lockstep clock")
@@ -196,3 +196,50 @@ class RunConfig:
         else:
             d["external"] = list(self.external)
         return d
+
+
+REFUSALS = {
+    # field: the one line of a refused value (v: the value)
+    "mode": lambda v: f"time mode {v!r}: expected one of {', '.join(MODES)}",
+    "planner": lambda v: f"planner {v!r}: expected one of {', '.join(PLANNERS)}",
+    "homing": lambda v: f"homing {v!r}: expected 'skip' or 'run'",
+    "nice": lambda v: f"nice {v!r}: an integer in -20..19",
+    "rt_priority": lambda v: f"real-time priority {v!r}: an integer in 0..99 "
+                             "(0: the normal scheduler)",
+    "controller_params": lambda v: f"controller parameters {v!r}: expected NAME: value pairs",
+    "duration_s": lambda v: f"duration {v!r} s: must be positive",
+    "q_start": lambda v: f"start posture: expected 3 joint angles, got {v!r}",
+    **{name: (lambda v, name=name: f"{name.replace('_', ' ')} = {v!r}: whole milliseconds "
+                                   "in 1..10000")
+       for name in ("controller_period_ms", "planner_period_ms", "plant_publish_ms",
+                    "loop_period_ms")},
+}
+
+_SCHEMA: list = []
+
+
+def _schema() -> type:
+    """The checking type of RunConfig's fields: a msgspec Struct made from
+    the dataclass's own annotations (one source of truth)."""
+    if not _SCHEMA:
+        hints = typing.get_type_hints(RunConfig, include_extras=True)
+        _SCHEMA.append(msgspec.defstruct(
+            "RunConfigFields", [(f.name, hints[f.name]) for f in dataclasses.fields(RunConfig)],
+            forbid_unknown_fields=True))
+    return _SCHEMA[0]
+
+
+def _refusal(exc: msgspec.ValidationError, values: dict) -> str:
+    """The one line of a refused run configuration, naming the field."""
+    path, reason = field_of(exc)
+    name = path.split("[", 1)[0].split(".", 1)[0]
+    value = values.get(name)
+    if name == "external" and "[" in path:
+        index = int(path.split("[", 1)[1].split("]", 1)[0])
+        return f"--external {value[index]!r}: expected cpu0, cpu1 or cpu2"
+    if name == "q_start":
+        value = tuple(value) if isinstance(value, list) else value
+    text = REFUSALS.get(name)
+    if text is not None:
+        return text(value)
+    return f"run configuration {path}: {reason}"

@@ -44,7 +44,9 @@ import json
 import struct
 import threading
 
+import msgspec
 import numpy as np
+import zenoh
 
 from v15base.errors import UserError
 from v15base.json_text import plain
@@ -139,8 +141,6 @@ def qos(kind: str, json: bool = False) -> dict:
     real-time priority, reliable, blocking - nothing is dropped), ``"data"``
     (telemetry: data-high priority, reliable, blocking) or ``"event"``;
     ``json``: the payloads are JSON (encoding ``application/json``)."""
-    import zenoh
-
     if json:
         return dict(qos(kind), encoding=zenoh.Encoding.APPLICATION_JSON)
     if kind == "realtime":
@@ -179,21 +179,23 @@ def encode(obj: dict) -> bytes:
         return json.dumps(plain(obj), separators=(",", ":"), allow_nan=False).encode()
 
 
+_DICT = msgspec.json.Decoder(dict)
+
+
 def decode(payload) -> dict:
-    """The message of a payload (bytes, ZBytes or None); UserError if it is not
-    a JSON object."""
+    """The message of a payload (bytes, ZBytes or None) as a dict; UserError
+    if it is not a JSON object (a typed message: :func:`runtime.messages.parse`)."""
     if payload is None:
         return {}
     raw = payload.to_bytes() if hasattr(payload, "to_bytes") else bytes(payload)
     if not raw:
         return {}
     try:
-        obj = json.loads(raw)
-    except (ValueError, UnicodeDecodeError):
+        return _DICT.decode(raw)
+    except msgspec.ValidationError:
+        raise UserError(f"payload is not a JSON object: {raw[:60]!r}") from None
+    except msgspec.DecodeError:
         raise UserError(f"payload is not JSON: {raw[:60]!r}") from None
-    if not isinstance(obj, dict):
-        raise UserError(f"payload is not a JSON object: {raw[:60]!r}")
-    return obj
 
 
 def encode_time(t_ms: int) -> bytes:
@@ -213,8 +215,6 @@ class CountedPublisher:
     count lockstep announces, the recorder's sequence number."""
 
     def __init__(self, session, key: str, kind: str = "data") -> None:
-        import zenoh
-
         self.key = key
         self._pub = session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
                                               **qos(kind))
@@ -247,8 +247,6 @@ class RequestFailed(UserError):
 def request_all(session, key: str, message: dict | None = None, timeout_s: float = 2.0) -> list[dict]:
     """Every reply to a request (in order), decoded. Replies are not
     consolidated (a data dump answers record by record)."""
-    import zenoh
-
     payload = encode(message or {})
     out = []
     for reply in session.get(key, payload=payload, timeout=float(timeout_s),
@@ -272,8 +270,6 @@ def request(session, key: str, message: dict | None = None, timeout_s: float = 2
 
 def reply(query, key: str, message: dict) -> None:
     """Answer a query with one JSON message."""
-    import zenoh
-
     query.reply(key, encode(message), encoding=zenoh.Encoding.APPLICATION_JSON)
 
 

@@ -22,6 +22,11 @@ import logging
 import threading
 import time
 
+import zenoh
+
+from hil_interface.zenoh_config import loopback_config
+from runtime.zenoh_layout import Layout
+
 __all__ = ["ExternalWatch", "endpoints"]
 
 log = logging.getLogger(__name__)
@@ -29,8 +34,6 @@ log = logging.getLogger(__name__)
 
 def endpoints(config, name: str) -> dict:
     """Where the outside program playing ``name`` joins the run."""
-    from runtime.zenoh_layout import Layout
-
     listen, connect = config.ports.session(name)
     out = {"listen": listen[0], "connect": connect}
     if name in ("cpu0", "cpu2"):
@@ -43,11 +46,6 @@ class ExternalWatch:
     """Activity of the outside programs of a run (see the module text)."""
 
     def __init__(self, config, session, silence_s: float = 0.5) -> None:
-        import zenoh
-
-        from runtime.zenoh_layout import Layout
-        from hil_interface.zenoh_config import loopback_config
-
         self.config = config
         self.layout = Layout(config.prefix)
         self.session = session

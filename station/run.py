@@ -26,20 +26,33 @@ tasks of each statistic; in lockstep there are no deadlines (all zero).
 from __future__ import annotations
 
 import datetime
+import logging
 import signal
+import socket
 import sys
 import threading
 import time
 from pathlib import Path
 
+import zenoh
+
 from controller.law import check_law
+from controller.processes.cpu1.file_planner import load_setpoint_file
+from controller.processes.cpu1.process import check_planner
+from hil_interface.zenoh_config import loopback_config
+from runtime.messages import MessageRefused, Start, Stats, check, parse
 from runtime.run_config import RunConfig
+from station.external import ExternalWatch, endpoints
+from station.recording.mcap_writer import RecordingWriter
+from station.recording.run_recorder import RunRecorder
 from station.supervisor import Supervisor
 from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
-                                             decode, request)
+                                             decode, encode, request)
 from v15base.errors import UserError
 
 __all__ = ["Run", "START_ORDER", "STOP_ORDER", "default_recording_path", "prepare"]
+
+log = logging.getLogger(__name__)
 
 START_ORDER = ("hardware", "cpu0", "cpu2", "cpu1")
 STOP_ORDER = ("cpu1", "cpu0", "cpu2", "hardware")
@@ -64,8 +77,6 @@ def prepare(config: RunConfig, need_end: bool = True) -> RunConfig:
     needs an end."""
     check_law(config)
     if config.setpoints:
-        from controller.processes.cpu1.file_planner import load_setpoint_file
-
         sp, period_ms = load_setpoint_file(config.setpoints, config.robot,
                                            config.controller_period_ms)
         if config.planner == "file":
@@ -73,8 +84,6 @@ def prepare(config: RunConfig, need_end: bool = True) -> RunConfig:
                                     planner_period_ms=period_ms)
             if config.duration_s is None:
                 config = config.replace(duration_s=round(len(sp.t) * period_ms / 1000.0 + 0.5, 3))
-    from controller.processes.cpu1.process import check_planner
-
     check_planner(config)
     if need_end and config.lockstep and config.duration_s is None:
         raise UserError("a lockstep run needs --duration (or a setpoint file that sets its length)")
@@ -85,8 +94,6 @@ def wall_start_ns(start: dict) -> int:
     """t = 0 of a real-time run on this host's wall clock (ns since 1970):
     the start message's monotonic epoch on the hardware's host, or (another
     host) now plus the start's lead."""
-    import socket
-
     now_ns, now_mono = time.time_ns(), time.monotonic()
     if start.get("host") == socket.gethostname() and "epoch_monotonic" in start:
         return now_ns + int(round((float(start["epoch_monotonic"]) - now_mono) * 1e9))
@@ -148,8 +155,6 @@ class Run:
                 self.events.append(msg)
 
     def _on_alive(self, sample) -> None:
-        import zenoh
-
         proc = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.DELETE:
             self.alive.discard(proc)
@@ -164,23 +169,27 @@ class Run:
 
     def _on_stats(self, sample) -> None:
         try:
-            msg = decode(sample.payload)
-        except UserError:
+            msg = check(decode(sample.payload), Stats)     # kept whole: the summary's
+        except UserError as exc:
+            log.warning("%s: %s", sample.key_expr, exc)
             return
-        self.stats[str(msg.get("process"))] = msg
+        self.stats[msg["process"]] = msg
 
     def _on_start(self, sample) -> None:
         try:
-            self.start_message = decode(sample.payload)
-        except UserError:
+            start = parse(sample.payload, Start)
+        except MessageRefused as exc:
+            log.warning("%s", exc)
             return
+        if not start.started or start.epoch_monotonic is None:
+            log.warning("start message refused: epoch_monotonic: missing")
+            return
+        self.start_message = decode(sample.payload)
         if self.writer is not None and not self.config.lockstep:
             self.writer.set_start(wall_start_ns(self.start_message))
 
     def _supervisor_event(self, kind: str, text: str, **fields) -> None:
         """An event of the supervisor, written to the recording directly."""
-        from runtime.zenoh_layout import encode
-
         msg = {"t_ms": self.t_ms, "process": "supervisor", "kind": kind, "text": text}
         msg.update(fields)
         with self._lock:
@@ -197,12 +206,6 @@ class Run:
         """Spawn the processes and wait until the run has started (with
         ``--external``: until the outside programs have joined too; None: as
         long as it takes, or until ``should_stop()``: Ctrl-C)."""
-        import zenoh
-
-        from station.recording.mcap_writer import RecordingWriter
-        from station.recording.run_recorder import RunRecorder
-        from hil_interface.zenoh_config import loopback_config
-
         cfg = self.config
         lay = self.layout
         self.writer = RecordingWriter(self.record_path, {"settings": cfg.describe()},
@@ -222,8 +225,6 @@ class Run:
                 if name not in cfg.external:
                     self.supervisor.spawn(name)
             if cfg.external:
-                from station.external import ExternalWatch
-
                 self.external = ExternalWatch(cfg, self.session)
                 self._tell_external()
             deadline = time.monotonic() + timeout_s
@@ -259,8 +260,6 @@ class Run:
         return self
 
     def _tell_external(self) -> None:
-        from station.external import endpoints
-
         for name in self.config.external:
             ep = endpoints(self.config, name)
             can_part = (f"CAN bus {ep['can']} (channel {ep['can_channel']}), "
@@ -347,10 +346,12 @@ class Run:
         for name in PROCESSES:
             if name in self.alive:
                 try:
-                    final_stats[name] = request(self.session, self.layout.control(name),
-                                                {"command": "stats"}, 5.0)
+                    final_stats[name] = check(request(self.session, self.layout.control(name),
+                                                      {"command": "stats"}, 5.0), Stats)
                 except RequestFailed:
                     pass
+                except MessageRefused as exc:
+                    log.warning("%s stats: %s", name, exc)
         for name, st in self.stats.items():
             final_stats.setdefault(name, st)
         codes = self.supervisor.stop(STOP_ORDER)

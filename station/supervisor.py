@@ -20,7 +20,10 @@ import os
 import signal
 import sys
 
+from controller.processes import process_main
 from runtime.run_config import RunConfig
+from v15base.child_process import die_with_parent
+from v15base.errors import UserError
 
 __all__ = ["Supervisor", "child_main"]
 
@@ -31,8 +34,6 @@ def child_main(name: str, config: RunConfig) -> None:
     parent = spawner.pid if spawner is not None else os.getppid()
     if config.supervised:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        from v15base.child_process import die_with_parent
-
         die_with_parent()           # from the first moment: start-up can take a while
         if os.getppid() != parent:  # the parent died before that
             os._exit(1)
@@ -41,16 +42,12 @@ def child_main(name: str, config: RunConfig) -> None:
     except OSError:
         pass
     sys.stdout = sys.stderr
-    from controller.processes import process_main
-
     code = 1
     try:
         code = int(process_main(name)(config) or 0)
     except KeyboardInterrupt:
         code = 130
     except Exception as exc:  # noqa: BLE001 - one line on stderr, the supervisor reports it
-        from v15base.errors import UserError
-
         if isinstance(exc, UserError):
             print(f"v15 {name}: error: {exc}", file=sys.stderr)
             code = 2

@@ -47,8 +47,16 @@ import threading
 
 import numpy as np
 
-from controller.law import law_devices
+from controller.control_cycle import ControlCycle
+from controller.force_sensor import ForceArea
+from controller.law import law_devices, law_names, law_parameters, make_law
+from controller.master import OperatorMessages
 from controller.processes.devices import DeviceControl
+from hil_interface.client import RegisterClient
+from hil_interface.transports.can_bus import CanTransport
+from hil_interface.transports.zenoh_can import ZenohCanBus
+from runtime.messages import (ControllerRequest, ForceSample, MessageRefused, ParametersRequest,
+                              Setpoint, convert)
 from runtime.node import Node
 from runtime.pacing import Task
 from runtime.run_config import RunConfig
@@ -67,13 +75,6 @@ def describe_parameters(p) -> dict | None:
 
 class Cpu2Process:
     def __init__(self, node: Node) -> None:
-        from controller.control_cycle import ControlCycle
-        from controller.force_sensor import ForceArea
-        from controller.master import OperatorMessages
-        from hil_interface.client import RegisterClient
-        from hil_interface.transports.can_bus import CanTransport
-        from hil_interface.transports.zenoh_can import ZenohCanBus
-
         self.node = node
         cfg = self.config = node.config
         lay = node.layout
@@ -112,8 +113,10 @@ class Cpu2Process:
         self._delay_rng = np.random.default_rng(int(cfg.seed) + 1)
         self.state_pub = node.counted(lay.state, "realtime")
         self._running = self.cycle.law
-        node.subscribe(lay.setpoint, self.on_setpoint, consumed=True)
-        node.subscribe(lay.device_data("force"), self.on_force, consumed=True)
+        node.subscribe(lay.setpoint, self.on_setpoint, consumed=True, schema=Setpoint,
+                       refused=self._refuse_setpoint)
+        node.subscribe(lay.device_data("force"), self.on_force, consumed=True,
+                       schema=ForceSample, refused=self._refuse_force)
         node.on_lost(self._on_lost)
         node.on_back(self._on_back)
         node.on_control("servo_off", self.servo_off)
@@ -134,8 +137,6 @@ class Cpu2Process:
     def _build_law(self, name: str, settings: dict | None = None):
         """A new law with its parameters (UserError naming a bad one), wired
         to the force area if it reads the force sensor."""
-        from controller.law import law_parameters, make_law
-
         law = make_law(name, self.config.robot, law_parameters(name, self.period_s, settings))
         if "force" in law_devices(law):
             law.connect_force(self.force_area)
@@ -147,8 +148,6 @@ class Cpu2Process:
         otherwise come with the first switch request, and a thread importing
         holds the interpreter long enough to starve the control cycle (the
         watchdog cuts after 20 ms). In lockstep virtual time waits for them."""
-        from controller.law import law_names, law_parameters, make_law
-
         for name in law_names():
             if name != but:
                 make_law(name, self.config.robot, law_parameters(name, self.period_s))
@@ -274,21 +273,23 @@ class Cpu2Process:
 
     # ---- the force task ----
 
-    def on_force(self, msg: dict) -> None:
+    def on_force(self, msg: ForceSample) -> None:
         """A LOOPREAD sample of CPU_0's force sensor server into the area."""
         try:
-            self.force_area.put_message(msg)
+            self.force_area.put(msg.t_ms, msg.wrench)
         except UserError as exc:
-            self.force_refused += 1
-            if self.force_refused <= MAX_REFUSAL_EVENTS:
-                self.node.event("refused", f"force sample refused: {exc}",
-                                sample_seq=msg.get("seq"))
+            self._refuse_force(exc, msg.seq)
+
+    def _refuse_force(self, exc: UserError, seq: int | None) -> None:
+        self.force_refused += 1
+        if self.force_refused <= MAX_REFUSAL_EVENTS:
+            self.node.event("refused", f"force sample refused: {exc}", sample_seq=seq)
 
     # ---- the buffer task ----
 
-    def on_setpoint(self, msg: dict) -> None:
+    def on_setpoint(self, msg: Setpoint) -> None:
         d = self._delay
-        t = msg.get("t_ms", 0)
+        t = msg.t_ms
         if d and t >= d.get("start_ms", 0) and (d.get("duration_ms") is None
                                                 or t < d.get("start_ms", 0) + d["duration_ms"]):
             due = t + int(d.get("delay_ms", 0)) + int(self._delay_rng.integers(
@@ -299,13 +300,18 @@ class Cpu2Process:
             return
         self._put(msg)
 
-    def _put(self, msg: dict) -> None:
+    def _put(self, msg: Setpoint) -> None:
         try:
-            self.cycle.buffer.put(msg.get("q"))
+            self.cycle.buffer.put(msg.q)
         except UserError as exc:
-            self.refused += 1
-            if self.refused <= MAX_REFUSAL_EVENTS:
-                self.node.event("refused", f"setpoint refused: {exc}", setpoint_seq=msg.get("seq"))
+            self._refuse_setpoint(exc, msg.seq)
+
+    def _refuse_setpoint(self, exc: UserError, seq: int | None) -> None:
+        """A setpoint that does not fit (the message, or its angles) is
+        counted and reported; it changes nothing."""
+        self.refused += 1
+        if self.refused <= MAX_REFUSAL_EVENTS:
+            self.node.event("refused", f"setpoint refused: {exc}", setpoint_seq=seq)
 
     def _on_lost(self, process: str) -> None:
         if process == "cpu1":
@@ -388,12 +394,12 @@ class Cpu2Process:
         threshold_N, ... - docs/impedance.md), effective from the next
         cycle. Validated first: a bad one is refused with the reason and
         changes nothing."""
-        from controller.law import law_parameters
-
-        settings = self._settings(msg, exclude=("command", "law"))
+        req = self._request(msg, ParametersRequest)
+        settings = dict(req.params) if req.params is not None else {
+            k: v for k, v in msg.items() if k not in ("command", "law")}
         with self._lock:
             law = self.cycle.law
-            wanted = msg.get("law")
+            wanted = req.law
             if wanted is not None and wanted != law.name:
                 raise UserError(f"parameters for the {wanted!r} law: the running law is "
                                 f"{law.name!r}")
@@ -409,13 +415,13 @@ class Cpu2Process:
         return {"ok": True, "law": law.name, "parameters": describe_parameters(p)}
 
     @staticmethod
-    def _settings(msg: dict, exclude) -> dict:
+    def _request(msg: dict, schema: type):
+        """A request through its type; ``params`` refused as before (the
+        operator page shows that line)."""
         params = msg.get("params")
-        if params is not None:
-            if not isinstance(params, dict):
-                raise UserError(f"params = {params!r}: expected an object of NAME: value")
-            return dict(params)
-        return {k: v for k, v in msg.items() if k not in exclude}
+        if params is not None and not isinstance(params, dict):
+            raise MessageRefused(f"params = {params!r}: expected an object of NAME: value")
+        return convert(msg, schema)
 
     def controller(self, msg: dict) -> dict:
         """Switch controller task: ``{"command": "controller", "name": "pi" |
@@ -424,17 +430,9 @@ class Cpu2Process:
         bad one, nothing changes); from the first cycle at or after ``at_ms``
         (default: the next) its devices open, then the switch controller
         holds the arm and starts the new law bumpless."""
-        name = msg.get("name")
-        if not isinstance(name, str):
-            raise UserError(f"controller name = {name!r}: expected a law's name")
-        at_ms = msg.get("at_ms", 0)
-        if isinstance(at_ms, bool) or not isinstance(at_ms, int) or at_ms < 0:
-            raise UserError(f"controller at_ms = {at_ms!r}: a time stamp in whole ms >= 0")
-        bias = msg.get("bias", False)
-        if not isinstance(bias, bool):
-            raise UserError(f"controller bias = {bias!r}: expected true or false")
-        settings = self._settings({"params": msg.get("params") or {}}, exclude=())
-        law = self._build_law(name, settings)         # outside the lock: takes a while
+        req = self._request(msg, ControllerRequest)
+        name, at_ms, bias = req.name, req.at_ms, req.bias
+        law = self._build_law(name, dict(req.params or {}))    # outside the lock: takes a while
         with self._lock:
             busy = self._switch_req is not None or self.cycle.switch.pending is not None \
                 or self.cycle.switch.holding

@@ -22,17 +22,27 @@ gets a serial number, so that each page client takes exactly what is new.
 from __future__ import annotations
 
 import collections
+import logging
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+import zenoh
 
+from controller.pi_law import PiGains
+from controller.processes.cpu1.planner import PlannerLimits
+from hil_interface.zenoh_config import loopback_config
+from runtime.messages import (Event, ForceSample, HandSample, Plant, State, Stats,
+                              check)
 from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_session,
                                              decode, request)
+from station.run import Run
 from v15base.errors import UserError
 
 __all__ = ["Bridge", "probe"]
+
+log = logging.getLogger(__name__)
 
 HISTORY = 20000
 EVENTS = 1000
@@ -43,10 +53,6 @@ POLL_S = 0.5
 def probe(ports, prefix: str, timeout_s: float = 1.5):
     """An open session on a running system at ``ports`` (its hardware
     answered), or None (the session closed)."""
-    import zenoh
-
-    from hil_interface.zenoh_config import loopback_config
-
     session = zenoh.open(loopback_config([], ports.session("supervisor")[1]))
     deadline = time.monotonic() + timeout_s
     while True:
@@ -64,9 +70,6 @@ class Bridge:
 
     def __init__(self, layout: Layout, robot: str, controller: str = "pi",
                  controller_period_ms: int = 10, mode: str | None = None) -> None:
-        from controller.pi_law import PiGains
-        from controller.processes.cpu1.planner import PlannerLimits
-
         self.layout = layout
         self.robot = robot
         self.controller_name = controller
@@ -124,8 +127,6 @@ class Bridge:
     @classmethod
     def own(cls, config, record: Path | None = None) -> "Bridge":
         """Start a run of ``config`` (in a thread: the page shows its start)."""
-        from station.run import Run
-
         run = Run(config, record=record)
         cfg = run.config
         b = cls(run.layout, cfg.robot, cfg.controller, cfg.controller_period_ms, cfg.mode)
@@ -191,10 +192,13 @@ class Bridge:
         t.start()
 
     @staticmethod
-    def _msg(sample) -> dict | None:
+    def _msg(sample, schema: type) -> dict | None:
+        """The message of a sample, checked by its type (kept whole for the
+        page); None, and one line to the log, if it does not fit."""
         try:
-            return decode(sample.payload)
-        except UserError:
+            return check(decode(sample.payload), schema)
+        except UserError as exc:
+            log.warning("%s: %s", sample.key_expr, exc)
             return None
 
     def _time(self, msg: dict) -> None:
@@ -203,7 +207,7 @@ class Bridge:
             self.t_ms = int(t)
 
     def _on_state(self, sample) -> None:
-        m = self._msg(sample)
+        m = self._msg(sample, State)
         if m is None:
             return
         self._time(m)
@@ -214,7 +218,7 @@ class Bridge:
             self.state_rows.append((self._n, row))
 
     def _on_plant(self, sample) -> None:
-        m = self._msg(sample)
+        m = self._msg(sample, Plant)
         if m is None:
             return
         self._time(m)
@@ -226,7 +230,7 @@ class Bridge:
             self.plant_rows.append((self._n, row))
 
     def _on_event(self, sample) -> None:
-        m = self._msg(sample)
+        m = self._msg(sample, Event)
         if m is not None:
             self._add_event(m)
 
@@ -236,23 +240,21 @@ class Bridge:
             self.events.append((self._n, m))
 
     def _on_stats(self, sample) -> None:
-        m = self._msg(sample)
+        m = self._msg(sample, Stats)
         if m is not None:
             self.stats[str(m.get("process"))] = m
 
     def _on_force(self, sample) -> None:
-        m = self._msg(sample)
+        m = self._msg(sample, ForceSample)
         if m is not None:
             self.force = m
 
     def _on_hand(self, sample) -> None:
-        m = self._msg(sample)
+        m = self._msg(sample, HandSample)
         if m is not None:
             self.hand = m
 
     def _on_alive(self, sample) -> None:
-        import zenoh
-
         proc = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.DELETE:
             self.alive.discard(proc)

@@ -17,6 +17,10 @@ from controller.processes.cpu0.force_sensor_server import ForceSensorServer
 from controller.processes.cpu0.hand_controller_server import HandControllerServer
 from controller.processes.cpu0.motor_state_server import MotorStateServer
 from controller.processes.cpu0.rti600_server import Rti600Server
+from hil_interface.client import RegisterClient
+from hil_interface.transports.can_bus import CanTransport
+from hil_interface.transports.zenoh_can import ZenohCanBus
+from runtime.messages import Reply, convert
 from runtime.node import Node
 from runtime.run_config import RunConfig
 from v15base.errors import UserError
@@ -28,10 +32,6 @@ SERVERS = (Rti600Server, MotorStateServer, HandControllerServer, ForceSensorServ
 
 class Cpu0Process:
     def __init__(self, node: Node) -> None:
-        from hil_interface.client import RegisterClient
-        from hil_interface.transports.can_bus import CanTransport
-        from hil_interface.transports.zenoh_can import ZenohCanBus
-
         self.node = node
         cfg = node.config
         lay = node.layout
@@ -57,9 +57,9 @@ class Cpu0Process:
                 raise UserError(f"loopread device {name!r}: expected one of "
                                 f"{', '.join(self.devices)}")
             dev = self.devices[name]
-            r = dev.handle({"request": "OPEN"})
-            if not r["ok"]:
-                raise UserError(f"cpu0 {name}: OPEN failed: {r['error']}")
+            r = convert(dev.handle({"request": "OPEN"}), Reply)
+            if not r.ok:
+                raise UserError(f"cpu0 {name}: OPEN failed: {r.error}")
             dev.start_loop(cfg.loop_period_ms)
 
 

@@ -20,6 +20,7 @@ from controller.processes.cpu1.switch_planner import SwitchPathPlanner
 from controller.processes.cpu1.upload import UploadArea
 from controller.processes.cpu1.user_task import UserTask
 from controller.processes.devices import DeviceControl
+from runtime.messages import HandSample, State
 from runtime.node import Node
 from runtime.pacing import Task
 from runtime.run_config import PLANNERS, RunConfig
@@ -52,8 +53,9 @@ class Cpu1Process:
         self.user = UserTask(self.switcher, self.make_planner, cfg.planner_period_ms,
                              set_period=self.set_period)
         self.setpoint_pub = node.counted(lay.setpoint, "realtime")
-        node.subscribe(lay.state, self.on_state, consumed=True)
-        node.subscribe(lay.device_data("hand"), self.on_hand, consumed=True)
+        # the state is kept whole (the upload area's records): checked, as a dict
+        node.subscribe(lay.state, self.on_state, consumed=True, schema=State, raw=True)
+        node.subscribe(lay.device_data("hand"), self.on_hand, consumed=True, schema=HandSample)
         node.queryable(lay.user, self.user.handle)
         node.queryable(lay.upload, self.upload.handle)
         node.on_control("status", lambda msg: self.user.status())
@@ -75,10 +77,8 @@ class Cpu1Process:
     def on_state(self, msg: dict) -> None:
         self.upload.add("state", msg)
 
-    def on_hand(self, msg: dict) -> None:
-        axes = msg.get("axes")
-        if isinstance(axes, list):
-            self.hand_axes = axes
+    def on_hand(self, msg: HandSample) -> None:
+        self.hand_axes = msg.axes
 
     def tick(self, _t_nominal: int) -> None:
         sp = self.switcher.step(self.node.time.now_ms())
