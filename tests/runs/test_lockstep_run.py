@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from controller.setpoint_file import write_setpoints
+from runtime.messages import DeviceSample, Event, Plant, Setpoint, State, check
 
 from .conftest import Q_START, read
 
@@ -49,6 +50,16 @@ def test_two_lockstep_runs_give_the_same_recording(config, start_run, tmp_path):
     q = np.array([m["q"] for m in a.of("hardware/plant")])
     assert np.ptp(q[:, 0]) > 0.1
     assert sha(recs[0]) == sha(recs[1])
+    # every message the processes published fits its type (runtime/messages.py)
+    types = {"hardware/plant": Plant, "cpu1/setpoint": Setpoint, "cpu2/state": State,
+             "cpu0/motor/data": DeviceSample, "/events": Event}
+    checked = 0
+    for m in a.messages:
+        kind = next((t for suffix, t in types.items() if m.topic.endswith(suffix)), None)
+        if kind is not None:
+            check(m.decoded(), kind)
+            checked += 1
+    assert checked > 600
 
 
 def test_file_planner_replays_the_file_line_for_line(config, start_run, tmp_path):
