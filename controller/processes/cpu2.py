@@ -55,8 +55,7 @@ from controller.processes.devices import DeviceControl
 from hil_interface.client import RegisterClient
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus
-from runtime.messages import (ControllerRequest, ForceSample, MessageRefused, ParametersRequest,
-                              Setpoint, convert)
+from runtime.messages import ControllerRequest, ForceSample, ParametersRequest, Setpoint, convert
 from runtime.node import Node
 from runtime.pacing import Task
 from runtime.run_config import RunConfig
@@ -394,7 +393,7 @@ class Cpu2Process:
         threshold_N, ... - docs/impedance.md), effective from the next
         cycle. Validated first: a bad one is refused with the reason and
         changes nothing."""
-        req = self._request(msg, ParametersRequest)
+        req = convert(msg, ParametersRequest)
         settings = dict(req.params) if req.params is not None else {
             k: v for k, v in msg.items() if k not in ("command", "law")}
         with self._lock:
@@ -414,15 +413,6 @@ class Cpu2Process:
             self.cycle.request_parameters(p)
         return {"ok": True, "law": law.name, "parameters": describe_parameters(p)}
 
-    @staticmethod
-    def _request(msg: dict, schema: type):
-        """A request through its type; ``params`` refused as before (the
-        operator page shows that line)."""
-        params = msg.get("params")
-        if params is not None and not isinstance(params, dict):
-            raise MessageRefused(f"params = {params!r}: expected an object of NAME: value")
-        return convert(msg, schema)
-
     def controller(self, msg: dict) -> dict:
         """Switch controller task: ``{"command": "controller", "name": "pi" |
         "impedance", "params": {NAME: value}, "at_ms": T, "bias": false}``.
@@ -430,7 +420,7 @@ class Cpu2Process:
         bad one, nothing changes); from the first cycle at or after ``at_ms``
         (default: the next) its devices open, then the switch controller
         holds the arm and starts the new law bumpless."""
-        req = self._request(msg, ControllerRequest)
+        req = convert(msg, ControllerRequest)
         name, at_ms, bias = req.name, req.at_ms, req.bias
         law = self._build_law(name, dict(req.params or {}))    # outside the lock: takes a while
         with self._lock:
