@@ -20,6 +20,7 @@ from controller.processes.cpu0.rti600_server import Rti600Server
 from hil_interface.client import RegisterClient
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus
+from runtime.messages import Reply, convert
 from runtime.node import Node
 from runtime.run_config import RunConfig
 from v15base.errors import UserError
@@ -56,9 +57,9 @@ class Cpu0Process:
                 raise UserError(f"loopread device {name!r}: expected one of "
                                 f"{', '.join(self.devices)}")
             dev = self.devices[name]
-            r = dev.handle({"request": "OPEN"})
-            if not r["ok"]:
-                raise UserError(f"cpu0 {name}: OPEN failed: {r['error']}")
+            r = convert(dev.handle({"request": "OPEN"}), Reply)
+            if not r.ok:
+                raise UserError(f"cpu0 {name}: OPEN failed: {r.error}")
             dev.start_loop(cfg.loop_period_ms)
 
 
