@@ -9,7 +9,7 @@ the runs:
 - baseline, bare plant: the same 20 s stepped by the Plant alone, one doStep
   per 10 ms with its input set (2000 x set_inputs + step), measured in the
   same run - the floor any closed loop on this FMU has;
-- baseline, direct closed loop: station.timing.direct_closed_loop, the PI
+- baseline, direct closed loop: station.direct_loop.direct_closed_loop, the PI
   law on the bare Plant (the planner's model), which the lockstep run
   reproduces bit for bit.
 
@@ -88,7 +88,7 @@ def main(argv=None) -> int:
 
     from station.in_process import LockstepRunner
     from controller.pi_law import PiLaw
-    from station.timing import direct_closed_loop
+    from station.direct_loop import direct_closed_loop
     from robot_model.parameters import load_robot
     from plant_fmu.plant import Plant
 

@@ -13,7 +13,7 @@ run, so that the ratio does not depend on the machine):
   baseline: the bare plant FMU stepped over the same 2000 periods with
   constant inputs through the Python wrapper (the plant's own cost plus one
   wrapper call per period). Also timed: the reference Python loop
-  (station.timing.direct_closed_loop with compiled=False) on the same
+  (station.direct_loop.direct_closed_loop with compiled=False) on the same
   setpoints, whose energy must equal the evaluation's bit for bit.
 
 Powell runs (knot refinement, the problems' own tolerances): three-link with

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.faults import Fault, FaultLatch
+from controller.fault_codes import Fault, FaultLatch
 from controller.hardware_parameters import hardware_parameters
 from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles

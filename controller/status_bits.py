@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping
 
-from controller.faults import Fault
+from controller.fault_codes import Fault
 from hil_interface.addresses import STATUS_INTERFACE_FAILURE, STATUS_WATCHDOG
 from hil_interface.binary_io import INPUT_BITS, OUTPUT_BITS
 

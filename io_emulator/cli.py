@@ -53,7 +53,7 @@ def _format(record: dict) -> str:
 
 
 def _run(args) -> int:
-    from io_emulator.faults import load_faults
+    from io_emulator.fault_injection import load_faults
     from io_emulator.hardware import HardwareEmulator
     from io_emulator.script import parse_script, run_script
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from hil_interface import addresses as A
 from hil_interface.binary_io import BinaryInputs, BinaryOutputs
-from io_emulator.faults import FaultSchedule, FaultSpec, parse_faults
+from io_emulator.fault_injection import FaultSchedule, FaultSpec, parse_faults
 from io_emulator.force_board import ForceBoard
 from io_emulator.io_parameters import IoParameters, load_io
 from io_emulator.reis_io_card import ReisIoCard
@@ -69,7 +69,7 @@ class HardwareEmulator:
         by :meth:`close`).
     :param q_start: initial joint angles (default: the pick-and-place start).
     :param seed: seeds the power-up encoder counts and all noise.
-    :param faults: fault snippets applied at time 0 (see :mod:`io_emulator.faults`).
+    :param faults: fault snippets applied at time 0 (see :mod:`io_emulator.fault_injection`).
     :param plant_rate_hz: the emulator's clock (a divisor of 1000 Hz).
     :param plant_overrides: FMU parameters for the plant it creates (e.g. the contact
         environment: ``surface_enabled``, ``surface_height``, ``hanging_mass``, ...).

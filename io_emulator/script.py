@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Iterator
 
 from hil_interface.binary_io import INPUT_BITS
-from io_emulator.faults import FaultSpec
+from io_emulator.fault_injection import FaultSpec
 from hil_interface.registers import ADDRESS_MAX, BusError
 from v15base.errors import UserError
 

@@ -5,7 +5,7 @@ same FMU the emulator runs); the energy is the FMU's ``energy_total`` (the
 integral of the positive part of each drive's supply power). The register
 layer (I/O cards, CAN) is bypassed.
 
-Timing convention: :mod:`station.timing` (the one place it is written,
+Timing convention: :mod:`station.direct_loop` (the one place it is written,
 shared with the lockstep runner). Cycle k at t_k = k * period reads the
 encoders (plant state at t_k, quantised by the counters: floor of motor angle
 times counts per radian, through the controller's joint-angle conversion,
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.pi_law import PiGains, PiLaw
-from station.timing import direct_closed_loop
+from station.direct_loop import direct_closed_loop
 from robot_model.parameters import ParameterError, Robot, load_robot
 from planner.energy import EnergyResult
 
@@ -95,7 +95,7 @@ class ClosedLoopModel:
 
     def run_setpoints(self, rows: np.ndarray, compiled: bool | None = None):
         """The loop over setpoint rows from rest at rows[0]:
-        station.timing.DirectResult (``compiled``: as direct_closed_loop's)."""
+        station.direct_loop.DirectResult (``compiled``: as direct_closed_loop's)."""
         rows = np.asarray(rows, float)
         plant = self.plant
         plant.reset(q_start=rows[0], overrides=self.plant_overrides)

@@ -4,7 +4,7 @@ process, in virtual time - deterministic and much faster than real time.
 Each period: hand the planner's setpoint for this cycle to the buffer, run one
 control cycle (it talks to the emulator only through the register client),
 record, then advance the emulator one period (the plant at its 1 kHz clock).
-The timing convention is :mod:`station.timing`'s.
+The timing convention is :mod:`station.direct_loop`'s.
 
 Start-up: ``homing="run"`` runs the master sequence with the io.md homing
 procedure (call :meth:`LockstepRunner.home`); ``homing="skip"`` tells the
@@ -12,7 +12,7 @@ controller that the arm stands at ``q_start`` (the emulator's start posture)
 and zeroes the encoders there, so the first cycle already runs the law with
 servo power on - the start the planner's closed-loop model assumes.
 
-Recording: what the controller saw and did (setpoint, q_measured,
+CycleRecord: what the controller saw and did (setpoint, q_measured,
 servo_counts, stale_count, faults, mode) and, read from the plant for truth
 only and named so, q_true, current (motor armature currents) and
 energy_total.
@@ -35,7 +35,7 @@ from controller.master import Message, Mode
 from station.recorder import Recorder
 from v15base.errors import UserError
 
-__all__ = ["LockstepRunner", "Recording", "TRUTH_COLUMNS"]
+__all__ = ["CycleRecord", "LockstepRunner", "TRUTH_COLUMNS"]
 
 TRANSPORTS = ("inprocess", "virtual-can")
 TRUTH_COLUMNS = ("q_true", "current", "energy_total")   # read from the plant, not measured
@@ -56,7 +56,7 @@ _COLUMNS = {
 
 
 @dataclass
-class Recording:
+class CycleRecord:
     """Time-stamped arrays of one run, one row per control cycle at t (s).
 
     ``q_true``, ``current`` and ``energy_total`` are plant truth values (not
@@ -254,7 +254,7 @@ class LockstepRunner:
     def messages(self) -> list[Message]:
         return self.cycle.messages.log
 
-    def home(self, max_s: float = 120.0) -> "Recording":
+    def home(self, max_s: float = 120.0) -> "CycleRecord":
         """Run the start-up and homing sequence until the controller runs
         (holding the last setpoint); a UserError if a fatal error stops it or
         it does not finish within max_s of virtual time."""
@@ -273,7 +273,7 @@ class LockstepRunner:
 
     def run(self, setpoints: np.ndarray | Callable[[float], Sequence[float]] | None = None,
             duration_s: float | None = None, *,
-            on_cycle: Callable[["LockstepRunner", int], None] | None = None) -> "Recording":
+            on_cycle: Callable[["LockstepRunner", int], None] | None = None) -> "CycleRecord":
         """Run cycles: ``setpoints`` is an (n, 3) array at the controller period
         (row k for cycle k; a row of NaN: no new setpoint that cycle), a
         callable t -> q (t from the start of this run), or None (hold).
@@ -329,9 +329,9 @@ class LockstepRunner:
                    q_true=o.q, current=o.current, energy_total=o.energy_total)
         self.emulator.advance(cycle.period_ms)
 
-    def _finish(self, rec: Recorder) -> Recording:
+    def _finish(self, rec: Recorder) -> CycleRecord:
         a = rec.arrays()
-        return Recording(**a, energy_end=float(self._plant.outputs().energy_total),
+        return CycleRecord(**a, energy_end=float(self._plant.outputs().energy_total),
                          t_end=self.time_ms / 1000.0, stale_before=self._stale_before,
                          messages=list(self.cycle.messages.log),
                          fault_history=list(self.cycle.faults.history))

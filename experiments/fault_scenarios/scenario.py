@@ -130,7 +130,7 @@ def _injection(src: str, k: int, raw) -> Injection:
         t.done()
         return Injection(at, action, process=proc)
     if action in ("fault", "input"):
-        from io_emulator.faults import FaultSpec
+        from io_emulator.fault_injection import FaultSpec
 
         if action == "fault":
             if not isinstance(t.get("fault"), dict):

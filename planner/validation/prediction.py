@@ -1,6 +1,6 @@
 """The energy a model predicts for a setpoint file: its lines replayed through
 the planner's closed-loop model (PI controller and plant FMU, the timing of
-:mod:`station.timing`) built on a chosen robot - ``v15 validate --robot``
+:mod:`station.direct_loop`) built on a chosen robot - ``v15 validate --robot``
 and the report's identified-model column. On the robot the file was planned
 for it is the file's own ``energy_estimate_J``.
 """

@@ -1,9 +1,9 @@
-/* The direct closed loop of station/timing.py in C: the PI law and the
+/* The direct closed loop of station/direct_loop.py in C: the PI law and the
  * encoder model of the planner's closed-loop energy, stepping an FMI 2.0
  * Co-Simulation instance through its own fmi2 entry points.
  *
  * Same cycle convention, same arithmetic, same call sequence as the Python
- * loop (station.timing.direct_closed_loop with controller.pi_law.PiLaw):
+ * loop (station.direct_loop.direct_closed_loop with controller.pi_law.PiLaw):
  *   read q, motor_angle, current, energy_total at t_k (one fmi2GetReal);
  *   measured q = offset + K @ (floor(motor_angle * counts_per_rad) - c0);
  *   PI law with conditional integration, round half to even, clip;

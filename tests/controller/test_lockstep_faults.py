@@ -4,7 +4,7 @@ brakes on, the fault latched and reported, re-enable only by acknowledge."""
 import numpy as np
 import pytest
 
-from controller.faults import Fault
+from controller.fault_codes import Fault
 from controller.master import Mode
 from .conftest import Q_START
 

@@ -5,7 +5,7 @@ reference pulse, whose joint angles are robots.toml's io.home_q."""
 import numpy as np
 import pytest
 
-from controller.faults import Fault
+from controller.fault_codes import Fault
 from controller.homing import HomingSpeeds
 from controller.master import Mode
 from .conftest import COUNT, IO, ROBOT

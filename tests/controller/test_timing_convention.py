@@ -7,7 +7,7 @@ import pytest
 
 from controller import signals as S
 from controller.pi_law import PiLaw
-from station.timing import direct_closed_loop
+from station.direct_loop import direct_closed_loop
 from plant_fmu.plant import Plant
 from .conftest import Q_START
 from v15base.errors import UserError

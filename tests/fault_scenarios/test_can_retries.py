@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.faults import Fault
+from controller.fault_codes import Fault
 from station.in_process import LockstepRunner
 
 Q0 = np.array([0.7853, -0.7853, -0.524])

@@ -1,5 +1,5 @@
 """The compiled closed loop (station/direct_loop.py) against the Python
-loop of station.timing.direct_closed_loop, the reference: the same run to
+loop of station.direct_loop.direct_closed_loop, the reference: the same run to
 the last bit, on the V15 move and where the PI law clips and holds its
 integral, and the same planner energies."""
 
@@ -11,7 +11,7 @@ import pytest
 import planner.energy_closed_loop as ecl
 from station import direct_loop
 from controller.pi_law import PiGains, PiLaw
-from station.timing import direct_closed_loop
+from station.direct_loop import direct_closed_loop
 from planner.energy_closed_loop import ClosedLoopModel
 from planner.problem import load_problem
 from planner.splines import c2_cubic

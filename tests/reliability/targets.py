@@ -233,7 +233,7 @@ FAULTS = [p.read_text() for p in sorted((ROOT / "tests" / "files" / "faults").gl
 
 
 def fault_file(data) -> str:
-    from io_emulator.faults import load_faults
+    from io_emulator.fault_injection import load_faults
 
     suffix = ".json" if _text(data).lstrip().startswith(("[", "{")) else ".toml"
     return _refused(load_faults, _write(data, suffix))

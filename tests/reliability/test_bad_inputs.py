@@ -190,7 +190,7 @@ def test_tool_force_is_bounded_before_the_fmu():
 
 
 def test_world_requests_with_bad_values_are_refused():
-    from io_emulator.faults import parse_faults
+    from io_emulator.fault_injection import parse_faults
     from v15base.errors import UserError
 
     for bad in ('[{"kind": "force_noise", "sigma_N": 1e308}]',

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controller import signals as S
-from controller.faults import Fault
+from controller.fault_codes import Fault
 from station.in_process import LockstepRunner
 from controller.processes.cpu1.file_planner import load_setpoint_file
 from controller.follow_limits import follow_limits

@@ -13,7 +13,7 @@ import pytest
 from controller.processes.cpu1.file_planner import FilePlanner
 from controller.processes.cpu1.hand_controller import HandControllerPlanner
 from controller.processes.cpu1.hold import HoldPlanner
-from controller.processes.cpu1.planner import PlannerLimits
+from controller.processes.cpu1.path_planner import PlannerLimits
 from controller.processes.cpu1.sinewave import SinewavePlanner
 from controller.processes.cpu1.switch_planner import SwitchPathPlanner
 from controller.setpoint_file import write_setpoints

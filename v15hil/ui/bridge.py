@@ -65,7 +65,7 @@ class Bridge:
     def __init__(self, layout: Layout, robot: str, controller: str = "pi",
                  controller_period_ms: int = 10, mode: str | None = None) -> None:
         from controller.pi_law import PiGains
-        from controller.processes.cpu1.planner import PlannerLimits
+        from controller.processes.cpu1.path_planner import PlannerLimits
 
         self.layout = layout
         self.robot = robot

@@ -12,7 +12,7 @@ leaves, with the processes' own validation (nothing is re-implemented here):
   of the running planner (:func:`~controller.processes.cpu1.process.make_planner`
   builds it: joint limits, the speed limit, a setpoint file read and checked);
 - binary inputs: the I/O emulator's input names; faults: the emulator's
-  :class:`~io_emulator.faults.FaultSpec`; the hand controller's axes -1..1.
+  :class:`~io_emulator.fault_injection.FaultSpec`; the hand controller's axes -1..1.
 
 Only what passes goes to the processes, which check again: a refusal there
 (a sinewave change that would jump, a switch in progress) comes back as the
@@ -237,7 +237,7 @@ class Operator:
     def _dry_run(self, request: dict) -> dict:
         """CPU_1's user task, dry, on a copy of the running planner: the same
         checks as the real one (UserError naming what is wrong)."""
-        from controller.processes.cpu1.planner import PlannerLimits
+        from controller.processes.cpu1.path_planner import PlannerLimits
         from controller.processes.cpu1.process import make_planner
         from controller.processes.cpu1.user_task import UserTask
 
@@ -376,7 +376,7 @@ class Operator:
         return out
 
     def _acknowledge(self, msg: dict) -> dict:
-        from io_emulator.faults import FaultSpec
+        from io_emulator.fault_injection import FaultSpec
 
         if self.bridge.inputs.get("emergency_stop"):
             raise UserError("release the emergency stop first: an acknowledge does not clear a "
@@ -461,7 +461,7 @@ class Operator:
         """A catalogue scenario's injections, from now on: its onset
         SCENARIO_LEAD_MS after now, the others at their offsets from it."""
         from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
-        from io_emulator.faults import FaultSpec
+        from io_emulator.fault_injection import FaultSpec
 
         name = msg.get("name")
         if name not in catalogue_names():

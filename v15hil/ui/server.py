@@ -66,7 +66,7 @@ def check_bind(host: str, allow_remote: bool, token: str | None) -> str:
 def make_info(bridge, operator) -> dict:
     """What the page needs to build its panels (GET /api/info)."""
     from experiments.fault_scenarios.scenario import find_scenarios
-    from controller.faults import Fault
+    from controller.fault_codes import Fault
     from dataclasses import asdict
 
     from controller.impedance.adaptation import AdaptationParameters

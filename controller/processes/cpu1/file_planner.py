@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
+from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
 from v15base.errors import UserError
 
 __all__ = ["FilePlanner", "load_setpoint_file"]

@@ -15,7 +15,7 @@ range; where the arm cannot reach the Cartesian setpoint, the setpoint is
 pulled back to where the arm is, so it never winds up. The rotational axes
 are not used (the three gross-motion joints only position the tool point).
 
->>> from controller.processes.cpu1.planner import PlannerLimits
+>>> from controller.processes.cpu1.path_planner import PlannerLimits
 >>> axes = [0.0] * 6
 >>> p = HandControllerPlanner(PlannerLimits("v15"), lambda: axes)
 >>> p.start(0, [0.7853, -0.7853, -0.524])
@@ -34,7 +34,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from controller.impedance.inverse_kinematics import PositionIK
-from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
+from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
 from v15base.errors import UserError
 
 __all__ = ["HandControllerPlanner"]

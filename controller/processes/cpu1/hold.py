@@ -1,6 +1,6 @@
 """The hold planner (the default): keeps the setpoint fixed.
 
->>> from controller.processes.cpu1.planner import PlannerLimits
+>>> from controller.processes.cpu1.path_planner import PlannerLimits
 >>> p = HoldPlanner(PlannerLimits("v15"), [0.7853, -0.7853, -0.524])
 >>> p.setpoint(10).q.tolist()
 [0.7853, -0.7853, -0.524]
@@ -12,7 +12,7 @@ import threading
 
 import numpy as np
 
-from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
+from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
 
 __all__ = ["HoldPlanner"]
 

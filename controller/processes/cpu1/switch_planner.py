@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 
 from controller.processes.cpu1.hold import HoldPlanner
-from controller.processes.cpu1.planner import Planner, Setpoint
+from controller.processes.cpu1.path_planner import Planner, Setpoint
 from v15base.errors import UserError
 
 __all__ = ["SwitchPathPlanner"]

@@ -1,6 +1,6 @@
 """Fault latch: latched until an acknowledge edge with no cause present."""
 
-from controller.faults import Fault, FaultLatch
+from controller.fault_codes import Fault, FaultLatch
 
 
 def test_latch_keeps_first_record_and_all_causes():

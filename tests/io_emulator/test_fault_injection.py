@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hil_interface import addresses as A
-from io_emulator.faults import FaultSpec, load_faults, parse_faults
+from io_emulator.fault_injection import FaultSpec, load_faults, parse_faults
 from io_emulator.hardware import HardwareEmulator
 from io_emulator.rti600 import code
 from robot_model.parameters import robot_section
