@@ -14,7 +14,7 @@ import numpy as np
 
 from v15base.errors import UserError
 
-__all__ = ["hold", "ramp", "sinewave", "step"]
+__all__ = ["hold", "ramp", "sinewave", "sinewave_at", "step"]
 
 
 def _vec(name: str, v) -> np.ndarray:
@@ -57,11 +57,24 @@ def ramp(q0, velocity, n: int, period_ms: int = 10, at: int = 0, until: int | No
     return _vec("q0", q0) + tau[:, None] * v
 
 
+def sinewave_at(centre, amplitude, frequency, phase, tau):
+    """The sinewave and its speed at ``tau`` s after its start (a number, or
+    an (n, 1) column of times for n rows): the one formula of the sinewave
+    planner (controller.processes.cpu1.sinewave) and of :func:`sinewave`,
+
+        q_j = centre_j + amplitude_j sin(2 pi frequency_j tau + phase_j),
+        qd_j = amplitude_j 2 pi frequency_j cos(2 pi frequency_j tau + phase_j).
+    """
+    w = 2 * np.pi * frequency
+    arg = w * tau + phase
+    return centre + amplitude * np.sin(arg), amplitude * w * np.cos(arg)
+
+
 def sinewave(centre, amplitude, frequency, phase, n: int, period_ms: int = 10) -> np.ndarray:
     """q_j(t) = centre_j + amplitude_j sin(2 pi frequency_j t + phase_j)."""
     c, a, f, p = (_vec(k, v) for k, v in (("centre", centre), ("amplitude", amplitude),
                                            ("frequency", frequency), ("phase", phase)))
     if np.any(f < 0):
         raise UserError(f"frequency {f.tolist()}: must be >= 0 Hz")
-    t = _times(n, period_ms)[:, None]
-    return c + a * np.sin(2 * np.pi * f * t + p)
+    q, _ = sinewave_at(c, a, f, p, _times(n, period_ms)[:, None])
+    return q

@@ -7,7 +7,7 @@ A new parameter set is refused, with the reason, if the wave would leave a
 joint's range, ask for more than the joint speed limit, or jump at the next
 period by more than the joints can follow.
 
->>> from controller.processes.cpu1.planner import PlannerLimits
+>>> from controller.processes.cpu1.path_planner import PlannerLimits
 >>> p = SinewavePlanner(PlannerLimits("v15"), {"amplitude": [0.1, 0, 0], "frequency": 0.25})
 >>> p.start(0, [0.0, -0.5, 0.0])
 >>> p.setpoint(1000).q.round(4).tolist()
@@ -21,7 +21,8 @@ import threading
 
 import numpy as np
 
-from controller.processes.cpu1.planner import Planner, PlannerLimits, Setpoint
+from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
+from controller.signals import sinewave_at
 from runtime.zenoh_layout import as_vector
 from v15base.errors import UserError
 
@@ -70,12 +71,12 @@ class SinewavePlanner(Planner):
                             f"the joint can follow ({lim.speed[j]:.3g} rad/s)")
         if check_jump and self._last_q is not None:
             t_next = self._last_t + lim.period_ms
-            lim.check_step(self._last_q, self._wave(p, t_next), "sinewave change")
+            lim.check_step(self._last_q, self._wave(p, t_next)[0], "sinewave change")
         return p
 
-    def _wave(self, p: dict, t_ms: int) -> np.ndarray:
+    def _wave(self, p: dict, t_ms: int) -> tuple[np.ndarray, np.ndarray]:
         tau = (t_ms - self.t0) / 1000.0
-        return p["centre"] + p["amplitude"] * np.sin(2 * math.pi * p["frequency"] * tau + p["phase"])
+        return sinewave_at(p["centre"], p["amplitude"], p["frequency"], p["phase"], tau)
 
     def start(self, t_ms: int, q) -> None:
         with self._lock:
@@ -85,16 +86,12 @@ class SinewavePlanner(Planner):
                 self.limits.check(c - self.p["amplitude"], "sinewave centre - amplitude")
                 self.limits.check(c + self.p["amplitude"], "sinewave centre + amplitude")
                 self.p["centre"] = c.copy()
-            self.limits.check_step(q, self._wave(self.p, self.t0), "sinewave start")
+            self.limits.check_step(q, self._wave(self.p, self.t0)[0], "sinewave start")
             self._last_t, self._last_q = None, None
 
     def setpoint(self, t_ms: int) -> Setpoint:
         with self._lock:
-            p = self.p
-            tau = (t_ms - self.t0) / 1000.0
-            w = 2 * math.pi * p["frequency"]
-            q = p["centre"] + p["amplitude"] * np.sin(w * tau + p["phase"])
-            qd = p["amplitude"] * w * np.cos(w * tau + p["phase"])
+            q, qd = self._wave(self.p, t_ms)
             self._last_t, self._last_q = int(t_ms), q
             return Setpoint(q, qd)
 
