@@ -8,8 +8,10 @@ Examples::
     v15 control run --sinewave --amplitude 0.2,0.1,0.1 --frequency 0.25,0.2,0.4 --duration 10
     v15 control run --setpoints path.txt --homing run --out rec.npz
 
-A setpoint file has one line per controller period: three joint angles (rad),
-or a time (s) and three joint angles; whitespace or commas; ``#`` comments.
+``--setpoints`` takes a setpoint file (docs/setpoint_files.md: what
+``v15 plan --out`` writes and the file path planner replays), read and checked
+by the one loader, :func:`controller.processes.cpu1.file_planner.load_setpoint_file`;
+its period must be the controller period, one line per cycle.
 """
 
 from __future__ import annotations
@@ -18,10 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from controller import signals
+from controller.pi_law import PiGains, PiLaw
+from controller.processes.cpu1.file_planner import load_setpoint_file
+from station.in_process import LockstepRunner
 from v15base.errors import UserError
 from v15base.json_text import json_text
 
-__all__ = ["load_setpoint_file", "register"]
+__all__ = ["register"]
 
 
 def _triple(text: str, name: str) -> list[float]:
@@ -36,44 +42,16 @@ def _triple(text: str, name: str) -> list[float]:
     return v
 
 
-def load_setpoint_file(path: str | Path, period_ms: int = 10) -> np.ndarray:
-    """An (n, 3) setpoint array from a .npy or text file (see the module text)."""
-    p = Path(path)
-    try:
-        if p.suffix == ".npy":
-            a = np.load(p, allow_pickle=False)
-        else:
-            rows = []
-            for i, line in enumerate(p.read_text().splitlines(), 1):
-                line = line.split("#", 1)[0].strip()
-                if not line:
-                    continue
-                try:
-                    rows.append([float(x) for x in line.replace(",", " ").split()])
-                except ValueError:
-                    raise UserError(f"{p}:{i}: not numbers: {line!r}") from None
-                if len(rows[-1]) != len(rows[0]):
-                    raise UserError(f"{p}:{i}: {len(rows[-1])} columns, line 1 has {len(rows[0])}")
-            a = np.array(rows, dtype=float)
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read ({exc.strerror})") from None
-    except ValueError as exc:
-        raise UserError(f"{p}: {exc}") from None
-    if a.ndim != 2 or a.shape[1] not in (3, 4) or len(a) == 0:
-        raise UserError(f"{p}: expected rows of 3 joint angles (or time + 3), got shape {a.shape}")
-    if a.shape[1] == 4:
-        dt = np.diff(a[:, 0])
-        if len(dt) and not np.allclose(dt, period_ms / 1000.0, rtol=0, atol=1e-9):
-            raise UserError(f"{p}: times are not spaced at the controller period ({period_ms} ms)")
-        a = a[:, 1:]
-    return a
+def _setpoint_rows(path, robot: str, period_ms: int) -> np.ndarray:
+    """The joint angles of a setpoint file, one row per controller cycle."""
+    sp, file_period_ms = load_setpoint_file(path, robot, period_ms)
+    if file_period_ms != period_ms:
+        raise UserError(f"{path}: header: period_s = {sp.period:g} s is not the controller "
+                        f"period ({period_ms} ms, --period-ms): one line is one cycle")
+    return sp.q
 
 
 def _run(args) -> int:
-    from controller import signals as S
-    from station.in_process import LockstepRunner
-    from controller.pi_law import PiGains, PiLaw
-
     sources = [args.setpoints is not None, args.sinewave, args.hold]
     if sum(sources) != 1:
         raise UserError("give exactly one of --setpoints FILE, --sinewave, --hold")
@@ -81,7 +59,7 @@ def _run(args) -> int:
     gains = PiGains(K_P=_triple(args.kp, "kp"), K_I=_triple(args.ki, "ki"),
                     period=args.period_ms / 1000.0).validated()
     if args.setpoints is not None:
-        sp = load_setpoint_file(args.setpoints, args.period_ms)
+        sp = _setpoint_rows(args.setpoints, args.robot, args.period_ms)
     duration = args.duration
     with LockstepRunner(args.robot, q_start=q_start, period_ms=args.period_ms,
                         transport=args.transport, homing=args.homing, seed=args.seed,
@@ -94,11 +72,11 @@ def _run(args) -> int:
             n = max(1, int(round(duration * 1000 / args.period_ms)))
             if args.sinewave:
                 centre = _triple(args.centre, "centre") if args.centre else q0
-                sp = S.sinewave(centre, _triple(args.amplitude, "amplitude"),
+                sp = signals.sinewave(centre, _triple(args.amplitude, "amplitude"),
                                 _triple(args.frequency, "frequency"), _triple(args.phase, "phase"),
                                 n, args.period_ms)
             else:
-                sp = S.hold(q0, n)
+                sp = signals.hold(q0, n)
         rec = run.run(sp, duration)
         summary = {"robot": args.robot, "period_ms": args.period_ms, "transport": args.transport,
                    "homing": args.homing, **rec.summary()}
@@ -127,7 +105,7 @@ def register(sub) -> None:
     r = ctl_sub.add_parser("run", help="run the controller in lockstep and summarise",
                            description=__doc__.split("\n\n")[0])
     src = r.add_argument_group("setpoints (one of)")
-    src.add_argument("--setpoints", metavar="FILE", help="setpoint file (.txt/.csv/.npy)")
+    src.add_argument("--setpoints", metavar="FILE", help="setpoint file (docs/setpoint_files.md), period = the controller's")
     src.add_argument("--sinewave", action="store_true", help="the sinewave planner")
     src.add_argument("--hold", action="store_true", help="hold the posture")
     sw = r.add_argument_group("sinewave (per joint: one value or three, comma separated)")
