@@ -14,6 +14,8 @@ call each, through preallocated buffers (the fmpy "efficient loop" pattern).
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -87,16 +89,41 @@ class RawFmi2:
     servo_enable: bool         # servo power as last set
 
 
-_UNPACKED: dict[str, Path] = {}
+_UNPACKED: dict[tuple[str, int, int], Path] = {}
 
 
 def _unpacked(fmu: Path) -> tuple[Path, object]:
-    key = str(fmu)
+    st = fmu.stat()
+    key = (str(fmu), st.st_mtime_ns, st.st_size)
     if key not in _UNPACKED:
-        tmp = Path(tempfile.mkdtemp(prefix="v15-fmu-"))
-        _UNPACKED[key] = Path(extract(str(fmu), unzipdir=str(tmp)))
+        _UNPACKED[key] = unpacked_copy(fmu)
     d = _UNPACKED[key]
     return d, read_model_description(str(d))
+
+
+def unpacked_copy(fmu: Path) -> Path:
+    """The FMU unpacked once per build and reused (docs/plant_fmu.md): the
+    folder ``v15-fmu-<first 16 hex digits of the file's SHA-256>`` in the
+    temporary directory, shared by every process and every later run, so a
+    run leaves no folder behind and a rebuilt FMU gets a folder of its own.
+    A copy is unpacked into a private folder first and renamed into place, so
+    no process sees a half-unpacked one."""
+    digest = hashlib.sha256(Path(fmu).read_bytes()).hexdigest()[:16]
+    target = Path(tempfile.gettempdir()) / f"v15-fmu-{digest}"
+    if (target / "modelDescription.xml").is_file():
+        return target
+    tmp = Path(tempfile.mkdtemp(prefix=f".v15-fmu-{digest}-"))
+    try:
+        extract(str(fmu), unzipdir=str(tmp))
+        try:
+            os.rename(tmp, target)
+        except OSError:
+            # another process renamed its copy into place first
+            if not (target / "modelDescription.xml").is_file():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return target
 
 
 class Plant:
@@ -341,10 +368,3 @@ class Probe:
     def read(self) -> np.ndarray:
         self._fmu.fmi2GetReal(self._fmu.component, self._vr, self._n, self._buf)
         return self.values
-
-
-def remove_unpacked() -> None:
-    """Delete the extracted FMU folders of this process."""
-    for d in _UNPACKED.values():
-        shutil.rmtree(d, ignore_errors=True)
-    _UNPACKED.clear()
