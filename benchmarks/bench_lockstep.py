@@ -3,7 +3,7 @@
 
 Timed per run (fresh runner each run, construction not timed), medians over
 the runs:
-- lockstep (in-process transport): station.in_process.LockstepRunner.run on
+- lockstep (in-process transport): station.in_process.InProcessRunner.run on
   the sinewave test of the original (all three joints moving), homing skipped;
 - lockstep (virtual CAN): the same over python-can's virtual bus (informative);
 - baseline, bare plant: the same 20 s stepped by the Plant alone, one doStep
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
-    from station.in_process import LockstepRunner
+    from station.in_process import InProcessRunner
     from controller.pi_law import PiLaw
     from station.direct_loop import direct_closed_loop
     from robot_model.parameters import load_robot
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
             sp, plant, PiLaw.for_robot("v15"), PERIOD_MS, q_known=q0).energy_total))
 
     def runner(transport):
-        return lambda: LockstepRunner("v15", q_start=q0, transport=transport)
+        return lambda: InProcessRunner("v15", q_start=q0, transport=transport)
 
     def plant():
         return Plant("v15", q_start=q0)

@@ -13,7 +13,7 @@
    the start-up (spawning the four processes until the start, FMU load and
    Zenoh sessions included) and the clock master's own time from its first
    tick to its last, each the median over ``--runs`` runs, and as the
-   baseline measured in the same run the single-process lockstep runner of
+   baseline measured in the same run the in-process runner of
    station/in_process.py on the same setpoints (in-process transport and
    python-can's virtual bus). Target: >= 10x real time. Where the wall time
    of a lockstep tick goes (the clock master waiting for the tasks,
@@ -115,14 +115,14 @@ def realtime(seconds: float, folder: Path, nice: int = 0, rt_priority: int = 0) 
 
 
 def baseline(seconds: float, transport: str) -> float:
-    """Speed of the single-process lockstep runner on the same motion."""
+    """Speed of the in-process runner on the same motion."""
     import numpy as np
 
     from controller import signals as S
-    from station.in_process import LockstepRunner
+    from station.in_process import InProcessRunner
 
     n = int(round(seconds * 100))
-    with LockstepRunner(transport=transport) as r:
+    with InProcessRunner(transport=transport) as r:
         sp = S.sinewave(r.q_start, SINE["amplitude"], SINE["frequency"], np.zeros(3), n)
         t0 = time.perf_counter()
         r.run(sp)

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.follow_limits import CONTROLLER_PERIOD_S, follow_limits
+from robot_model.parameters import ParameterError, Robot, load_robot
 from v15base.errors import UserError
 from v15base.text_file import read_text_file
 
@@ -141,8 +142,6 @@ def joint_step_limits(robot_name: str, period: float) -> np.ndarray | None:
     amplifier's full-scale motor speed v_in_max / K_tach, about 4000 rpm, or
     a linear amplifier's no-load speed), times the period. None for a robot
     without drives in robots.toml (no bound known)."""
-    from controller.follow_limits import follow_limits
-
     lim = follow_limits(robot_name, period)
     return None if lim is None else lim.step
 
@@ -207,8 +206,6 @@ def write_setpoints(path, t, q, qd=None, header: dict | None = None,
 
 
 def _check_written(path, q, qd, robot: str, period: float, controller_period_s) -> None:
-    from robot_model.parameters import Robot, load_robot
-
     if not np.all(np.isfinite(q)) or (qd is not None and not np.all(np.isfinite(qd))):
         k = int(np.nonzero(~np.isfinite(q).all(axis=1))[0][0]) if not np.all(np.isfinite(q)) \
             else int(np.nonzero(~np.isfinite(qd).all(axis=1))[0][0])
@@ -274,8 +271,6 @@ def read_setpoints(path, robot: str | None = None,
     if robot is not None and fmt["robot"] != robot:
         raise SetpointFileError(f"{where}: header: file is for robot {fmt['robot']!r}, "
                                 f"not {robot!r}")
-    from robot_model.parameters import ParameterError, load_robot
-
     try:
         r = load_robot(str(fmt["robot"]))
     except ParameterError as exc:

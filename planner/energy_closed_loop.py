@@ -6,7 +6,7 @@ integral of the positive part of each drive's supply power). The register
 layer (I/O cards, CAN) is bypassed.
 
 Timing convention: :mod:`station.direct_loop` (the one place it is written,
-shared with the lockstep runner). Cycle k at t_k = k * period reads the
+shared with the in-process runner). Cycle k at t_k = k * period reads the
 encoders (plant state at t_k, quantised by the counters: floor of motor angle
 times counts per radian, through the controller's joint-angle conversion,
 homed at the start posture), applies setpoint row k (the trajectory at t_k),

@@ -6,7 +6,7 @@ Examples::
 
     v15 control run --hold --duration 2 --json
     v15 control run --sinewave --amplitude 0.2,0.1,0.1 --frequency 0.25,0.2,0.4 --duration 10
-    v15 control run --setpoints path.txt --homing run --out rec.npz
+    v15 control run --setpoints pick.sp --homing run --out rec.npz
 
 ``--setpoints`` takes a setpoint file (docs/setpoint_files.md: what
 ``v15 plan --out`` writes and the file path planner replays), read and checked
@@ -23,7 +23,7 @@ import numpy as np
 from controller import signals
 from controller.pi_law import PiGains, PiLaw
 from controller.processes.cpu1.file_planner import load_setpoint_file
-from station.in_process import LockstepRunner
+from station.in_process import InProcessRunner
 from v15base.errors import UserError
 from v15base.json_text import json_text
 
@@ -61,9 +61,9 @@ def _run(args) -> int:
     if args.setpoints is not None:
         sp = _setpoint_rows(args.setpoints, args.robot, args.period_ms)
     duration = args.duration
-    with LockstepRunner(args.robot, q_start=q_start, period_ms=args.period_ms,
-                        transport=args.transport, homing=args.homing, seed=args.seed,
-                        law=PiLaw.for_robot(args.robot, gains)) as run:
+    with InProcessRunner(args.robot, q_start=q_start, period_ms=args.period_ms,
+                         transport=args.transport, homing=args.homing, seed=args.seed,
+                         law=PiLaw.for_robot(args.robot, gains)) as run:
         home = run.home() if args.homing == "run" else None
         q0 = run.cycle.q if home is not None else run.q_start
         if args.setpoints is None:

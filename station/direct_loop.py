@@ -70,7 +70,7 @@ __all__ = ["CompiledLoopError", "DirectResult", "EncoderModel", "available", "cl
 class EncoderModel:
     """Measured joint angles from the plant's motor angles the way the cards'
     counters and the software encoder produce them, zeroed at a known posture
-    (the lockstep runner's ``homing="skip"``)."""
+    (the in-process runner's ``homing="skip"``)."""
 
     def __init__(self, robot, q_known: Sequence[float], motor_angle0: Sequence[float]) -> None:
         hw = hardware_parameters(robot)

@@ -1,4 +1,4 @@
-"""Lockstep runner: CPU_2's control cycle and the emulated I/O hardware in one
+"""The in-process runner: CPU_2's control cycle and the emulated I/O hardware in one
 process, in virtual time - deterministic and much faster than real time.
 
 Each period: hand the planner's setpoint for this cycle to the buffer, run one
@@ -7,7 +7,7 @@ record, then advance the emulator one period (the plant at its 1 kHz clock).
 The timing convention is :mod:`station.direct_loop`'s.
 
 Start-up: ``homing="run"`` runs the master sequence with the io.md homing
-procedure (call :meth:`LockstepRunner.home`); ``homing="skip"`` tells the
+procedure (call :meth:`InProcessRunner.home`); ``homing="skip"`` tells the
 controller that the arm stands at ``q_start`` (the emulator's start posture)
 and zeroes the encoders there, so the first cycle already runs the law with
 servo power on - the start the planner's closed-loop model assumes.
@@ -17,7 +17,7 @@ servo_counts, stale_count, faults, mode) and, read from the plant for truth
 only and named so, q_true, current (motor armature currents) and
 energy_total.
 
->>> with LockstepRunner(homing="skip") as run:                 # doctest: +SKIP
+>>> with InProcessRunner(homing="skip") as run:                 # doctest: +SKIP
 ...     rec = run.run(lambda t: run.q_start, duration_s=1.0)
 ...     rec.stale_count[-1]
 0
@@ -35,7 +35,7 @@ from controller.master import Message, Mode
 from station.recorder import Recorder
 from v15base.errors import UserError
 
-__all__ = ["CycleRecord", "LockstepRunner", "TRUTH_COLUMNS"]
+__all__ = ["CycleRecord", "InProcessRunner", "TRUTH_COLUMNS"]
 
 TRANSPORTS = ("inprocess", "virtual-can")
 TRUTH_COLUMNS = ("q_true", "current", "energy_total")   # read from the plant, not measured
@@ -160,7 +160,7 @@ def _check_setpoints(setpoints, n_cycles: int | None) -> np.ndarray:
     return sp
 
 
-class LockstepRunner:
+class InProcessRunner:
     """Controller + emulated hardware in virtual time.
 
     :param robot: robot of robots.toml.
@@ -238,7 +238,7 @@ class LockstepRunner:
             self._link.close()
             self._link = None
 
-    def __enter__(self) -> "LockstepRunner":
+    def __enter__(self) -> "InProcessRunner":
         return self
 
     def __exit__(self, *exc) -> None:
@@ -273,7 +273,7 @@ class LockstepRunner:
 
     def run(self, setpoints: np.ndarray | Callable[[float], Sequence[float]] | None = None,
             duration_s: float | None = None, *,
-            on_cycle: Callable[["LockstepRunner", int], None] | None = None) -> "CycleRecord":
+            on_cycle: Callable[["InProcessRunner", int], None] | None = None) -> "CycleRecord":
         """Run cycles: ``setpoints`` is an (n, 3) array at the controller period
         (row k for cycle k; a row of NaN: no new setpoint that cycle), a
         callable t -> q (t from the start of this run), or None (hold).

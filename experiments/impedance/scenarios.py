@@ -141,7 +141,7 @@ def simulate(name: str, params: dict | None = None, robot: str = "v15") -> Scena
     from experiments.impedance.environment import EnvironmentPlant
     from experiments.impedance.force_loop import ForceLoop
     from controller.impedance.law import ImpedanceLaw
-    from station.in_process import LockstepRunner
+    from station.in_process import InProcessRunner
 
     s, law_settings = _split(name, dict(params or {}))
     q0 = np.asarray(Q_START, float)
@@ -173,8 +173,8 @@ def simulate(name: str, params: dict | None = None, robot: str = "v15") -> Scena
     runner = None
     try:
         first_law = law if name == "step-force" else None
-        runner = LockstepRunner(robot, q_start=q0, plant=plant, homing="skip", law=first_law,
-                                seed=int(s["seed"]), faults=faults)
+        runner = InProcessRunner(robot, q_start=q0, plant=plant, homing="skip", law=first_law,
+                                 seed=int(s["seed"]), faults=faults)
         loop = ForceLoop(runner.client, robot=robot, delay=int(s["force_delay_cycles"]))
         loop.open()
         law.connect_force(loop.area)

@@ -96,7 +96,7 @@ def register(sub) -> None:
                         "(link 3 28.5 kg, improved friction) or a TOML file")
     v.add_argument("--realtime", action="store_true", help="soft real time instead of lockstep")
     v.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
-                   help="the four processes (default) or the single-process lockstep runner")
+                   help="the four processes (default) or the in-process runner")
     v.add_argument("--sample-ms", type=int, default=10, metavar="MS",
                    help="RTI-600 sampling period (default 10 ms: every controller cycle)")
     v.add_argument("--record", metavar="PATH", help="recording file (default "

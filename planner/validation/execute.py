@@ -11,7 +11,7 @@ Two engines, one recording format (the runtime's MCAP topics, read back by
   lockstep that is ``controller_phase_ms``), so every cycle applies the line
   sent just before it and line k reaches the controller at its cycle k, the
   timing the planner's closed-loop model assumes (docs/validation.md);
-- ``inprocess``: the single-process lockstep runner (controller and emulated
+- ``inprocess``: the in-process runner (controller and emulated
   hardware in one process, the planner's own start: servo power and the law
   from the first cycle), the RTI-600 sampled through the same registers
   before every cycle. Fast and deterministic; the tests use it.
@@ -180,7 +180,7 @@ def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed
 
 
 def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict:
-    from station.in_process import LockstepRunner
+    from station.in_process import InProcessRunner
     from controller.master import Mode
     from station.recording.mcap_writer import RecordingWriter
     from runtime.zenoh_layout import encode
@@ -225,8 +225,8 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
 
     summary = {}
     try:
-        with LockstepRunner(robot="v15", q_start=q[0], period_ms=period_ms, plant=plant,
-                            seed=seed, faults=faults) as run:
+        with InProcessRunner(robot="v15", q_start=q[0], period_ms=period_ms, plant=plant,
+                             seed=seed, faults=faults) as run:
             rec = run.run(q, on_cycle=on_cycle)
             plant_record(run, run.time_ms)
             for k in range(len(rec.t)):

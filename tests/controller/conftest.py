@@ -1,4 +1,4 @@
-"""Fixtures of the controller tests: lockstep runners that are always closed,
+"""Fixtures of the controller tests: in-process runners that are always closed,
 and the physical figures the expectations are computed from."""
 
 import math
@@ -20,13 +20,13 @@ SPEED_PER_COUNT = IO.K_DAC / ROBOT.amplifier.K_tach * T_DIAG
 
 @pytest.fixture
 def runner():
-    """make(**kwargs) -> LockstepRunner, closed after the test."""
-    from station.in_process import LockstepRunner
+    """make(**kwargs) -> InProcessRunner, closed after the test."""
+    from station.in_process import InProcessRunner
 
     made = []
 
     def make(**kwargs):
-        r = LockstepRunner(**kwargs)
+        r = InProcessRunner(**kwargs)
         made.append(r)
         return r
 

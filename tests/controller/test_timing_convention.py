@@ -1,5 +1,5 @@
 """The cycle timing convention: the planner's direct closed loop (PI law +
-bare Plant) and the full lockstep runner (controller talking to the emulated
+bare Plant) and the in-process runner (controller talking to the emulated
 cards through registers) give the same run; transports do not change it."""
 
 import numpy as np

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.fault_codes import Fault
-from station.in_process import LockstepRunner
+from station.in_process import InProcessRunner
 
 Q0 = np.array([0.7853, -0.7853, -0.524])
 
@@ -18,7 +18,7 @@ def sine(t):
 
 
 def run(faults=None, seconds=1.5):
-    with LockstepRunner(transport="virtual-can", faults=faults) as r:
+    with InProcessRunner(transport="virtual-can", faults=faults) as r:
         rec = r.run(sine, seconds)
         # the register client's own count of transaction timeouts
         return rec, r.cycle.lost_transactions, r.client.stats.timeouts

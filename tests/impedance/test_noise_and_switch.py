@@ -8,7 +8,7 @@ from scipy import linalg, signal
 from experiments.impedance.environment import EnvironmentPlant
 from experiments.impedance.force_loop import ForceLoop
 from controller.impedance.law import ImpedanceLaw
-from station.in_process import LockstepRunner
+from station.in_process import InProcessRunner
 from controller.pi_law import PiGains, PiLaw
 from .conftest import IO, PERIOD
 
@@ -47,7 +47,7 @@ def test_noise_is_smoothed(scenario):
 def run_switches(hanging_mass=0.0):
     plant = EnvironmentPlant("v15", Q0, {"hanging_mass": hanging_mass,
                                          "hanging_release_time": 1e6})
-    runner = LockstepRunner(q_start=Q0, plant=plant, homing="skip")
+    runner = InProcessRunner(q_start=Q0, plant=plant, homing="skip")
     try:
         loop = ForceLoop(runner.client)
         loop.open()
@@ -116,7 +116,7 @@ def test_parameters_change_at_run_time_through_the_cycle():
     plant = EnvironmentPlant("v15", Q0, {"hanging_mass": 25.0 / 9.81, "hanging_release_time": 1.0})
     p20 = parameters_with(ImpedanceParameters(), {"b": 20})
     law = ImpedanceLaw("v15", p20)
-    runner = LockstepRunner(q_start=Q0, plant=plant, homing="skip", law=law)
+    runner = InProcessRunner(q_start=Q0, plant=plant, homing="skip", law=law)
     refused = []
     try:
         loop = ForceLoop(runner.client)

@@ -1,5 +1,5 @@
 """Closed-loop energy: PI law + plant FMU, against inverse dynamics and the
-full lockstep runner."""
+in-process runner."""
 
 import importlib.util
 
@@ -58,16 +58,16 @@ def test_run_covers_the_motion_time(model):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("station.in_process") is None,
-                    reason="station/in_process.py (the full lockstep runner) is absent")
+                    reason="station/in_process.py (the in-process runner) is absent")
 def test_agrees_with_the_full_lockstep_runner_on_the_v15_move(model):
-    from station.in_process import LockstepRunner
+    from station.in_process import InProcessRunner
 
     problem = load_problem("v15-pick-place")
     traj = problem.initial_time_domain()
     fast = model.evaluate(traj)
     rows = model.cycle_setpoints(traj)
     direct = model.run_setpoints(rows)
-    with LockstepRunner("v15", q_start=rows[0], homing="skip") as runner:
+    with InProcessRunner("v15", q_start=rows[0], homing="skip") as runner:
         rec = runner.run(rows)
     assert rec.energy == pytest.approx(fast.energy_J, rel=0.005)
     np.testing.assert_allclose(rec.q_true, direct.q_true, atol=1e-6)

@@ -11,7 +11,7 @@ import pytest
 
 from controller import signals as S
 from controller.fault_codes import Fault
-from station.in_process import LockstepRunner
+from station.in_process import InProcessRunner
 from controller.processes.cpu1.file_planner import load_setpoint_file
 from controller.follow_limits import follow_limits
 from controller.setpoint_file import SetpointFileError, read_setpoints, write_setpoints
@@ -79,7 +79,7 @@ def test_the_writer_refuses_what_the_reader_refuses(tmp_path):
 @pytest.mark.parametrize("step", [2.9, 0.1])
 def test_cpu2_holds_the_last_good_setpoint_and_faults(step):
     sp = S.step(Q0, [-step, 0.0, 0.0], 150, at=50)
-    with LockstepRunner(q_start=Q0, homing="skip") as run:
+    with InProcessRunner(q_start=Q0, homing="skip") as run:
         rec = run.run(sp)
         assert run.cycle.refused_steps == 1
         hist = [f for f in run.cycle.faults.history if f.fault is Fault.SETPOINT_STEP]
@@ -96,7 +96,7 @@ def test_cpu2_follows_what_the_rule_allows():
     lim = follow_limits("v15", 0.01)
     v = 0.8 * lim.speed[0]
     ramp = S.ramp(Q0, [v * 0.2, 0, 0], 200, at=20)    # a gentle ramp: no fault
-    with LockstepRunner(q_start=Q0, homing="skip") as run:
+    with InProcessRunner(q_start=Q0, homing="skip") as run:
         rec = run.run(ramp)
         assert run.cycle.refused_steps == 0
     assert rec.faults[-1] == 0

@@ -1,6 +1,6 @@
 """Lockstep runs of the four real processes: repeatable to the byte, the
 file planner replays its file line for line, and the plant follows exactly
-the trajectory of the single-process lockstep runner fed the same setpoints
+the trajectory of the in-process runner fed the same setpoints
 (an independent wiring of the same controller and emulator)."""
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def test_two_lockstep_runs_give_the_same_recording(config, start_run, tmp_path):
 
 
 def test_file_planner_replays_the_file_line_for_line(config, start_run, tmp_path):
-    from station.in_process import LockstepRunner
+    from station.in_process import InProcessRunner
 
     path = tmp_path / "move.txt"
     t, q = move_file(path)
@@ -78,7 +78,7 @@ def test_file_planner_replays_the_file_line_for_line(config, start_run, tmp_path
     # enable the servos holding the start posture, as the processes did)
     n = len(state)
     sp = np.vstack([q[:1], q[:1], q[1:], np.repeat(q[-1:], n, axis=0)])[:n]
-    with LockstepRunner(q_start=q[0], enable_settle_cycles=2) as ref:
+    with InProcessRunner(q_start=q[0], enable_settle_cycles=2) as ref:
         base = ref.run(sp)
     measured = np.array([s["q"] for s in state])
     np.testing.assert_array_equal(measured, base.q_measured)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
+from controller.setpoint_file import read_setpoints
 from v15base.errors import UserError
 
 __all__ = ["FilePlanner", "load_setpoint_file"]
@@ -24,8 +25,6 @@ def load_setpoint_file(path, robot: str = "v15", controller_period_ms: int = 10)
     """The checked setpoint file and its period in whole ms (UserError naming
     the file and the line otherwise); its steps follow the rule of
     controller.follow_limits at the controller period."""
-    from controller.setpoint_file import read_setpoints
-
     sp = read_setpoints(path, robot=robot, controller_period_s=controller_period_ms / 1000.0)
     period_ms = sp.period * 1000.0
     if abs(period_ms - round(period_ms)) > 1e-6 or round(period_ms) < 1:

@@ -35,6 +35,7 @@ import numpy as np
 
 from controller.impedance.inverse_kinematics import PositionIK
 from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
+from robot_model.pinocchio_model import PinocchioArm
 from v15base.errors import UserError
 
 __all__ = ["HandControllerPlanner"]
@@ -55,8 +56,6 @@ class HandControllerPlanner(Planner):
                  params: dict | None = None, arm=None) -> None:
         super().__init__(limits)
         if arm is None:
-            from robot_model.pinocchio_model import PinocchioArm
-
             arm = PinocchioArm(limits.robot)
         self.arm = arm
         self.source = source

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controller.follow_limits import follow_limits
+from robot_model.parameters import load_robot
 from runtime.zenoh_layout import as_vector
 from v15base.errors import UserError
 
@@ -40,8 +42,6 @@ class PlannerLimits:
 
     def __init__(self, robot: str = "v15", period_ms: int = 10,
                  controller_period_ms: int = 10) -> None:
-        from robot_model.parameters import load_robot
-
         r = load_robot(robot)
         self.robot = r.name
         self.joint_min = np.asarray(r.postures.get("joint_min", [-np.inf] * 3), float)
@@ -53,8 +53,6 @@ class PlannerLimits:
         """A new planner period (the step limit scales with it, up to the
         controller period: a setpoint is applied within one controller cycle,
         the rule of controller.follow_limits)."""
-        from controller.follow_limits import follow_limits
-
         self.period_ms = int(period_ms)
         lim = follow_limits(self.robot, min(self.period_ms, self.controller_period_ms) / 1000.0)
         self.step = np.full(3, np.inf) if lim is None else np.asarray(lim.step, float)
