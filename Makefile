@@ -1,9 +1,11 @@
 # Two commands: `make demo` runs the main job, `make test` runs the whole suite.
-# Each creates .venv/ if missing, installs the project into it and builds the FMU.
+# Each creates .venv/ if missing, installs the project into it and builds the FMU;
+# `make test` (and `make bench`) also install the test extra (pyproject.toml).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+TEST_STAMP := $(VENV)/.installed-test
 
 .PHONY: demo test fmu bench clean
 
@@ -13,16 +15,22 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e .
 	touch $(STAMP)
 
+$(TEST_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(TEST_STAMP)
+
 fmu: $(STAMP)
 	$(BIN)/v15 fmu build
 
 demo: fmu
 	$(BIN)/v15 demo
 
-test: fmu
+# the import contracts first (the layers, the boundary): a broken one fails the suite
+test: fmu $(TEST_STAMP)
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
-bench: fmu
+bench: fmu $(TEST_STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 clean:

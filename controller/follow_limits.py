@@ -59,13 +59,6 @@ class FollowLimits:
         """Largest difference of two successive steps (rad)."""
         return self.acceleration * self.period_s ** 2
 
-    def step_too_large(self, q_from, q_to) -> int | None:
-        """The first joint (0-based) whose step q_from -> q_to is beyond the
-        speed bound, or None."""
-        d = np.abs(np.asarray(q_to, float) - np.asarray(q_from, float))
-        over = np.nonzero(~(d <= self.step * (1 + MARGIN) + 1e-12))[0]
-        return int(over[0]) if over.size else None
-
     def first_violation(self, q) -> tuple[int, int, str, float, float] | None:
         """The first row k (>= 1) of q (N, J) that breaks the rule: (k, joint,
         "speed" or "acceleration", the value, the bound); None if it follows."""

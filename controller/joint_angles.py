@@ -94,9 +94,6 @@ class JointAngles:
         for j in range(3):
             self.set_home(j, q[j], counts)
 
-    def unhome(self) -> None:
-        self.homed = [False, False, False]
-
     @property
     def all_homed(self) -> bool:
         return all(self.homed)

@@ -203,10 +203,6 @@ class RegisterMap:
     def writer(self, addr: int, width: int) -> Callable[[int], None] | None:
         return self._writers.get((addr, width))
 
-    def lookup(self, addr: int) -> list[Register]:
-        """The registers declared at this address (any width, any direction)."""
-        return list(self._by_address.get(addr, ()))
-
     def refusal(self, addr, width, direction: str) -> BusError:
         """The bus error of an access that resolves to no register."""
         if isinstance(addr, bool) or not isinstance(addr, int) or not 0 <= addr <= ADDRESS_MAX:

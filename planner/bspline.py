@@ -370,9 +370,6 @@ class PhaseTrajectory:
         qdd = np.gradient(qd, t, axis=0) if t.size >= 3 else np.zeros_like(qd)
         return SampledTrajectory(t, q, qd, qdd)
 
-    def sample_uniform(self, n: int) -> SampledTrajectory:
-        return self.sample(np.linspace(0.0, self.duration, int(n)))
-
     def setpoints(self, period: float) -> SampledTrajectory:
         return self.sample(period_grid(self.duration, period))
 

@@ -52,10 +52,6 @@ class Evaluator:
         self.started = time.perf_counter()
 
     @property
-    def cache_misses(self) -> int:
-        return self.evaluations
-
-    @property
     def wall_s(self) -> float:
         return time.perf_counter() - self.started
 

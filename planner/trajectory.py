@@ -128,9 +128,6 @@ class TimeDomainTrajectory:
         return SampledTrajectory(t, y, np.where(outside, 0.0, ys / w),
                                  np.where(outside, 0.0, yss / (w * w)))
 
-    def sample_uniform(self, n: int) -> SampledTrajectory:
-        return self.sample(np.linspace(0.0, self.duration, int(n)))
-
     def integration_samples(self, n: int) -> SampledTrajectory:
         """n uniform samples plus, at every interior knot, its left and right
         limits (the same time twice), so that a trapezoidal integral over the

@@ -81,9 +81,6 @@ class Supervisor:
         p = self.procs.get(name)
         return None if p is None else p.pid
 
-    def pids(self) -> dict[str, int]:
-        return {n: p.pid for n, p in self.procs.items()}
-
     def is_alive(self, name: str) -> bool:
         p = self.procs.get(name)
         return p is not None and p.is_alive()

@@ -26,7 +26,6 @@ its setpoint file's header and the report.
 from __future__ import annotations
 
 import datetime as _dt
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -226,7 +225,3 @@ def plan_rows(out_dir, profile: str = "quick", workers: int = 2,
     finally:
         problem.close()
     return [done[k] for k in rows]
-
-
-def stderr_progress(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)

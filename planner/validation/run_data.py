@@ -51,11 +51,6 @@ class RunData:
             return None
         return float(np.interp(t_to_ms, t, e) - np.interp(t_from_ms, t, e))
 
-    def plant_at(self, t_ms: float, name: str = "q") -> np.ndarray:
-        t = self.plant["t_ms"]
-        v = self.plant[name]
-        return np.array([np.interp(t_ms, t, v[:, j]) for j in range(v.shape[1])])
-
 
 def _array(msgs, key, shape_tail=(), dtype=float):
     if not msgs:
