@@ -29,10 +29,14 @@ def _vec(name: str, v) -> np.ndarray:
     return a
 
 
-def _times(n: int, period_ms: int) -> np.ndarray:
+def _cycles(n: int) -> np.ndarray:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise UserError(f"n = {n!r} cycles: must be a positive integer")
-    return np.arange(n) * (period_ms / 1000.0)
+    return np.arange(n)
+
+
+def _times(n: int, period_ms: int) -> np.ndarray:
+    return _cycles(n) * (period_ms / 1000.0)
 
 
 def hold(q, n: int) -> np.ndarray:
@@ -76,5 +80,7 @@ def sinewave(centre, amplitude, frequency, phase, n: int, period_ms: int = 10) -
                                            ("frequency", frequency), ("phase", phase)))
     if np.any(f < 0):
         raise UserError(f"frequency {f.tolist()}: must be >= 0 Hz")
-    q, _ = sinewave_at(c, a, f, p, _times(n, period_ms)[:, None])
+    # t_k in whole ms over 1000, as the planner's (t_ms - t_start) / 1000: the same bits
+    tau = (_cycles(n) * int(period_ms))[:, None] / 1000.0
+    q, _ = sinewave_at(c, a, f, p, tau)
     return q

@@ -17,6 +17,7 @@ from controller.processes.cpu1.path_planner import PlannerLimits
 from controller.processes.cpu1.sinewave import SinewavePlanner
 from controller.processes.cpu1.switch_planner import SwitchPathPlanner
 from controller.setpoint_file import write_setpoints
+from controller.signals import sinewave
 from robot_model.pinocchio_model import PinocchioArm
 from v15base.errors import UserError
 
@@ -57,6 +58,19 @@ def test_sinewave_follows_its_formula_and_changes_live():
     assert p.parameters()["amplitude"] == [0.2, 0.1, 0.01]
     with pytest.raises(UserError, match="unknown parameter"):
         p.set({"offset": 1})
+
+
+def test_one_sinewave_for_the_planner_and_the_setpoint_arrays():
+    """CPU_1's sinewave planner and controller.signals.sinewave (v15 control run
+    --sinewave, the tests' setpoints) are one formula: the same bits per cycle."""
+    params = {"centre": list(Q_START), "amplitude": [0.2, 0.1, 0.05],
+              "frequency": [0.5, 0.25, 1.0], "phase": [0.0, math.pi, 0.0]}
+    p = SinewavePlanner(LIM, params)
+    p.start(0, Q_START + np.array([0.0, 0.1 * math.sin(math.pi), 0.0]))
+    rows = sinewave(params["centre"], params["amplitude"], params["frequency"],
+                    params["phase"], n=300, period_ms=10)
+    planned = np.array([p.setpoint(10 * k).q for k in range(300)])
+    assert np.array_equal(planned, rows)
 
 
 def test_hold_moves_only_by_steps_the_joints_can_follow():
