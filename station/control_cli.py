@@ -105,7 +105,8 @@ def register(sub) -> None:
     r = ctl_sub.add_parser("run", help="run the controller in lockstep and summarise",
                            description=__doc__.split("\n\n")[0])
     src = r.add_argument_group("setpoints (one of)")
-    src.add_argument("--setpoints", metavar="FILE", help="setpoint file (docs/setpoint_files.md), period = the controller's")
+    src.add_argument("--setpoints", metavar="FILE",
+                     help="setpoint file (docs/setpoint_files.md) at the controller period")
     src.add_argument("--sinewave", action="store_true", help="the sinewave planner")
     src.add_argument("--hold", action="store_true", help="hold the posture")
     sw = r.add_argument_group("sinewave (per joint: one value or three, comma separated)")
