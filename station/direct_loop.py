@@ -67,6 +67,7 @@ from v15base.errors import UserError
 __all__ = ["CompiledLoopError", "DirectResult", "EncoderModel", "available", "closed_loop_cycle",
            "direct_closed_loop", "supports"]
 
+
 class EncoderModel:
     """Measured joint angles from the plant's motor angles the way the cards'
     counters and the software encoder produce them, zeroed at a known posture
@@ -114,7 +115,7 @@ def direct_closed_loop(setpoints, plant, law, period_ms: int = 10, quantize: boo
     :param setpoints: (n, 3) joint angle setpoints, row k for cycle k.
     :param quantize: measure through the encoder model (as the controller
         does) rather than the plant's exact joint angles.
-    :param q_known: the posture the encoders are zeroed at (the lockstep
+    :param q_known: the posture the encoders are zeroed at (the in-process
         runner's q_start; default: the plant's joint angles now).
     :param compiled: run the cycles in C (:func:`run_compiled`, the
         same results to the last bit); None (default) when the law is a
