@@ -240,7 +240,7 @@ def fault_file(data) -> str:
 
 
 SCENARIOS = [p.read_text() for p in
-             sorted((ROOT / "controller" / "fault_scenarios" / "catalogue").glob("*.toml"))]
+             sorted((ROOT / "experiments" / "fault_scenarios" / "catalogue").glob("*.toml"))]
 
 
 def scenario_file(data) -> str:

@@ -247,7 +247,7 @@ def test_a_scenario_that_cannot_load_is_bad_input(capsys, tmp_path):
     any scenario runs, not a failed scenario (exit 1)."""
     import re
 
-    src = (Path(__file__).resolve().parents[2] / "controller" / "fault_scenarios" / "catalogue"
+    src = (Path(__file__).resolve().parents[2] / "experiments" / "fault_scenarios" / "catalogue"
            / "zenoh-setpoint-delay.toml").read_text()
     text, n = re.subn(r"^move = .*$", f'setpoints = "{BAD / "jump-long-period.sp"}"', src,
                       flags=re.M)
