@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.faults import Fault, FaultLatch
 from controller.calibration import calibration
+from controller.fault_codes import Fault, FaultLatch
 from controller.follow_limits import follow_limits
 from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles

@@ -271,7 +271,6 @@ def read_setpoints(path, robot: str | None = None,
     if robot is not None and fmt["robot"] != robot:
         raise SetpointFileError(f"{where}: header: file is for robot {fmt['robot']!r}, "
                                 f"not {robot!r}")
-
     try:
         r = load_robot(str(fmt["robot"]))
     except ParameterError as exc:

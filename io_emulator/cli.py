@@ -56,7 +56,7 @@ def _format(record: dict) -> str:
 
 def _run(args) -> int:
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from io_emulator.faults import load_faults
+    from io_emulator.fault_injection import load_faults
     from io_emulator.hardware import HardwareEmulator
     from io_emulator.script import parse_script, run_script
 

@@ -17,7 +17,7 @@ from hil_interface import addresses as A
 from hil_interface.binary_io import LATCHED_BYTES, OUTPUT_BYTES, BinaryInputs, BinaryOutputs
 from hil_interface.registers import signed
 from io_emulator.encoder import EncoderCounter
-from io_emulator.faults import FaultSchedule
+from io_emulator.fault_injection import FaultSchedule
 from io_emulator.homing import HomeSwitches
 from io_emulator.io_parameters import IoParameters
 from io_emulator.register_map import Register

@@ -26,7 +26,7 @@ from typing import Iterator
 
 from hil_interface.binary_io import INPUT_BITS
 from hil_interface.registers import ADDRESS_MAX, BusError, RegisterRead, RegisterWrite
-from io_emulator.faults import FaultSpec
+from io_emulator.fault_injection import FaultSpec
 from io_emulator.hardware import MAX_TOOL_FORCE_N
 from v15base.errors import UserError
 

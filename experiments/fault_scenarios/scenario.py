@@ -27,7 +27,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from io_emulator.faults import FaultSpec
+from io_emulator.fault_injection import FaultSpec
 from v15base.errors import UserError
 from v15base.text_file import read_text_file
 from v15base.toml_fields import Fields

@@ -42,7 +42,7 @@ from controller.impedance.parameters import (
 from experiments.impedance.environment import EnvironmentPlant
 from experiments.impedance.force_loop import ForceLoop
 from experiments.impedance.scenario_metrics import scenario_metrics
-from station.in_process import LockstepRunner
+from station.in_process import InProcessRunner
 from v15base.errors import UserError
 
 __all__ = ["SCENARIOS", "SCENARIO_PARAMETERS", "ScenarioResult", "Q_START", "run_scenario",
@@ -177,8 +177,8 @@ def simulate(name: str, params: dict | None = None, robot: str = "v15") -> Scena
     runner = None
     try:
         first_law = law if name == "step-force" else None
-        runner = LockstepRunner(robot, q_start=q0, plant=plant, homing="skip", law=first_law,
-                                seed=int(s["seed"]), faults=faults)
+        runner = InProcessRunner(robot, q_start=q0, plant=plant, homing="skip", law=first_law,
+                                 seed=int(s["seed"]), faults=faults)
         loop = ForceLoop(runner.client, robot=robot, delay=int(s["force_delay_cycles"]))
         loop.open()
         law.connect_force(loop.area)

@@ -1,5 +1,5 @@
 """The cycle timing convention: the planner's direct closed loop (PI law +
-bare Plant) and the full lockstep runner (controller talking to the emulated
+bare Plant) and the in-process runner (controller talking to the emulated
 cards through registers) give the same run; transports do not change it."""
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 
 from controller import signals as S
 from controller.pi_law import PiLaw
-from station.timing import direct_closed_loop
+from station.direct_loop import direct_closed_loop
 from plant_fmu.plant import Plant
 from .conftest import Q_START
 from v15base.errors import UserError

@@ -30,7 +30,7 @@ import numpy as np
 import zenoh
 
 from controller.pi_law import PiGains
-from controller.processes.cpu1.planner import PlannerLimits
+from controller.processes.cpu1.path_planner import PlannerLimits
 from hil_interface.zenoh_config import loopback_config
 from runtime.messages import (Event, ForceSample, HandSample, Plant, State, Stats,
                               check)

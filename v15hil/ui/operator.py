@@ -12,7 +12,7 @@ leaves, with the processes' own validation (nothing is re-implemented here):
   of the running planner (:func:`~controller.processes.cpu1.process.make_planner`
   builds it: joint limits, the speed limit, a setpoint file read and checked);
 - binary inputs: the I/O emulator's input names; faults: the emulator's
-  :class:`~io_emulator.faults.FaultSpec`; the hand controller's axes -1..1.
+  :class:`~io_emulator.fault_injection.FaultSpec`; the hand controller's axes -1..1.
 
 Only what passes goes to the processes, which check again: a refusal there
 (a sinewave change that would jump, a switch in progress) comes back as the
@@ -39,12 +39,12 @@ from controller.impedance.parameters import ImpedanceParameters
 from controller.law import law_names, law_parameters
 from controller.pi_law import PiGains
 from controller.processes.cpu1.file_planner import load_setpoint_file
-from controller.processes.cpu1.planner import PlannerLimits
+from controller.processes.cpu1.path_planner import PlannerLimits
 from controller.processes.cpu1.process import make_planner
 from controller.processes.cpu1.user_task import UserTask
 from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
 from hil_interface.binary_io import input_name
-from io_emulator.faults import FaultSpec
+from io_emulator.fault_injection import FaultSpec
 from runtime.zenoh_layout import as_vector, request_all
 from v15base.errors import UserError
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from aiohttp import WSMsgType, web
 
-from controller.faults import Fault
+from controller.fault_codes import Fault
 from controller.impedance.adaptation import AdaptationParameters
 from controller.law import law_names
 from controller.pi_law import PiGains
