@@ -81,9 +81,8 @@ def test_robots_toml_names_its_fields_dotted_and_shapes_as_numpy_does():
 @pytest.mark.parametrize("key, value, message", [
     ("dac_bits", 40, "robots.v15.io.dac_bits: must be at most 16, got 40"),
     ("K_DAC", "x", "robots.v15.io.K_DAC: expected a finite number, got 'x'"),
-    ("rti600_tachometer", [3, 4, 99],
-     "robots.v15.io.rti600_tachometer: expected a list of channel numbers in 0..31, "
-     "got [3, 4, 99]"),
+    ("home_edge_offset_rev", [0.5, "x", 0.5],
+     "robots.v15.io.home_edge_offset_rev: expected a list of finite numbers, got [0.5, 'x', 0.5]"),
     ("home_q", [0.0, 0.0], "robots.v15.io.home_q: expected 3 numbers, got 2"),
     ("force_sensor_frame", "wrist",
      "robots.v15.io.force_sensor_frame: 'wrist' is not one of 'tool', 'base'"),
