@@ -134,7 +134,8 @@ def _plan(args) -> int:
                          terminal_spacing=args.terminal_spacing,
                          phase_points=args.phase_points, phase_spacing=args.phase_spacing,
                          tessellation=args.tessellation, axis_device=args.axis_device,
-                         seed=args.seed, warm_start=getattr(args, "warm_start", None))
+                         seed=args.seed, warm_start=getattr(args, "warm_start", None),
+                         phase_timing=args.phase_timing)
     if getattr(args, "warm_start", None) is not None and args.method != "collocation":
         raise UserError(f"--warm-start applies to --method collocation only, not {args.method}")
     problem = _problem(args)
@@ -278,6 +279,10 @@ def register(sub) -> None:
     pl.add_argument("--axis-device", choices=("curved", "flat"), default="curved",
                     help="how phase-space curves meet the thetadot = 0 axis: curved "
                          "(finite acceleration, default) or flat (planner.md's device)")
+    pl.add_argument("--phase-timing", choices=("stretch", "own"), default="stretch",
+                    help="free-time phase-space trajectories: every joint scaled to the "
+                         "slowest one's time (stretch, default) or each on its own time, "
+                         "resting at its end once it arrives (own)")
     pl.add_argument("--seed", type=int, default=0, help="seed of the stochastic baselines")
     pl.add_argument("--warm-start", metavar="SETPOINTS", default=None,
                     help="collocation: start from this setpoint file (any method's result)")

@@ -38,8 +38,8 @@ from planner.evaluation import Evaluator
 from planner.grid import PassSchedule, tessellate
 from planner.mdp import BudgetExhausted, backward_pass, pass_trajectories
 from planner.optimizer import Optimizer, Result
-from planner.phase_stages import (AXIS_DEVICES, crossings, joint_curve, phase_trajectory,
-                                   user_vertices)
+from planner.phase_stages import (AXIS_DEVICES, TIMINGS, crossings, joint_curve,
+                                   phase_trajectory, user_vertices)
 from planner.trajectory import TimeDomainTrajectory
 
 __all__ = ["MdpPhase", "initial_vertices"]
@@ -82,6 +82,10 @@ class MdpPhase(Optimizer):
         device); see :mod:`planner.phase_stages`.
     :param axis_offset: the curved device's neighbour offset (fraction of the
         gap to the nearer neighbouring stage).
+    :param timing: free-time problems only: "stretch" (the default: every
+        joint scaled to the slowest joint's time) or "own" (every joint on
+        its own time, resting at its end state once it arrives); see
+        :class:`planner.phase_stages.PeriodSampledPhaseTrajectory`.
     :param start_options: passed to the time-domain starter.
     """
 
@@ -92,7 +96,7 @@ class MdpPhase(Optimizer):
                  patience: int = 1, max_passes: int = 30, min_spacing: float = 1e-5,
                  max_evaluations: int | None = None, sample_period: float | None = None,
                  axis_device: str = "curved", axis_offset: float = 1.0 / 6.0,
-                 **start_options) -> None:
+                 timing: str = "stretch", **start_options) -> None:
         if tessellation not in ("1d", "2d"):
             raise ValueError(f"tessellation {tessellation!r} is not '1d' or '2d'")
         if tighten <= 1.0:
@@ -112,6 +116,9 @@ class MdpPhase(Optimizer):
             raise ValueError(f"axis device {axis_device!r} is not one of {', '.join(AXIS_DEVICES)}")
         self.axis_device = axis_device
         self.axis_offset = float(axis_offset)
+        if timing not in TIMINGS:
+            raise ValueError(f"phase timing {timing!r} is not one of {', '.join(TIMINGS)}")
+        self.timing = timing
         self.start_options = dict(start_options, axis_device=axis_device,
                                   axis_offset=self.axis_offset)
         tessellate([(0.0, 0.0), (0.5, 1.0), (1.0, 0.0)], 1, 0.1, self.points)  # checks Q
@@ -127,7 +134,8 @@ class MdpPhase(Optimizer):
         initial_eval = ev.evaluate(initial) if initial is not None else None
         vertices = list(initial_vertices(problem, initial, **self.start_options))
         traj = phase_trajectory(problem, vertices, sample_period=self.sample_period,
-                                device=self.axis_device, axis_offset=self.axis_offset)
+                                device=self.axis_device, axis_offset=self.axis_offset,
+                                timing=self.timing)
         start_traj = traj
         f = ev.evaluate(traj).cost
         if initial_eval is None:
@@ -142,7 +150,7 @@ class MdpPhase(Optimizer):
                 "crossings_per_joint": [int(crossings(v).sum()) for v in vertices],
                 "initial_vertices": [v.tolist() for v in vertices],
                 "sample_period_s": traj.sample_period, "axis_device": self.axis_device,
-                "axis_offset": self.axis_offset,
+                "axis_offset": self.axis_offset, "timing": self.timing,
                 "trajectories_per_pass": sum(
                     pass_trajectories([1] + [self.points] * (v.shape[0] - 2) + [1]) - 1
                     for v in vertices if v.shape[0] > 2) if self.tessellation == "1d" else None}
@@ -217,4 +225,4 @@ class MdpPhase(Optimizer):
 
 def _with_curves(traj, curves):
     """The same trajectory type and timing with other curves."""
-    return type(traj)(tuple(curves), traj.prescribed, traj.sample_period)
+    return type(traj)(tuple(curves), traj.prescribed, traj.sample_period, traj.timing)

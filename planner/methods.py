@@ -83,7 +83,8 @@ def make_method(name: str, *, max_evaluations: int | None = None, stages=None, p
                 spacing: float | None = None, terminal_points: int | None = None,
                 terminal_spacing: float | None = None, phase_points: int | None = None,
                 phase_spacing: float | None = None, tessellation: str = "1d",
-                axis_device: str = "curved", seed: int = 0, warm_start=None) -> Optimizer:
+                axis_device: str = "curved", seed: int = 0, warm_start=None,
+                phase_timing: str = "stretch") -> Optimizer:
     """The method of that name with the command line's options (None: the
     method's default, planner.md's reference values)."""
     if name not in METHOD_NAMES:
@@ -102,7 +103,7 @@ def make_method(name: str, *, max_evaluations: int | None = None, stages=None, p
     if terminal_spacing is not None:
         time_kw["terminal_spacing"] = float(terminal_spacing)
     phase_kw = {"max_evaluations": max_evaluations, "tessellation": tessellation,
-                "axis_device": axis_device}
+                "axis_device": axis_device, "timing": phase_timing}
     if phase_points is not None:
         phase_kw["points"] = int(phase_points)
     if phase_spacing is not None:

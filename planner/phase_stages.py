@@ -49,6 +49,7 @@ from planner.trajectory import SampledTrajectory
 
 __all__ = [
     "AXIS_DEVICES",
+    "TIMINGS",
     "PeriodSampledPhaseTrajectory",
     "StagedPhaseCurve",
     "crossings",
@@ -60,6 +61,7 @@ __all__ = [
 
 
 AXIS_DEVICES = ("curved", "flat")
+TIMINGS = ("stretch", "own")
 
 
 def expand_curved(vertices, axis_fraction: float = 0.5,
@@ -126,9 +128,21 @@ class StagedPhaseCurve(PhaseCurve):
 @dataclass(frozen=True)
 class PeriodSampledPhaseTrajectory(PhaseTrajectory):
     """A phase-space trajectory sampled for its energy at ``sample_period``
-    (uniform samples over the motion, spacing at most the period)."""
+    (uniform samples over the motion, spacing at most the period).
+
+    ``timing`` (free time only; a prescribed time always scales every joint
+    to it): ``"stretch"`` scales every joint to the slowest joint's time;
+    ``"own"`` runs every joint on its own time from the start, a joint that
+    arrives first resting at its end state until the slowest one arrives.
+    """
 
     sample_period: float = 0.01
+    timing: str = "stretch"
+
+    def scale_factors(self) -> np.ndarray:
+        if self.timing == "own" and self.prescribed is None:
+            return np.ones(self.n_joints)
+        return super().scale_factors()
 
     def integration_samples(self, n: int) -> SampledTrajectory:
         T = self.duration
@@ -136,7 +150,8 @@ class PeriodSampledPhaseTrajectory(PhaseTrajectory):
         return self.sample(np.linspace(0.0, T, k + 1))
 
     def key(self) -> bytes:
-        return super().key() + b"|dt" + np.float64(self.sample_period).tobytes()
+        return (super().key() + b"|dt" + np.float64(self.sample_period).tobytes()
+                + b"|" + self.timing.encode())
 
 
 def build_curve(vertices, device: str = "curved", axis_fraction: float = 0.5,
@@ -162,9 +177,13 @@ def joint_curve(problem, vertices, device: str = "curved",
 
 def phase_trajectory(problem, vertices: Sequence | None, curves: Sequence | None = None,
                      sample_period: float | None = None, device: str = "curved",
-                     axis_offset: float = 1.0 / 6.0) -> PeriodSampledPhaseTrajectory:
+                     axis_offset: float = 1.0 / 6.0,
+                     timing: str = "stretch") -> PeriodSampledPhaseTrajectory:
     """The trajectory of user vertices (one array per joint); ``curves``
-    may hold already built curves (None where one is to be built)."""
+    may hold already built curves (None where one is to be built);
+    ``timing`` as for :class:`PeriodSampledPhaseTrajectory`."""
+    if timing not in TIMINGS:
+        raise ValueError(f"phase timing {timing!r} is not one of {', '.join(TIMINGS)}")
     n = len(curves) if vertices is None else len(vertices)
     built = []
     for j in range(n):
@@ -174,7 +193,7 @@ def phase_trajectory(problem, vertices: Sequence | None, curves: Sequence | None
     dt = problem.energy.period if sample_period is None else float(sample_period)
     return PeriodSampledPhaseTrajectory(tuple(built),
                                         None if problem.free_time else problem.time_initial,
-                                        dt)
+                                        dt, timing)
 
 
 def user_vertices(traj: PhaseTrajectory) -> tuple[np.ndarray, ...]:
