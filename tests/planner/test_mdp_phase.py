@@ -102,3 +102,52 @@ def test_the_curved_device_has_finite_acceleration_at_axis_points():
     assert np.isfinite(c.axis_limit(0, 0)) and np.isinf(build_curve(V, "flat").axis_limit(0, 0))
     # the curve meets the axis exactly at the user's end vertices
     assert c.timeline[1][[0, -1]] == pytest.approx([0.0, 0.8], abs=1e-12)
+
+
+def _faster(vertices, factor):
+    v = np.array(vertices, float)
+    v[:, 1] *= factor
+    return v
+
+
+def test_own_timing_rests_a_joint_that_arrives_first():
+    problem = load_problem("three-link")
+    V = [np.array(v) for v in problem.phase_vertices]
+    V[2] = _faster(V[2], 2.0)                      # joint 3 twice as fast: half the time
+    own = phase_trajectory(problem, V, timing="own")
+    stretch = phase_trajectory(problem, V)
+    T = own.own_durations
+    assert T[2] == pytest.approx(0.5 * T[0], rel=1e-9)
+    assert own.duration == stretch.duration == pytest.approx(T[0])
+    s = own.sample(np.linspace(0.0, own.duration, 201))
+    late = s.t > T[2] + 1e-9
+    # joint 3 rests at its end state from its own arrival on; joints 1, 2 as stretched
+    assert np.allclose(s.q[late, 2], -0.8, atol=1e-12) and np.all(s.qd[late, 2] == 0.0)
+    z = stretch.sample(s.t)
+    assert np.array_equal(s.q[:, :2], z.q[:, :2]) and np.array_equal(s.qd[:, :2], z.qd[:, :2])
+    assert np.all(np.abs(z.qd[late[:-1].nonzero()[0], 2]) > 0.0)   # stretched: still moving
+    # each joint's motion is its own curve run in its own time: 0.8 rad in T_j
+    i = np.searchsorted(s.t, T[2])
+    assert np.trapezoid(s.qd[:i + 1, 2], s.t[:i + 1]) == pytest.approx(-0.8, abs=2e-3)
+    assert own.key() != stretch.key()
+    # a prescribed time scales every joint to it whatever the timing
+    fixed_own = type(own)(own.curves, 9.0, own.sample_period, "own")
+    fixed = type(own)(own.curves, 9.0, own.sample_period, "stretch")
+    assert np.array_equal(fixed_own.sample([1.0, 4.5]).q, fixed.sample([1.0, 4.5]).q)
+    with pytest.raises(ValueError, match="phase timing"):
+        MdpPhase(timing="slowest")
+
+
+def test_own_timing_reaches_the_published_phase_space_energy_on_the_same_sense_arm():
+    # planner.md's published run: 237 -> 135 J in 702 evaluations
+    problem = load_problem("three-link-same-sense")
+    r = MdpPhase(timing="own", max_evaluations=702).run(problem)
+    assert r.evaluations <= 702
+    assert r.best.admissible and r.best.result.peak <= 5.0
+    assert r.best.cost <= 135.0
+    assert r.initial.cost == pytest.approx(208.28, abs=0.01)
+    assert r.grid[0]["timing"] == "own" and r.stopped == "converged"
+    # the joints really run on their own times: joint 3 arrives well before the others
+    T = r.trajectory.own_durations
+    assert T[2] < 0.5 * T.max()
+    assert r.trajectory.duration == pytest.approx(T.max())
