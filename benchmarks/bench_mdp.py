@@ -8,7 +8,9 @@ Runs (energy, evaluations, wall time each):
 - three-link, mdp-time from the plain cubic over 10 s (5 stages, 3 points per
   joint spaced 0.2 rad, 9 terminal points spaced 1 s, spacing halved);
 - three-link, mdp-phase from planner.md's control vertices (3 points per
-  stage, delta = 0.1, spacing / 5);
+  stage, delta = 0.1, spacing / 5); then with every joint on its own time
+  (``timing="own"``, budget 702 evaluations) on three-link and on the
+  same-sense variant (the published run: 237 -> 135 J in 702);
 - v15-pick-place: three-stage mdp-time (5 points per joint, 125 per stage,
   0.2 rad), then five stages inserted (3 points per joint, 27 per stage),
   then mdp-phase started from the three-stage result; target: the whole
@@ -66,6 +68,14 @@ def three_link_runs(workers) -> list[dict]:
         r = MdpPhase(points=3, spacing=0.1, tighten=5).run(
             problem, evaluator=Evaluator(problem, executor=ex))
         rows.append(_row("three-link mdp-phase", r))
+        _print(rows[-1])
+    # phase-space fidelity (docs/planner.md): joints on their own time, budget 702
+    for name in ("three-link", "three-link-same-sense"):
+        p = load_problem(name)
+        with open_executor("local", workers, problem=p) as ex:
+            r = MdpPhase(points=3, spacing=0.1, tighten=5, timing="own",
+                         max_evaluations=702).run(p, evaluator=Evaluator(p, executor=ex))
+        rows.append(_row(f"{name} mdp-phase, own timing", r))
         _print(rows[-1])
     return rows
 

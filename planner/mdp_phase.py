@@ -30,6 +30,7 @@ energy at the controller period (:mod:`planner.phase_stages`).
 from __future__ import annotations
 
 import time
+from typing import Sequence
 
 import numpy as np
 
@@ -86,6 +87,8 @@ class MdpPhase(Optimizer):
         joint scaled to the slowest joint's time) or "own" (every joint on
         its own time, resting at its end state once it arrives); see
         :class:`planner.phase_stages.PeriodSampledPhaseTrajectory`.
+    :param joint_order: the order of the joints within a pass (numbers from
+        1; default 1, 2, ..., planner.md does not say).
     :param start_options: passed to the time-domain starter.
     """
 
@@ -96,7 +99,8 @@ class MdpPhase(Optimizer):
                  patience: int = 1, max_passes: int = 30, min_spacing: float = 1e-5,
                  max_evaluations: int | None = None, sample_period: float | None = None,
                  axis_device: str = "curved", axis_offset: float = 1.0 / 6.0,
-                 timing: str = "stretch", **start_options) -> None:
+                 timing: str = "stretch", joint_order: Sequence[int] | None = None,
+                 **start_options) -> None:
         if tessellation not in ("1d", "2d"):
             raise ValueError(f"tessellation {tessellation!r} is not '1d' or '2d'")
         if tighten <= 1.0:
@@ -119,6 +123,7 @@ class MdpPhase(Optimizer):
         if timing not in TIMINGS:
             raise ValueError(f"phase timing {timing!r} is not one of {', '.join(TIMINGS)}")
         self.timing = timing
+        self.joint_order = None if joint_order is None else [int(j) for j in joint_order]
         self.start_options = dict(start_options, axis_device=axis_device,
                                   axis_offset=self.axis_offset)
         tessellate([(0.0, 0.0), (0.5, 1.0), (1.0, 0.0)], 1, 0.1, self.points)  # checks Q
@@ -127,6 +132,11 @@ class MdpPhase(Optimizer):
         if representation not in (None, "phase"):
             raise ValueError(f"{self.name} works on phase-space vertices, not {representation!r}")
         ev = evaluator or Evaluator(problem)
+        order = list(range(1, problem.n_joints + 1)) if self.joint_order is None \
+            else self.joint_order
+        if sorted(order) != list(range(1, problem.n_joints + 1)):
+            raise ValueError(f"joint order {order} is not an order of joints 1 .. "
+                             f"{problem.n_joints}")
         start_count = ev.evaluations
         max_eval = (problem.tolerances.max_evaluations if self.max_evaluations is None
                     else int(self.max_evaluations))
@@ -150,7 +160,7 @@ class MdpPhase(Optimizer):
                 "crossings_per_joint": [int(crossings(v).sum()) for v in vertices],
                 "initial_vertices": [v.tolist() for v in vertices],
                 "sample_period_s": traj.sample_period, "axis_device": self.axis_device,
-                "axis_offset": self.axis_offset, "timing": self.timing,
+                "axis_offset": self.axis_offset, "timing": self.timing, "joint_order": order,
                 "trajectories_per_pass": sum(
                     pass_trajectories([1] + [self.points] * (v.shape[0] - 2) + [1]) - 1
                     for v in vertices if v.shape[0] > 2) if self.tessellation == "1d" else None}
@@ -167,7 +177,7 @@ class MdpPhase(Optimizer):
             f_pass = f
             any_moved = False
             try:
-                for i in range(problem.n_joints):
+                for i in (j - 1 for j in order):
                     V = vertices[i]
                     if V.shape[0] < 3 or curves[i].stationary:
                         continue
