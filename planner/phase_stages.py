@@ -49,9 +49,9 @@ from planner.trajectory import SampledTrajectory
 
 __all__ = [
     "AXIS_DEVICES",
-    "TIMINGS",
     "PeriodSampledPhaseTrajectory",
     "StagedPhaseCurve",
+    "TIMINGS",
     "crossings",
     "expand_curved",
     "joint_curve",
