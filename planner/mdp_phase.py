@@ -30,6 +30,7 @@ energy at the controller period (:mod:`planner.phase_stages`).
 from __future__ import annotations
 
 import time
+from typing import Sequence
 
 import numpy as np
 
@@ -40,6 +41,7 @@ from planner.mdp import BudgetExhausted, backward_pass, pass_trajectories
 from planner.optimizer import Optimizer, Result
 from planner.phase_stages import (
     AXIS_DEVICES,
+    TIMINGS,
     crossings,
     joint_curve,
     phase_trajectory,
@@ -86,6 +88,12 @@ class MdpPhase(Optimizer):
         device); see :mod:`planner.phase_stages`.
     :param axis_offset: the curved device's neighbour offset (fraction of the
         gap to the nearer neighbouring stage).
+    :param timing: free-time problems only: "stretch" (the default: every
+        joint scaled to the slowest joint's time) or "own" (every joint on
+        its own time, resting at its end state once it arrives); see
+        :class:`planner.phase_stages.PeriodSampledPhaseTrajectory`.
+    :param joint_order: the order of the joints within a pass (numbers from
+        1; default 1, 2, ..., planner.md does not say).
     :param start_options: passed to the time-domain starter.
     """
 
@@ -96,6 +104,7 @@ class MdpPhase(Optimizer):
                  patience: int = 1, max_passes: int = 30, min_spacing: float = 1e-5,
                  max_evaluations: int | None = None, sample_period: float | None = None,
                  axis_device: str = "curved", axis_offset: float = 1.0 / 6.0,
+                 timing: str = "stretch", joint_order: Sequence[int] | None = None,
                  **start_options) -> None:
         if tessellation not in ("1d", "2d"):
             raise ValueError(f"tessellation {tessellation!r} is not '1d' or '2d'")
@@ -116,6 +125,10 @@ class MdpPhase(Optimizer):
             raise ValueError(f"axis device {axis_device!r} is not one of {', '.join(AXIS_DEVICES)}")
         self.axis_device = axis_device
         self.axis_offset = float(axis_offset)
+        if timing not in TIMINGS:
+            raise ValueError(f"phase timing {timing!r} is not one of {', '.join(TIMINGS)}")
+        self.timing = timing
+        self.joint_order = None if joint_order is None else [int(j) for j in joint_order]
         self.start_options = dict(start_options, axis_device=axis_device,
                                   axis_offset=self.axis_offset)
         tessellate([(0.0, 0.0), (0.5, 1.0), (1.0, 0.0)], 1, 0.1, self.points)  # checks Q
@@ -124,6 +137,11 @@ class MdpPhase(Optimizer):
         if representation not in (None, "phase"):
             raise ValueError(f"{self.name} works on phase-space vertices, not {representation!r}")
         ev = evaluator or Evaluator(problem)
+        order = list(range(1, problem.n_joints + 1)) if self.joint_order is None \
+            else self.joint_order
+        if sorted(order) != list(range(1, problem.n_joints + 1)):
+            raise ValueError(f"joint order {order} is not an order of joints 1 .. "
+                             f"{problem.n_joints}")
         start_count = ev.evaluations
         max_eval = (problem.tolerances.max_evaluations if self.max_evaluations is None
                     else int(self.max_evaluations))
@@ -131,7 +149,8 @@ class MdpPhase(Optimizer):
         initial_eval = ev.evaluate(initial) if initial is not None else None
         vertices = list(initial_vertices(problem, initial, **self.start_options))
         traj = phase_trajectory(problem, vertices, sample_period=self.sample_period,
-                                device=self.axis_device, axis_offset=self.axis_offset)
+                                device=self.axis_device, axis_offset=self.axis_offset,
+                                timing=self.timing)
         start_traj = traj
         f = ev.evaluate(traj).cost
         if initial_eval is None:
@@ -146,7 +165,7 @@ class MdpPhase(Optimizer):
                 "crossings_per_joint": [int(crossings(v).sum()) for v in vertices],
                 "initial_vertices": [v.tolist() for v in vertices],
                 "sample_period_s": traj.sample_period, "axis_device": self.axis_device,
-                "axis_offset": self.axis_offset,
+                "axis_offset": self.axis_offset, "timing": self.timing, "joint_order": order,
                 "trajectories_per_pass": sum(
                     pass_trajectories([1] + [self.points] * (v.shape[0] - 2) + [1]) - 1
                     for v in vertices if v.shape[0] > 2) if self.tessellation == "1d" else None}
@@ -163,7 +182,7 @@ class MdpPhase(Optimizer):
             f_pass = f
             any_moved = False
             try:
-                for i in range(problem.n_joints):
+                for i in (j - 1 for j in order):
                     V = vertices[i]
                     if V.shape[0] < 3 or curves[i].stationary:
                         continue
@@ -221,4 +240,4 @@ class MdpPhase(Optimizer):
 
 def _with_curves(traj, curves):
     """The same trajectory type and timing with other curves."""
-    return type(traj)(tuple(curves), traj.prescribed, traj.sample_period)
+    return type(traj)(tuple(curves), traj.prescribed, traj.sample_period, traj.timing)
