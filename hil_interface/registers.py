@@ -49,6 +49,7 @@ class BusErrorCode(IntEnum):
     VALUE = 5
     MALFORMED = 6
     TIMEOUT = 7
+    DEVICE = 8
 
 
 CODE_TEXT = {
@@ -59,6 +60,7 @@ CODE_TEXT = {
     BusErrorCode.VALUE: "value refused by the register",
     BusErrorCode.MALFORMED: "malformed frame",
     BusErrorCode.TIMEOUT: "no response (timeout)",
+    BusErrorCode.DEVICE: "the device failed to serve the access (emulator fault, logged there)",
 }
 
 

@@ -81,6 +81,7 @@ class HardwareProcess:
         self.start_message: dict | None = None
         self._powered = False
         self._next_plant = 0
+        self._dead_servers: set[str] = set()
         self.master = None
         self.final_state: dict | None = None
         node.queryable(lay.world, self.on_world)
@@ -138,6 +139,17 @@ class HardwareProcess:
             self.publish_plant(t)
             step = self.config.plant_publish_ms
             self._next_plant = (t // step + 1) * step
+            self.check_servers()
+
+    def check_servers(self) -> None:
+        """A register server that died is a fault of this process, reported
+        once (its CPU's accesses would otherwise just time out)."""
+        for cpu, server in self.servers.items():
+            if cpu not in self._dead_servers and not server.alive:
+                self._dead_servers.add(cpu)
+                self.node.event("fault", f"the register server of {cpu} died "
+                                f"({server.failure or 'its thread ended'}); {cpu}'s register "
+                                "accesses go unanswered", server=cpu)
 
     def _power_cause(self) -> str:
         card = self.emu.cards[0]

@@ -33,8 +33,11 @@ from hil_interface.registers import BusError, BusErrorCode
 from hil_interface.transports.zenoh_can import (F_ERROR, F_EXTENDED, F_REMOTE, ZenohCanBus,
                                                 frame_flags)
 from io_emulator.hardware import HardwareEmulator
+from v15base import log
 
 __all__ = ["CanRegisterServer", "ServerStats", "main", "serve"]
+
+_log = log.logger("hardware.can")
 
 
 @dataclass
@@ -46,6 +49,8 @@ class ServerStats:
     dropped: int = 0       # requests lost to a can_drop fault
     delayed: int = 0       # responses held by a can_delay fault
     ignored: int = 0       # frames not for us (other protocol, node, or a response)
+    device_errors: int = 0  # requests whose register raised an unexpected exception
+    server_errors: int = 0  # serving loop errors survived (logged)
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -81,6 +86,7 @@ class CanRegisterServer:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._serving = threading.RLock()    # one batch at a time (direct mode: several threads)
+        self.failure: str | None = None       # why the server thread died, if it did
         self.direct = False
 
     # ---- one frame ----
@@ -133,6 +139,11 @@ class CanRegisterServer:
                 except BusError as exc:
                     stats.bus_errors += 1
                     head, value, error = 0xF0 | (width >> 3), 0, int(exc.code)
+                except Exception:       # one register's fault must not end the server
+                    stats.device_errors += 1
+                    _log.exception("node %d: %s of %#010x/%d failed", self.node,
+                                   "read" if op == P.OP_READ else "write", addr, width)
+                    head, value, error = 0xF0 | (width >> 3), 0, int(BusErrorCode.DEVICE)
             delay = (max((s.params["delay_ms"] for s in emu.faults.of("can_delay")), default=0)
                      if faulty else 0)
             now = emu.time_ms
@@ -152,9 +163,12 @@ class CanRegisterServer:
         out: list[tuple[int, bytes]] = []
         n = 0
         with self._serving:
-            for r in records:
-                n += self._serve_record(r[1], r[2], r[4], out)
-            self._send_all(out)
+            try:
+                for r in records:
+                    n += self._serve_record(r[1], r[2], r[4], out)
+                self._send_all(out)
+            except Exception as exc:    # noqa: BLE001 - logged and counted; the next sample is served
+                self._survived(exc)
         return n
 
     def _dropped(self) -> bool:
@@ -241,13 +255,35 @@ class CanRegisterServer:
         self._thread.start()
         return self
 
+    def _survived(self, exc: BaseException) -> None:
+        self.stats.server_errors += 1
+        _log.error("node %d: serving failed (%s: %s); serving on", self.node,
+                   type(exc).__name__, exc, exc_info=exc)
+
+    @property
+    def alive(self) -> bool:
+        """Serving: not started, or started and its thread still running."""
+        return self.failure is None and (self._thread is None or self._thread.is_alive()
+                                         or self._stop.is_set())
+
     def _run(self) -> None:
-        if self.direct:
-            while not self._stop.wait(0.002):
-                self.release_due()
-            return
-        while not self._stop.is_set():
-            self.poll(0.002)
+        try:
+            while not self._stop.is_set():
+                try:
+                    if self.direct:
+                        if self._stop.wait(0.002):
+                            break
+                        self.release_due()
+                    else:
+                        self.poll(0.002)
+                except Exception as exc:    # noqa: BLE001 - logged and counted, serving goes on
+                    self._survived(exc)
+                    if self._stop.wait(0.002):
+                        break
+        except BaseException as exc:    # noqa: BLE001 - the thread ends; the failure is kept
+            # the hardware process sees it (alive) and reports it as its fault
+            self.failure = f"{type(exc).__name__}: {exc}"
+            _log.critical("node %d: the register server died (%s)", self.node, self.failure)
 
     def stop(self) -> None:
         if self._thread is not None:

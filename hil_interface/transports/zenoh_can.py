@@ -220,6 +220,10 @@ class ZenohCanBus(BusABC):
         # reader that drains the bus sees a whole batch at once
         self._rx: queue.SimpleQueue[list[tuple]] = queue.SimpleQueue()
         self._batch: collections.deque[tuple] = collections.deque()
+        # the frames of a sample not yet taken by recv(); two threads may receive
+        # on one bus (a real-time hardware's clock drains it before a late jump
+        # while its server thread polls), so taking from it is one locked step
+        self._batch_lock = threading.Lock()
         self._receiver = None
         self._can_protocol = CanProtocol.CAN_20
         try:
@@ -331,10 +335,11 @@ class ZenohCanBus(BusABC):
         """The records ``(timestamp, arbitration id, flags, dlc, data)`` of the
         next sample (frames left over by ``recv`` first), or None after
         ``timeout`` seconds (None: wait for ever). No filtering."""
-        if self._batch:
-            out = [r for _, r in self._batch]
-            self._batch.clear()
-            return out
+        with self._batch_lock:
+            if self._batch:
+                out = [r for _, r in self._batch]
+                self._batch.clear()
+                return out
         try:
             if timeout is None:
                 return self._rx.get()[1]
@@ -345,20 +350,25 @@ class ZenohCanBus(BusABC):
             return None
 
     def _recv_internal(self, timeout: Optional[float]) -> tuple[Optional[can.Message], bool]:
-        if not self._batch:
-            try:
-                if timeout is None:
-                    item = self._rx.get()
-                elif timeout <= 0:
-                    item = self._rx.get_nowait()
-                else:
-                    item = self._rx.get(timeout=timeout)
-            except queue.Empty:
-                return None, False
-            received, records = item
-            self._batch.extend((received, r) for r in records)
-        received, record = self._batch.popleft()
-        return _message(record, self.channel, received), False
+        with self._batch_lock:          # the check and the take in one step
+            if self._batch:
+                received, record = self._batch.popleft()
+                return _message(record, self.channel, received), False
+        try:
+            if timeout is None:
+                item = self._rx.get()
+            elif timeout <= 0:
+                item = self._rx.get_nowait()
+            else:
+                item = self._rx.get(timeout=timeout)
+        except queue.Empty:
+            return None, False
+        received, records = item
+        if not records:
+            return None, False
+        with self._batch_lock:
+            self._batch.extend((received, r) for r in records[1:])
+        return _message(records[0], self.channel, received), False
 
     def shutdown(self) -> None:
         if self._is_shutdown:
