@@ -24,6 +24,7 @@ anything moves.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import tempfile
@@ -198,10 +199,8 @@ def write_setpoints(path, t, q, qd=None, header: dict | None = None,
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(FileNotFoundError):    # not written yet
             os.unlink(tmp)
-        except FileNotFoundError:
-            pass
         raise
 
 

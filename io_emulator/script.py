@@ -20,6 +20,7 @@ The whole script is checked before anything runs; an error names the line.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Iterator
@@ -59,16 +60,12 @@ def _fault_value(text: str):
     low = text.lower()
     if low in ("true", "false"):
         return low == "true"
-    try:
+    with contextlib.suppress(ValueError):       # not an integer: a float, or text
         return int(text, 0)
-    except ValueError:
-        pass
-    try:
+    with contextlib.suppress(ValueError):       # not a number: the text itself
         v = float(text)
         if math.isfinite(v):
             return v
-    except ValueError:
-        pass
     return text
 
 

@@ -21,6 +21,7 @@ Run a server process: ``python -m io_emulator.server --listen tcp/127.0.0.1:7447
 from __future__ import annotations
 
 import argparse
+import contextlib
 import heapq
 import threading
 import time
@@ -30,8 +31,13 @@ import can
 
 from hil_interface import protocol as P
 from hil_interface.registers import BusError, BusErrorCode
-from hil_interface.transports.zenoh_can import (F_ERROR, F_EXTENDED, F_REMOTE, ZenohCanBus,
-                                                frame_flags)
+from hil_interface.transports.zenoh_can import (
+    F_ERROR,
+    F_EXTENDED,
+    F_REMOTE,
+    ZenohCanBus,
+    frame_flags,
+)
 from io_emulator.hardware import HardwareEmulator
 from v15base import log
 
@@ -341,11 +347,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--node", type=int, default=1)
     ap.add_argument("--realtime", action="store_true", help="advance virtual time with the wall clock")
     args = ap.parse_args(argv)
-    try:
+    with contextlib.suppress(KeyboardInterrupt):     # Ctrl-C: the normal way to stop it
         serve(args.channel, args.listen, args.connect, args.robot, args.seed, args.realtime,
               args.node)
-    except KeyboardInterrupt:
-        pass
     return 0
 
 

@@ -14,6 +14,7 @@ shows whole sessions.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 
@@ -169,10 +170,9 @@ def _router(args) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stopped.append(True))
     print(f"zenoh router listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
     try:
-        while not stopped:
-            time.sleep(0.1)
-    except KeyboardInterrupt:
-        pass
+        with contextlib.suppress(KeyboardInterrupt):     # Ctrl-C: the normal way to stop it
+            while not stopped:
+                time.sleep(0.1)
     finally:
         session.close()
     return 0

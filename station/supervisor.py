@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
 import multiprocessing as mp
 import os
 import signal
@@ -101,16 +102,12 @@ class Supervisor:
             if p is None:
                 continue
             if p.is_alive():
-                try:
+                with contextlib.suppress(ProcessLookupError):    # it exited meanwhile
                     os.kill(p.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
                 p.join(grace_s)
             if p.is_alive():
-                try:
+                with contextlib.suppress(ProcessLookupError):    # it exited meanwhile
                     os.kill(p.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
                 p.join(5.0)
             self.exit_codes[name] = p.exitcode
             _log.info("%s stopped (exit code %s)", name, p.exitcode)
@@ -120,13 +117,13 @@ class Supervisor:
         """SIGKILL every child still running, by pid, and reap it (also from a
         signal handler: no lock; children are added by the main thread only)."""
         for name, p in list(self.procs.items()):
-            try:
+            # gone already, or closed or never started (multiprocessing's ValueError and
+            # AssertionError): nothing is left to kill or reap
+            with contextlib.suppress(ProcessLookupError, ValueError, AssertionError):
                 if p.is_alive():
                     os.kill(p.pid, signal.SIGKILL)
                 p.join(5.0)
                 self.exit_codes.setdefault(name, p.exitcode)
-            except (ProcessLookupError, ValueError, AssertionError):
-                pass
 
     def close(self) -> None:
         self.kill_all()

@@ -18,6 +18,7 @@ Access rules:
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hmac
 import ipaddress
 import json
@@ -223,13 +224,12 @@ class UiServer:
 
     async def _push(self, ws: web.WebSocketResponse) -> None:
         cursor = 0
-        try:
+        # the page went away (closed, reloaded) or the server is stopping
+        with contextlib.suppress(ConnectionResetError, asyncio.CancelledError):
             while not ws.closed:
                 text, cursor = self._snapshot(cursor)
                 await ws.send_str(text)
                 await asyncio.sleep(PUSH_S)
-        except (ConnectionResetError, asyncio.CancelledError):
-            pass
 
     def app(self) -> web.Application:
         app = web.Application(middlewares=[self._guard], client_max_size=MAX_COMMAND_BYTES)
