@@ -17,7 +17,11 @@
    station/in_process.py on the same setpoints (in-process transport and
    python-can's virtual bus). Target: >= 10x real time. Where the wall time
    of a lockstep tick goes (the clock master waiting for the tasks,
-   advancing the plant, publishing) is reported too.
+   advancing the plant, publishing) is reported too, and the CPU time each
+   process spends per 10 ms period of the run (hardware, cpu0, cpu1, cpu2
+   and the recorder, which runs in the supervisor: this benchmark's own
+   process), from /proc over the run (start message to the end), divided
+   by the periods. Ten times real time on 2 cores needs their sum under 2 ms.
 
     .venv/bin/python benchmarks/bench_runtime.py [--realtime-s 60] [--lockstep-s 20] [--runs 3] [--json]
 """
@@ -60,10 +64,38 @@ def probe(seconds: float, nice: int, rt_priority: int, out) -> None:
     out.put(task.stats())
 
 
+PROCESSES = ("hardware", "cpu0", "cpu1", "cpu2")
+_CLK_TCK = None
+
+
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of process ``pid`` so far (/proc/PID/stat)."""
+    import os
+
+    global _CLK_TCK
+    if _CLK_TCK is None:
+        _CLK_TCK = os.sysconf("SC_CLK_TCK")
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK     # utime, stime
+
+
+def cpu_times(run) -> dict:
+    """{process: CPU seconds so far} of the run's four processes and of this
+    one (the supervisor, where the recorder runs)."""
+    import resource
+
+    out = {name: cpu_seconds(run.supervisor.pid(name)) for name in PROCESSES}
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    out["recorder"] = ru.ru_utime + ru.ru_stime
+    return out
+
+
 def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
          rt_priority: int = 0, with_probe: bool = False) -> tuple[dict, dict]:
     """(summary, hardware stats) of one run; the hardware stats get
-    ``startup_s`` and ``run_s`` (wall seconds) of this run, and with
+    ``startup_s`` and ``run_s`` (wall seconds) of this run, ``cpu_s`` (CPU
+    seconds of each process over the run, start-up excluded), and with
     ``with_probe`` the bare 1 kHz probe's stats (``probe``), run alongside."""
     import multiprocessing
 
@@ -79,6 +111,7 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
         t0 = time.perf_counter()
         run.start()
         t1 = time.perf_counter()
+        cpu0 = cpu_times(run)
         if with_probe:
             ctx = multiprocessing.get_context("spawn")
             out = ctx.Queue()
@@ -86,6 +119,7 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
             prober.start()
         run.wait()
         t2 = time.perf_counter()
+        cpu1 = cpu_times(run)
         hw = request(run.session, run.layout.control("hardware"), {"command": "stats"})
         summary = run.stop()
         if prober is not None:
@@ -96,7 +130,8 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
             if prober.is_alive():
                 prober.kill()
         run.close()
-    hw = dict(hw, startup_s=t1 - t0, run_s=t2 - t1)
+    hw = dict(hw, startup_s=t1 - t0, run_s=t2 - t1,
+              cpu_s={k: cpu1[k] - cpu0[k] for k in cpu0})
     return summary, hw
 
 
@@ -131,7 +166,7 @@ def baseline(seconds: float, transport: str) -> float:
 
 def lockstep(seconds: float, runs: int, folder: Path) -> dict:
     speeds, run_s, startup_s, master_s, base_in, base_can, walls = [], [], [], [], [], [], []
-    faults = []
+    faults, cpu = [], []
     for k in range(runs):
         s, hw = _run("lockstep", seconds, folder, f"lockstep{k}")
         run_s.append(hw["run_s"])
@@ -140,12 +175,16 @@ def lockstep(seconds: float, runs: int, folder: Path) -> dict:
         if hw.get("lockstep_wall_s"):
             master_s.append(hw["lockstep_wall_s"])
         walls.append(hw.get("lockstep_wall", {}))
+        cpu.append(hw["cpu_s"])
         faults += s["faults"]
         base_in.append(baseline(seconds, "inprocess"))
         base_can.append(baseline(seconds, "virtual-can"))
     med = statistics.median(speeds)
     per_period = {k: round(statistics.median(w[k] for w in walls) / (seconds * 100) * 1e3, 3)
                   for k in walls[0]} if walls and walls[0] else {}
+    periods = seconds * 100
+    cpu_ms = {k: round(statistics.median(c[k] for c in cpu) / periods * 1e3, 3) for k in cpu[0]}
+    cpu_ms["sum"] = round(sum(cpu_ms.values()), 3)
     return {"runs": runs, "virtual_s": seconds, "speed_median": med, "speeds": speeds,
             "run_s_median": round(statistics.median(run_s), 3),
             "startup_s_median": round(statistics.median(startup_s), 3),
@@ -155,7 +194,7 @@ def lockstep(seconds: float, runs: int, folder: Path) -> dict:
             "baseline_single_process_virtual_can": statistics.median(base_can),
             "ratio_to_inprocess": round(med / statistics.median(base_in), 3),
             "ratio_to_virtual_can": round(med / statistics.median(base_can), 3),
-            "master_ms_per_10ms": per_period, "faults": faults,
+            "master_ms_per_10ms": per_period, "cpu_ms_per_10ms": cpu_ms, "faults": faults,
             "target_met": med >= TARGET_SPEED}
 
 
@@ -216,6 +255,8 @@ def main(argv=None) -> int:
           f"(in-process), {lk['baseline_single_process_virtual_can']:.1f}x (virtual CAN); "
           f"ratios {lk['ratio_to_inprocess']} and {lk['ratio_to_virtual_can']}")
     print(f"  clock master per 10 ms of virtual time (ms): {lk['master_ms_per_10ms']}")
+    print(f"  CPU time per 10 ms period (ms, median of runs; recorder = the supervisor): "
+          f"{lk['cpu_ms_per_10ms']}")
     print(f"  target >= {TARGET_SPEED:g}x: {'met' if lk['target_met'] else 'not met'}")
     return 0
 
