@@ -85,7 +85,13 @@ def cpu_times(run) -> dict:
     one (the supervisor, where the recorder runs)."""
     import resource
 
-    out = {name: cpu_seconds(run.supervisor.pid(name)) for name in PROCESSES}
+    out = {}
+    for name in PROCESSES:
+        pid = run.supervisor.pid(name)
+        try:
+            out[name] = cpu_seconds(pid) if pid is not None else None
+        except FileNotFoundError:       # the process is gone: no figure for it
+            out[name] = None
     ru = resource.getrusage(resource.RUSAGE_SELF)
     out["recorder"] = ru.ru_utime + ru.ru_stime
     return out
@@ -131,7 +137,8 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
                 prober.kill()
         run.close()
     hw = dict(hw, startup_s=t1 - t0, run_s=t2 - t1,
-              cpu_s={k: cpu1[k] - cpu0[k] for k in cpu0})
+              cpu_s={k: None if cpu0[k] is None or cpu1[k] is None else cpu1[k] - cpu0[k]
+                     for k in cpu0})
     return summary, hw
 
 
@@ -183,8 +190,11 @@ def lockstep(seconds: float, runs: int, folder: Path) -> dict:
     per_period = {k: round(statistics.median(w[k] for w in walls) / (seconds * 100) * 1e3, 3)
                   for k in walls[0]} if walls and walls[0] else {}
     periods = seconds * 100
-    cpu_ms = {k: round(statistics.median(c[k] for c in cpu) / periods * 1e3, 3) for k in cpu[0]}
-    cpu_ms["sum"] = round(sum(cpu_ms.values()), 3)
+    cpu_ms = {}
+    for k in cpu[0]:
+        got = [c[k] for c in cpu if c[k] is not None]
+        cpu_ms[k] = round(statistics.median(got) / periods * 1e3, 3) if got else None
+    cpu_ms["sum"] = round(sum(v for v in cpu_ms.values() if v is not None), 3)
     return {"runs": runs, "virtual_s": seconds, "speed_median": med, "speeds": speeds,
             "run_s_median": round(statistics.median(run_s), 3),
             "startup_s_median": round(statistics.median(startup_s), 3),
