@@ -19,7 +19,19 @@
    of a lockstep tick goes (the clock master waiting for the tasks,
    advancing the plant, publishing) is reported too.
 
+3. Start-up: ``Run.start()`` of a lockstep run (spawn of the four
+   processes until all four liveliness tokens and the start are seen), per
+   process the seconds from the spawn to its token and its phases
+   (interpreter, imports, session, plant or emulator answering, ready: the
+   processes' own marks, runtime/startup.py), and ``v15 run --lockstep
+   --duration 10`` whole, as a user runs it (wall seconds, start-up and
+   stop included); medians over ``--runs``. Baselines in the same run: the
+   spawn of an idle child (multiprocessing "spawn", until it has exited)
+   and a bare ``python -c "import zenoh"``. Targets: the four ready in
+   <= 1 s, the 10 s run in <= 2.5 s.
+
     .venv/bin/python benchmarks/bench_runtime.py [--realtime-s 60] [--lockstep-s 20] [--runs 3] [--json]
+    .venv/bin/python benchmarks/bench_runtime.py --skip-realtime --skip-lockstep --startup
 """
 
 from __future__ import annotations
@@ -37,6 +49,8 @@ from benchmarks.common import report  # noqa: E402
 
 TARGET_P99_MS = 1.0
 TARGET_SPEED = 10.0
+TARGET_READY_S = 1.0
+TARGET_RUN10_S = 2.5
 SINE = {"amplitude": [0.2, 0.1, 0.1], "frequency": [0.25, 0.25, 0.25]}
 
 
@@ -159,6 +173,83 @@ def lockstep(seconds: float, runs: int, folder: Path) -> dict:
             "target_met": med >= TARGET_SPEED}
 
 
+def _idle() -> None:
+    """The baseline child: nothing but the spawn itself."""
+
+
+def idle_spawn_s() -> float:
+    """Seconds to spawn a child that does nothing, until it has exited."""
+    import multiprocessing
+
+    t0 = time.perf_counter()
+    p = multiprocessing.get_context("spawn").Process(target=_idle)
+    p.start()
+    p.join()
+    return time.perf_counter() - t0
+
+
+def bare_zenoh_s() -> float:
+    """Seconds of a bare ``python -c "import zenoh"``."""
+    import subprocess
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import zenoh"], check=True)
+    return time.perf_counter() - t0
+
+
+def run10_s(folder: Path) -> float:
+    """Wall seconds of ``v15 run --lockstep --duration 10`` (the CLI, whole)."""
+    import subprocess
+
+    from runtime.run_config import Ports
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "v15hil.cli", "run", "--lockstep", "--duration", "10",
+                    "--record", str(folder / "run10.mcap"), "--overwrite", "--quiet",
+                    "--base-port", str(Ports.free().hardware)], check=True,
+                   stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def startup(runs: int, folder: Path) -> dict:
+    from station.run import Run
+    from runtime.run_config import Ports, RunConfig
+
+    ready, per_proc, phases, idle, zen, run10 = [], {}, {}, [], [], []
+    for k in range(runs):
+        idle.append(idle_spawn_s())
+        zen.append(bare_zenoh_s())
+        cfg = RunConfig(ports=Ports.free(), mode="lockstep", duration_s=0.2, planner="sinewave",
+                        planner_params=SINE)
+        run = Run(cfg, record=folder / f"startup{k}.mcap")
+        try:
+            t0 = time.perf_counter()
+            run.start()
+            ready.append(time.perf_counter() - t0)
+            run.wait()
+            run.stop()
+        finally:
+            run.close()
+        for proc, t in run.ready_s.items():
+            per_proc.setdefault(proc, []).append(t)
+        for proc, st in run.stats.items():
+            for phase, t in (st.get("startup_s") or {}).items():
+                phases.setdefault(proc, {}).setdefault(phase, []).append(t)
+        run10.append(run10_s(folder))
+    med = statistics.median
+    ready_m, idle_m = med(ready), med(idle)
+    return {"runs": runs, "ready_s_median": round(ready_m, 3), "ready_s": [round(x, 3) for x in ready],
+            "process_ready_s_median": {p: round(med(v), 3) for p, v in sorted(per_proc.items())},
+            "phases_s_median": {p: {ph: round(med(v), 3) for ph, v in d.items()}
+                                for p, d in sorted(phases.items())},
+            "baseline_idle_spawn_s": round(idle_m, 3), "baseline_import_zenoh_s": round(med(zen), 3),
+            "ratio_ready_to_idle_spawn": round(ready_m / idle_m, 2),
+            "run10_s_median": round(med(run10), 3), "run10_s": [round(x, 3) for x in run10],
+            "ratio_run10_to_idle_spawn": round(med(run10) / idle_m, 2),
+            "target_ready_met": ready_m <= TARGET_READY_S,
+            "target_run10_met": med(run10) <= TARGET_RUN10_S}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -167,6 +258,8 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=3, help="lockstep runs (median)")
     ap.add_argument("--skip-realtime", action="store_true")
     ap.add_argument("--skip-lockstep", action="store_true")
+    ap.add_argument("--startup", action="store_true",
+                    help="also measure the start-up (--runs times) and a whole 10 s lockstep run")
     ap.add_argument("--nice", type=int, default=0,
                     help="real time: change the processes' niceness (e.g. -10; needs the privilege)")
     ap.add_argument("--rt-priority", type=int, default=0,
@@ -183,6 +276,8 @@ def main(argv=None) -> int:
             results["realtime"] = realtime(args.realtime_s, folder, args.nice, args.rt_priority)
         if not args.skip_lockstep:
             results["lockstep"] = lockstep(args.lockstep_s, args.runs, folder)
+        if args.startup:
+            results["startup"] = startup(args.runs, folder)
         results["load_average_end"] = round(os.getloadavg()[0], 2)
     if args.json:
         report("runtime", results, True)
@@ -204,6 +299,20 @@ def main(argv=None) -> int:
               f"max {t['max_ms']:.3f} ms (no Zenoh, no work: what it misses, the machine missed)")
         print(f"  target p99 <= {TARGET_P99_MS} ms and no missed cycle: "
               f"{'met' if r['target_p99_met'] else 'not met'}")
+    st = results.get("startup")
+    if st is not None:
+        print(f"== start-up, {st['runs']} runs: the four processes ready in {st['ready_s_median']:.3f} s "
+              f"(median; runs {st['ready_s']}), target <= {TARGET_READY_S:g} s: "
+              f"{'met' if st['target_ready_met'] else 'not met'}")
+        print(f"  baseline, same run: idle child spawned and exited {st['baseline_idle_spawn_s']:.3f} s, "
+              f"python -c 'import zenoh' {st['baseline_import_zenoh_s']:.3f} s; ratio "
+              f"{st['ratio_ready_to_idle_spawn']}")
+        for proc, phases in st["phases_s_median"].items():
+            print(f"  {proc:<9} ready {st['process_ready_s_median'].get(proc, float('nan')):.3f} s: "
+                  + ", ".join(f"{ph} {t:.3f}" for ph, t in phases.items()) + " (s since the spawn)")
+        print(f"  v15 run --lockstep --duration 10: {st['run10_s_median']:.3f} s wall (median; runs "
+              f"{st['run10_s']}; ratio to the idle spawn {st['ratio_run10_to_idle_spawn']}), target <= "
+              f"{TARGET_RUN10_S:g} s: {'met' if st['target_run10_met'] else 'not met'}")
     lk = results.get("lockstep")
     if lk is None:
         return 0

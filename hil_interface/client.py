@@ -29,8 +29,12 @@ from hil_interface.registers import (BusError, RegisterOp, RegisterRead, Registe
                                      RegisterWrite)
 from v15base.errors import UserError
 
-__all__ = ["ClientStats", "RegisterClient", "Transport"]
+__all__ = ["READY_PROBE_TIMEOUT_S", "ClientStats", "RegisterClient", "Transport"]
 
+
+# how long one readiness probe of a process that starts waits for the emulator
+# (docs/runtime.md, Start-up)
+READY_PROBE_TIMEOUT_S = 0.1
 
 class Transport(Protocol):
     def exchange(self, ops: Sequence[RegisterOp]) -> list[RegisterResult]: ...
@@ -80,19 +84,33 @@ class RegisterClient:
         self.transact([RegisterWrite(addr, width, value)])[0].checked()
 
     def wait_ready(self, timeout_s: float = 10.0,
-                   probe: RegisterRead = RegisterRead(0x00FC0301, 8)) -> float:
+                   probe: RegisterRead = RegisterRead(0x00FC0301, 8),
+                   probe_timeout_s: float | None = None) -> float:
         """Repeat a harmless read until the emulator answers (a transport that
         connects to another process needs a moment); returns the seconds
         waited. Raises a :class:`BusError` that ``timed_out`` if it never
-        answers."""
+        answers. ``probe_timeout_s``: how long one probe waits for its answer
+        (a transport with a ``timeout_s`` of its own; default that one). A
+        probe sent before the emulator listened is lost, so a short one
+        retries soon where the transport's own timeout (5 s in lockstep)
+        would hold the start-up; a late answer to an earlier probe is
+        discarded as stale."""
         t0 = time.monotonic()
-        while True:
-            error = self.transport.exchange([probe])[0].error
-            if error is None or not error.timed_out:
-                return time.monotonic() - t0
-            if time.monotonic() - t0 > timeout_s:
-                raise BusError.no_response(probe.addr,
-                                           f"emulator did not answer within {timeout_s} s")
+        own = getattr(self.transport, "timeout_s", None)
+        short = probe_timeout_s is not None and own is not None and probe_timeout_s < own
+        if short:
+            self.transport.timeout_s = probe_timeout_s
+        try:
+            while True:
+                error = self.transport.exchange([probe])[0].error
+                if error is None or not error.timed_out:
+                    return time.monotonic() - t0
+                if time.monotonic() - t0 > timeout_s:
+                    raise BusError.no_response(probe.addr,
+                                               f"emulator did not answer within {timeout_s} s")
+        finally:
+            if short:
+                self.transport.timeout_s = own
 
     def close(self) -> None:
         close = getattr(self.transport, "close", None)

@@ -120,9 +120,14 @@ def _base(mode: str):
     return cfg
 
 
-def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = ()):
+def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
+                    connect_wait_ms: int | None = None):
     """A zenoh.Config: peer, the given loopback endpoints, no scouting (or, with
-    ``V15_ZENOH_ROUTER`` set, a client of that router: see the module text)."""
+    ``V15_ZENOH_ROUTER`` set, a client of that router: see the module text).
+    ``connect_wait_ms``: how long opening the session waits for the peers of
+    ``connect`` that are not up yet (Zenoh's ``scouting/delay``, 500 ms by
+    default); a process of a run that finds its peers by their liveliness
+    tokens does not need to wait (0: docs/runtime.md, Start-up)."""
     listen = [check_endpoint(e) for e in listen]
     connect = [check_endpoint(e) for e in connect]
     router = router_from_env()
@@ -131,6 +136,8 @@ def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = ()):
     cfg = _base("peer")
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    if connect_wait_ms is not None:
+        cfg.insert_json5("scouting/delay", json.dumps(int(connect_wait_ms)))
     return cfg
 
 

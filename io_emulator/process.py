@@ -36,6 +36,7 @@ from hil_interface.addresses import HAND_CONTROLLER
 from hil_interface.transports.zenoh_can import ZenohCanBus
 from io_emulator.hardware import HardwareEmulator
 from io_emulator.server import CanRegisterServer
+from runtime import startup
 from runtime.lockstep_clock import ClockMaster
 from runtime.messages import WorldRequest, convert
 from runtime.node import Node, quiet_garbage_collector
@@ -61,6 +62,7 @@ class HardwareProcess:
         self.emu = HardwareEmulator(cfg.robot, q_start=cfg.q_start, seed=cfg.seed,
                                     faults=cfg.faults or None,
                                     plant_overrides=cfg.plant_overrides or None)
+        startup.mark("plant")
         self.buses = {}
         self.servers = {}
         try:

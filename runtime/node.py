@@ -30,6 +30,7 @@ import zenoh
 from hil_interface.zenoh_config import loopback_config
 from runtime.lockstep_clock import ClockParticipant, SeqTracker
 from runtime.messages import ControlRequest, MessageRefused, Start, convert, parse
+from runtime import startup
 from runtime.pacing import RealtimeScheduler, Task, set_priority
 from runtime.run_config import RunConfig
 from runtime.zenoh_layout import (CountedPublisher, Layout, RequestFailed, close_session, decode,
@@ -109,7 +110,10 @@ class Node:
         self._inbox_lock = threading.Lock()
         self._signalled = False
         listen, connect = config.ports.session(name)
-        self.session = zenoh.open(loopback_config(listen, connect))
+        # no 0.5 s wait for peers not up yet: the others are found by their
+        # liveliness tokens (the supervisor's is waited for below)
+        self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0))
+        startup.mark("session")
         self._events = self.counted(self.layout.events(name), "event")
         self._stats_pub = self.session.declare_publisher(self.layout.stats(name),
                                                       **qos("event", json=True))
@@ -124,6 +128,11 @@ class Node:
         self.on_control("stats", lambda msg: self.stats())
         self.on_control("stop", self._stop_request)
         self.on_control("ping", lambda msg: {"ok": True, "process": name, "pid": os.getpid()})
+        if config.supervised:
+            # the supervisor (up before its children) records what this process
+            # publishes from now on: connected to it, as the session's old
+            # 0.5 s wait for its peers made sure (never longer than that)
+            self.wait_alive(["supervisor"], 0.5)
 
     # ---- publishing ----
 
@@ -369,7 +378,7 @@ class Node:
 
     def stats(self) -> dict:
         d = {"process": self.name, "t_ms": self.time.now_ms(), "mode": self.config.mode,
-             "tasks": self.task_stats()}
+             "tasks": self.task_stats(), "startup_s": startup.marks()}
         for fn in self._stats_extra:
             d.update(fn())
         return d
@@ -416,7 +425,10 @@ class Node:
     def declare_ready(self) -> None:
         """The liveliness token: the others see this process (and its death)."""
         if self._ready_token is None:
+            startup.mark("built")
             self._ready_token = self.session.liveliness().declare_token(self.layout.alive(self.name))
+            startup.mark("ready")
+            _log.info("start-up (seconds since the spawn): %s", startup.timeline())
 
     def apply_priority(self) -> None:
         """Real time: change this process's niceness by ``config.nice``, and

@@ -118,6 +118,8 @@ class Run:
         self.external = None                 # ExternalWatch of --external programs
         self._entities: list = []
         self.alive: set[str] = set()
+        self.spawned_at: float | None = None          # monotonic, just before the first spawn
+        self.ready_s: dict[str, float] = {}           # process -> seconds from then to its token
         self.lost: list[tuple[str, int]] = []        # (process, t_ms) died before the stop
         self.stats: dict[str, dict] = {}
         self.start_message: dict | None = None
@@ -166,6 +168,8 @@ class Run:
                                        process_lost=proc)
         else:
             self.alive.add(proc)
+            if self.spawned_at is not None and proc not in self.ready_s:
+                self.ready_s[proc] = round(time.monotonic() - self.spawned_at, 4)
 
     def _on_stats(self, sample) -> None:
         try:
@@ -213,7 +217,8 @@ class Run:
                                       clock="virtual" if cfg.lockstep else "wall")
         try:
             listen, connect = cfg.ports.session("supervisor")
-            self.session = zenoh.open(loopback_config(listen, connect))
+            # the children are not up yet: no wait for them (they connect to it)
+            self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0))
             self._entities.append(self.session.liveliness().declare_token(lay.alive("supervisor")))
             self._entities.append(self.session.liveliness().declare_subscriber(
                 lay.all_alive, self._on_alive, history=True))
@@ -221,6 +226,7 @@ class Run:
             self._entities.append(self.session.declare_subscriber(lay.start, self._on_start))
             self.recorder = RunRecorder(self.session, lay, self.writer, cfg.lockstep,
                                         on_message=self._on_message)
+            self.spawned_at = time.monotonic()
             for name in START_ORDER:
                 if name not in cfg.external:
                     self.supervisor.spawn(name)

@@ -19,8 +19,10 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import time
 
 from controller.processes import process_main
+from runtime import startup
 from runtime.run_config import RunConfig
 from v15base import log
 from v15base.child_process import die_with_parent
@@ -31,8 +33,11 @@ __all__ = ["Supervisor", "child_main"]
 _log = log.logger("station")
 
 
-def child_main(name: str, config: RunConfig) -> None:
-    """Entry point of a spawned child: the process ``name`` of the run."""
+def child_main(name: str, config: RunConfig, spawned_at: float | None = None) -> None:
+    """Entry point of a spawned child: the process ``name`` of the run
+    (``spawned_at``: the supervisor's monotonic time of the spawn)."""
+    startup.set_spawned(spawned_at)
+    startup.mark("interpreter")     # Python started, this module and its imports loaded
     log.configure(name)          # the level and the run's log file come through the environment
     spawner = mp.parent_process()
     parent = spawner.pid if spawner is not None else os.getppid()
@@ -48,7 +53,9 @@ def child_main(name: str, config: RunConfig) -> None:
     sys.stdout = sys.stderr
     code = 1
     try:
-        code = int(process_main(name)(config) or 0)
+        main = process_main(name)
+        startup.mark("imported")
+        code = int(main(config) or 0)
     except KeyboardInterrupt:
         code = 130
     except UserError as exc:    # one line on stderr, the supervisor reports it
@@ -70,7 +77,8 @@ class Supervisor:
 
     def spawn(self, name: str) -> int:
         """Start process ``name``; its pid."""
-        p = self._ctx.Process(target=child_main, args=(name, self.config), name=f"v15-{name}")
+        p = self._ctx.Process(target=child_main, args=(name, self.config, time.monotonic()),
+                                name=f"v15-{name}")
         p.start()
         self.procs[name] = p
         _log.info("%s started (pid %d)", name, p.pid)

@@ -53,10 +53,11 @@ from controller.law import law_devices, law_names, law_parameters, make_law
 from controller.master import OperatorMessages
 from controller.processes.devices import DeviceControl
 from hil_interface import addresses as A
-from hil_interface.client import RegisterClient
+from hil_interface.client import READY_PROBE_TIMEOUT_S, RegisterClient
 from hil_interface.registers import RegisterWrite
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus
+from runtime import startup
 from runtime.messages import ControllerRequest, ForceSample, ParametersRequest, Setpoint, convert
 from runtime.node import Node
 from runtime.pacing import Task
@@ -82,7 +83,8 @@ class Cpu2Process:
         self.node = node
         cfg = self.config = node.config
         lay = node.layout
-        bus = ZenohCanBus(channel=lay.can_channel("cpu2"), connect=[cfg.ports.can("cpu2")])
+        bus = ZenohCanBus(channel=lay.can_channel("cpu2"), connect=[cfg.ports.can("cpu2")],
+                          connect_wait_ms=0)   # it probes until the emulator answers
         self.client = RegisterClient(CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True))
         self.force_area = ForceArea()
         self.force_refused = 0
@@ -94,7 +96,8 @@ class Cpu2Process:
         self.switches = 0
         self._law_cycles = -1
         try:
-            self.client.wait_ready(timeout_s=60.0)
+            self.client.wait_ready(timeout_s=60.0, probe_timeout_s=READY_PROBE_TIMEOUT_S)
+            startup.mark("emulator")
             if not cfg.lockstep:          # lockstep: virtual time waits for a switch
                 self._warm_up(but=cfg.controller)
             law = self._build_law(cfg.controller, cfg.controller_params)

@@ -190,11 +190,15 @@ class ZenohCanBus(BusABC):
         (none by then: :class:`ZenohCanConfigError`).
     :param relay: be the channel's hub: forward the frames received from one
         peer to the others (see the module text).
+    :param connect_wait_ms: how long opening the bus waits for the peers of
+        ``connect`` not up yet (default Zenoh's 500 ms; 0 for a bus whose
+        user retries until the other side answers).
     """
 
     def __init__(self, channel: Any = "v15/can0", can_filters=None, listen=(), connect=(),
                  receive_own_messages: bool = False, wait_for_peer_s: float = 0.0,
-                 relay: bool = False, **kwargs: object) -> None:
+                 relay: bool = False, connect_wait_ms: int | None = None,
+                 **kwargs: object) -> None:
         import zenoh
 
         channel = str(channel)
@@ -227,7 +231,7 @@ class ZenohCanBus(BusABC):
         self._receiver = None
         self._can_protocol = CanProtocol.CAN_20
         try:
-            self._session = zenoh.open(loopback_config(listen, connect))
+            self._session = zenoh.open(loopback_config(listen, connect, connect_wait_ms))
         except Exception as exc:  # noqa: BLE001 - e.g. the listen port is taken
             raise ZenohCanConfigError(f"zenoh CAN bus {channel}: cannot open its session on "
                                       f"{', '.join(listen + connect) or 'no endpoint'} "
@@ -258,14 +262,16 @@ class ZenohCanBus(BusABC):
                     f"zenoh CAN bus {channel}: no peer within {wait_for_peer_s:g} s on "
                     f"{', '.join(connect + listen) or 'no endpoint'} (is the other side running?)")
         elif connect and router_from_env() is None:
-            self._peer_check = threading.Timer(1.0, self._check_peer, args=(connect,))
+            # a bus that opened without waiting (its user retries) is told later
+            after = 1.0 if connect_wait_ms is None else 5.0
+            self._peer_check = threading.Timer(after, self._check_peer, args=(connect, after))
             self._peer_check.daemon = True
             self._peer_check.start()
 
-    def _check_peer(self, connect) -> None:
+    def _check_peer(self, connect, after: float = 1.0) -> None:
         if not self._is_shutdown and self.peers() == 0:
-            log.warning("zenoh CAN bus %s: no peer reachable at %s after 1 s (still trying)",
-                        self.channel, ", ".join(connect))
+            log.warning("zenoh CAN bus %s: no peer reachable at %s after %g s (still trying)",
+                        self.channel, ", ".join(connect), after)
 
     _live = 0
     _live_lock = threading.Lock()

@@ -17,9 +17,10 @@ from controller.processes.cpu0.force_sensor_server import ForceSensorServer
 from controller.processes.cpu0.hand_controller_server import HandControllerServer
 from controller.processes.cpu0.motor_state_server import MotorStateServer
 from controller.processes.cpu0.rti600_server import Rti600Server
-from hil_interface.client import RegisterClient
+from hil_interface.client import READY_PROBE_TIMEOUT_S, RegisterClient
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus
+from runtime import startup
 from runtime.messages import Reply, convert
 from runtime.node import Node
 from runtime.run_config import RunConfig
@@ -35,10 +36,12 @@ class Cpu0Process:
         self.node = node
         cfg = node.config
         lay = node.layout
-        bus = ZenohCanBus(channel=lay.can_channel("cpu0"), connect=[cfg.ports.can("cpu0")])
+        bus = ZenohCanBus(channel=lay.can_channel("cpu0"), connect=[cfg.ports.can("cpu0")],
+                          connect_wait_ms=0)   # it probes until the emulator answers
         client = RegisterClient(CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True))
         try:
-            client.wait_ready(timeout_s=60.0)
+            client.wait_ready(timeout_s=60.0, probe_timeout_s=READY_PROBE_TIMEOUT_S)
+            startup.mark("emulator")
         except Exception:
             client.close()
             raise
