@@ -307,8 +307,9 @@ def main(argv=None) -> int:
         print(f"  baseline, same run: idle child spawned and exited {st['baseline_idle_spawn_s']:.3f} s, "
               f"python -c 'import zenoh' {st['baseline_import_zenoh_s']:.3f} s; ratio "
               f"{st['ratio_ready_to_idle_spawn']}")
-        for proc, phases in st["phases_s_median"].items():
-            print(f"  {proc:<9} ready {st['process_ready_s_median'].get(proc, float('nan')):.3f} s: "
+        for proc, ready_s in st["process_ready_s_median"].items():
+            phases = st["phases_s_median"].get(proc, {})
+            print(f"  {proc:<9} ready {ready_s:.3f} s: "
                   + ", ".join(f"{ph} {t:.3f}" for ph, t in phases.items()) + " (s since the spawn)")
         print(f"  v15 run --lockstep --duration 10: {st['run10_s_median']:.3f} s wall (median; runs "
               f"{st['run10_s']}; ratio to the idle spawn {st['ratio_run10_to_idle_spawn']}), target <= "
