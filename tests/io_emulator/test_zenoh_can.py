@@ -248,31 +248,32 @@ def test_a_direct_server_answers_a_pipelined_exchange(hw, endpoint):
 
 def test_a_cpu_starting_before_the_emulator_finds_it_at_once(hw, endpoint):
     """A CPU whose bus opens before the hardware listens (no wait for the
-    peer, lockstep's 5 s exchange timeout) probes every 0.1 s: it finds the
-    emulator soon after it listens, not a lost probe's 5 s later."""
+    peer, a long exchange timeout as lockstep's 5 s) probes every 0.1 s: it
+    finds the emulator soon after it listens, not a lost probe's timeout
+    later (20 s here, so that a loaded machine cannot blur the two)."""
     import threading
 
     from hil_interface.client import READY_PROBE_TIMEOUT_S
     from io_emulator.server import CanRegisterServer
 
     client_bus = ZenohCanBus(channel="test/early", connect=[endpoint], connect_wait_ms=0)
-    transport = CanTransport(client_bus, timeout_s=5.0)
+    transport = CanTransport(client_bus, timeout_s=20.0)
     client = RegisterClient(transport)
     waited = []
     probe = threading.Thread(target=lambda: waited.append(
-        client.wait_ready(timeout_s=30.0, probe_timeout_s=READY_PROBE_TIMEOUT_S)))
+        client.wait_ready(timeout_s=60.0, probe_timeout_s=READY_PROBE_TIMEOUT_S)))
     probe.start()
     time.sleep(0.3)                          # the first probes go nowhere
     server_bus = ZenohCanBus(channel="test/early", listen=[endpoint])
     server = CanRegisterServer(hw, server_bus).start(direct=True)
     t_listen = time.monotonic()
     try:
-        probe.join(30.0)
+        probe.join(60.0)
         assert waited, "the emulator was never found"
         found_after = time.monotonic() - t_listen
         assert waited[0] >= 0.3
-        assert found_after < 4.0, found_after     # a lost probe at 5 s would take >= 4.7 s
-        assert transport.timeout_s == 5.0         # the exchanges after it wait as configured
+        assert found_after < 10.0, found_after    # a lost probe would take >= 19.7 s
+        assert transport.timeout_s == 20.0        # the exchanges after it wait as configured
         assert client.read(A.STATUS_CARD0, 8) is not None
     finally:
         server.stop()
