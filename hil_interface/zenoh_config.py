@@ -27,6 +27,8 @@ import re
 import socket
 from typing import Iterable
 
+import zenoh
+
 from v15base.errors import UserError
 
 __all__ = ["ROUTER_ENV", "check_endpoint", "check_router_endpoint", "client_config", "free_port",
@@ -108,8 +110,6 @@ def router_from_env() -> str | None:
 
 
 def _base(mode: str):
-    import zenoh
-
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")

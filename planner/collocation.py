@@ -49,6 +49,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import minimize
 
 from controller.setpoint_file import read_setpoints
 from planner.collocation_dynamics import SymbolicDrives, rnea_symbolic
@@ -138,7 +139,7 @@ class _Model:
     """The problem's per-point model as CasADi functions."""
 
     def __init__(self, problem, eps: float) -> None:
-        import casadi as ca
+        import casadi as ca  # deferred: start-up cost (casadi ~0.2 s), only collocation needs it
 
         robot = problem.robot
         J = problem.n_joints
@@ -224,7 +225,7 @@ class Collocation(Optimizer):
     def _solve(self, problem, N: int, eps: float, guess: TimeDomainTrajectory,
                rests: bool = False, warm: bool = True):
         """One NLP on N intervals from the guess: (trajectory, figures)."""
-        import casadi as ca
+        import casadi as ca  # deferred: start-up cost (casadi ~0.2 s), only collocation needs it
 
         J = problem.n_joints
         model = _Model(problem, eps)
@@ -504,8 +505,6 @@ class Collocation(Optimizer):
         the optimum and polished instead starts far above it: 802 J on 9
         knots, 629 J on 17 against the optimum's 568 J, and its Powell never
         got back.)"""
-        from scipy.optimize import minimize
-
         start = ev.evaluate(trajectory)
         if not hasattr(trajectory, "spline"):
             return trajectory, start

@@ -208,7 +208,7 @@ def open_executor(kind: str = "local", workers: int | None = None,
         return
     if not scheduler:
         raise ExecutorError("--executor dask needs --scheduler ADDRESS (tcp://host:port)")
-    try:
+    try:   # optional dependency: the dask extra
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - a dependency of the project
         raise ExecutorError(f"--executor dask needs the 'distributed' package ({exc})") from None

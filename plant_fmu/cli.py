@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from plant_fmu.build import build_fmu
+from v15base.errors import UserError
 
 __all__ = ["register"]
 
@@ -37,8 +38,6 @@ def _urdf(args) -> int:
 
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from robot_model.urdf import urdf
-    from v15base.errors import UserError
-
     text = urdf(args.robot)
     if args.out:
         try:

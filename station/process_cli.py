@@ -17,6 +17,8 @@ import argparse
 import contextlib
 import json
 import os
+import signal
+import time
 
 from runtime.run_config import PLANNERS, Ports, RunConfig
 from v15base import log
@@ -118,6 +120,7 @@ def config_from_args(args, supervised: bool) -> RunConfig:
     (``impedance_params``, when the parser has it) gives the law's
     parameters, checked here (a UserError naming a bad one)."""
     if args.zenoh_router:
+        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
         from hil_interface.zenoh_config import ROUTER_ENV, check_router_endpoint
 
         os.environ[ROUTER_ENV] = check_router_endpoint(args.zenoh_router)
@@ -147,7 +150,8 @@ def config_from_args(args, supervised: bool) -> RunConfig:
 def _process(args) -> int:
     if args.name == "router":
         return _router(args)
-    from controller.processes import process_main
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from station.processes import process_main
     from station.run import prepare
 
     cfg = prepare(config_from_args(args, supervised=False), need_end=args.name == "hardware")
@@ -157,9 +161,8 @@ def _process(args) -> int:
 
 def _router(args) -> int:
     """A Zenoh router (the multi-host hub) until Ctrl-C."""
-    import signal
-    import time
 
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     import zenoh
 
     from hil_interface.zenoh_config import router_config

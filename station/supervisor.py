@@ -22,7 +22,7 @@ import signal
 import sys
 import time
 
-from controller.processes import process_main
+from station.processes import process_main
 from runtime import startup
 from runtime.run_config import RunConfig
 from v15base import log

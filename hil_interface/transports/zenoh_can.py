@@ -62,6 +62,7 @@ import time
 from typing import Any, Optional
 
 import can
+import zenoh
 from can.bus import BusABC, CanProtocol
 
 from hil_interface.zenoh_config import check_endpoint, loopback_config, router_from_env
@@ -199,8 +200,6 @@ class ZenohCanBus(BusABC):
                  receive_own_messages: bool = False, wait_for_peer_s: float = 0.0,
                  relay: bool = False, connect_wait_ms: int | None = None,
                  **kwargs: object) -> None:
-        import zenoh
-
         channel = str(channel)
         if not channel or any(c in channel for c in "*$?#") or channel.startswith("/") \
                 or channel.endswith("/"):

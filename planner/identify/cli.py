@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from v15base.errors import UserError
 from v15base.json_text import json_text
 
 __all__ = ["print_identification", "register"]
@@ -44,8 +45,6 @@ def _identify(args) -> int:
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from planner.identify.identify import identify
     from planner.validation.report import progress_printer
-    from v15base.errors import UserError
-
     if args.from_ and args.truth is not None:
         raise UserError("--from fits recordings that exist: it takes no --truth")
     say = progress_printer(args.quiet or args.json)

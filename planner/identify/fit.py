@@ -52,6 +52,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from robot_model.parameters import inertia_matrix, load_robot
 from robot_model.pinocchio_model import build_model
@@ -108,8 +109,6 @@ class _Arm:
     """The known part of the model: pinocchio arm of the nominal robot."""
 
     def __init__(self, robot) -> None:
-        import pinocchio as pin
-
         self.pin = pin
         self.robot = robot
         self.model = build_model(robot)

@@ -19,7 +19,7 @@ __all__ = ["identification_plots"]
 
 
 def identification_plots(ident, out_dir) -> list[Path]:
-    import matplotlib
+    import matplotlib   # optional start-up cost (matplotlib ~1.6 s): only --plot draws
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

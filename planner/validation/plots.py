@@ -43,7 +43,7 @@ def _series(v):
 
 
 def report_plots(report, out_dir) -> list[Path]:
-    import matplotlib
+    import matplotlib   # optional start-up cost (matplotlib ~1.6 s): only --plot draws
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
