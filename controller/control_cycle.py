@@ -246,6 +246,21 @@ class ControlCycle:
     def mode(self) -> Mode:
         return self.master.mode
 
+    def next_transaction(self) -> list[RegisterOp] | None:
+        """The op list the next :meth:`step` starts with: its read transaction
+        (with the home status while homing), or None while the cards are not
+        initialised (the step then writes first). A cycle's process image."""
+        if not self._initialised:
+            return None
+        return self._read_ops_homing if self._want_home_status else self._read_ops
+
+    def output_registers(self) -> list[tuple[int, int]]:
+        """(addr, width) of every register the write transaction may write."""
+        regs = [(a, 16) for a in self._drivers]
+        regs += [(A.SERVO_ENABLE_CARD0, 8), (A.SERVO_ENABLE_CARD1, 8), (A.HOME_LATCH_CARD0, 8)]
+        regs += [(a, 8) for a in encode_outputs(self._output_levels(servo_on=False))]
+        return regs
+
     @property
     def jump_limit(self) -> int:
         return max_counts_per_cycle(self.robot, self.period_ms / 1000.0, self.jump_margin)

@@ -87,12 +87,14 @@ def stop_conversion(client) -> None:
     _checked(client.transact([RegisterRead(A.AD_STOP, 16)]))
 
 
+RAW_READ_OPS = ([RegisterRead(A.RD_START, 16)] + [RegisterRead(a, 16) for a in A.FORCE_DATA_WORDS]
+                + [RegisterRead(A.RD_STOP, 16)])
+
+
 def read_raw(client) -> list[int]:
     """The eight raw values (signed), taken under RD_Start / RD_Stop in one
-    transaction; a refused access raises its BusError."""
-    ops = ([RegisterRead(A.RD_START, 16)] + [RegisterRead(a, 16) for a in A.FORCE_DATA_WORDS]
-           + [RegisterRead(A.RD_STOP, 16)])
-    res = _checked(client.transact(ops))
+    transaction (``RAW_READ_OPS``); a refused access raises its BusError."""
+    res = _checked(client.transact(RAW_READ_OPS))
     return [v - 0x10000 if v & 0x8000 else v for v in res[1:9]]
 
 

@@ -144,7 +144,7 @@ class HardwareEmulator:
         fb = self.force_board
         regs.append(Register(A.RTI600_BASE, 16, "w", "rti600_select",
                              lambda v: self.rti600.select(v, t(), A.RTI600_BASE),
-                             "RTI-600 channel select / start conversion"))
+                             "RTI-600 channel select / start conversion", checks_values=True))
         regs.append(Register(A.RTI600_BASE, 16, "r", "rti600_data",
                              lambda: self.rti600.read(t()), "RTI-600 busy (D15) / data"))
         for i, a in enumerate(A.FORCE_DATA_WORDS):

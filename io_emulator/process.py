@@ -52,6 +52,32 @@ _log = log.logger("hardware")
 CAN_CLIENTS = ("cpu0", "cpu2")
 
 
+class ImageSide:
+    """The hardware's side of the process image (hil_interface.process_image)
+    for the clock master: each CPU's declared transactions and batched
+    writes go to the register server of its own bus, through the same access
+    path as its CAN frames."""
+
+    def __init__(self, servers: dict, event) -> None:
+        self.servers = servers
+        self.event = event
+
+    def run(self, process: str, ops) -> list | None:
+        server = self.servers.get(process)
+        return None if server is None else server.run_image(ops)
+
+    def write(self, process: str, writes) -> None:
+        server = self.servers.get(process)
+        errors = ["no register server"] if server is None else server.apply_writes(writes)
+        if errors:
+            self.event("fault", f"batched writes of {process} refused: {'; '.join(errors)}",
+                       server=process)
+
+    def confirm(self, process: str, outputs) -> list:
+        server = self.servers.get(process)
+        return [] if server is None else server.confirm_outputs(outputs)
+
+
 class HardwareProcess:
     """The emulator, its CAN servers and its clock in one process."""
 
@@ -270,7 +296,8 @@ class HardwareProcess:
         self.master = ClockMaster(
             node.session, node.layout, advance=self.emu.advance, on_time=self._publish_time,
             next_own=lambda t: (t // step + 1) * step, own_counts=node.counts, event=node.event,
-            duration_ms=cfg.duration_ms, task_timeout_s=cfg.task_timeout_s)
+            duration_ms=cfg.duration_ms, task_timeout_s=cfg.task_timeout_s,
+            image=ImageSide(self.servers, node.event) if cfg.process_image else None)
         node.add_stats(lambda: {"ticks": self.master.ticks,
                                 "lockstep_wall": {k: round(v, 4)
                                                   for k, v in self.master.wall.items()}})

@@ -39,6 +39,7 @@ class Register:
     name: str
     hook: Callable
     description: str = ""
+    checks_values: bool = False     # a write hook that may refuse a value (BusErrorCode.VALUE)
 
     def __post_init__(self) -> None:
         if not 0 <= self.address <= ADDRESS_MAX:
@@ -84,6 +85,8 @@ class RegisterMap:
                                  f"{reg.address:#010x}/{reg.width}/{reg.direction}")
             table[key] = reg.hook
             self._by_address.setdefault(reg.address, []).append(reg)
+        self._certain = frozenset((r.address, r.width) for r in self.registers
+                                  if r.direction == "w" and not r.checks_values)
 
     def read(self, addr: int, width: int) -> int:
         hook = self._readers.get((addr, width))
@@ -96,6 +99,11 @@ class RegisterMap:
         if hook is None:
             raise self.refusal(addr, width, "w")
         hook(check_value(addr, width, value))
+
+    def certain_write(self, addr, width) -> bool:
+        """A write of any value of this width (masked to it) succeeds: a
+        writable register of that width whose hook refuses no value."""
+        return (addr, width) in self._certain
 
     def refusal(self, addr, width, direction: str) -> BusError:
         """The bus error of an access that resolves to no register."""

@@ -57,6 +57,7 @@ class ServerStats:
     ignored: int = 0       # frames not for us (other protocol, node, or a response)
     device_errors: int = 0  # requests whose register raised an unexpected exception
     server_errors: int = 0  # serving loop errors survived (logged)
+    image_accesses: int = 0  # accesses through the process image (lockstep)
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -134,22 +135,13 @@ class CanRegisterServer:
                 head, addr, value, error = ((P.STATUS_ERROR << 4) | (exc.width_code & 0x0F),
                                             exc.addr, 0, int(BusErrorCode.MALFORMED))
             else:
-                try:
-                    if op == P.OP_READ:
-                        value = emu.map.read(addr, width)
-                        head = 0x10 | (width >> 3)      # STATUS_READ_OK, width code
-                    else:
-                        emu.map.write(addr, width, value)
-                        head = 0x20 | (width >> 3)      # STATUS_WRITE_OK, width code
-                    error = 0
-                except BusError as exc:
-                    stats.bus_errors += 1
-                    head, value, error = 0xF0 | (width >> 3), 0, int(exc.code)
-                except Exception:       # one register's fault must not end the server
-                    stats.device_errors += 1
-                    _log.exception("node %d: %s of %#010x/%d failed", self.node,
-                                   "read" if op == P.OP_READ else "write", addr, width)
-                    head, value, error = 0xF0 | (width >> 3), 0, int(BusErrorCode.DEVICE)
+                got, error = self._access(op, addr, width, value)
+                if error:
+                    head, value = 0xF0 | (width >> 3), 0    # STATUS_ERROR, width code
+                elif op == P.OP_READ:
+                    head, value = 0x10 | (width >> 3), got  # STATUS_READ_OK
+                else:
+                    head = 0x20 | (width >> 3)              # STATUS_WRITE_OK, value echoed
             delay = (max((s.params["delay_ms"] for s in emu.faults.of("can_delay")), default=0)
                      if faulty else 0)
             now = emu.time_ms
@@ -161,6 +153,72 @@ class CanRegisterServer:
         else:
             out.append(reply)
         return True
+
+    def _access(self, op: int, addr: int, width: int, value: int) -> tuple[int | None, int]:
+        """One access with the protocol's semantics (the emulator's lock held):
+        (the value read or None, the error code or 0). Both paths - CAN frames
+        and the process image - serve through here."""
+        emu = self.emulator
+        try:
+            if op == P.OP_READ:
+                return emu.map.read(addr, width), 0
+            emu.map.write(addr, width, value)
+            return None, 0
+        except BusError as exc:
+            self.stats.bus_errors += 1
+            return None, int(exc.code)
+        except Exception:       # one register's fault must not end the server
+            self.stats.device_errors += 1
+            _log.exception("node %d: %s of %#010x/%d failed", self.node,
+                           "read" if op == P.OP_READ else "write", addr, width)
+            return None, int(BusErrorCode.DEVICE)
+
+    # ---- the process image (lockstep; hil_interface.process_image) ----
+
+    def image_blocked(self) -> bool:
+        """No image while CAN faults act: a ``can_drop`` or ``can_delay`` fault
+        active, or delayed responses still held - every access then goes
+        through the frames, where the faults are."""
+        faults = self.emulator.faults
+        return bool(self._held or faults.of("can_drop") or faults.of("can_delay"))
+
+    def run_image(self, ops) -> list | None:
+        """Run a declared transaction at the emulator's time, op by op with
+        the protocol's semantics; its results in wire form (None: no image
+        now, :meth:`image_blocked`)."""
+        out: list = []
+        with self._serving, self.emulator.lock:
+            if self.image_blocked():
+                return None
+            stats = self.stats
+            for op in ops:
+                stats.image_accesses += 1
+                if len(op) == 2:
+                    value, error = self._access(P.OP_READ, op[0], op[1], 0)
+                else:
+                    value, error = self._access(P.OP_WRITE, op[0], op[1], op[2])
+                out.append(-error if error else value)
+        return out
+
+    def apply_writes(self, writes) -> list[str]:
+        """The writes a task batched with its done (wire form), in order; the
+        refusals, which a confirmed output never gives (logged)."""
+        errors = []
+        with self._serving, self.emulator.lock:
+            self.stats.image_accesses += len(writes)
+            for addr, width, value in writes:
+                _, error = self._access(P.OP_WRITE, addr, width, value)
+                if error:
+                    errors.append(str(BusError.from_code(addr, error)))
+        for e in errors:
+            _log.error("node %d: a batched write was refused: %s", self.node, e)
+        return errors
+
+    def confirm_outputs(self, outputs) -> list[list[int]]:
+        """Of ``outputs`` ([addr, width] pairs), those a write of any value of
+        that width always succeeds on (batched writes need no answer)."""
+        certain = self.emulator.map.certain_write
+        return [[a, w] for a, w in outputs if certain(a, w)]
 
     def serve_records(self, records) -> int:
         """Serve the frame records of one received Zenoh sample - ``(timestamp,

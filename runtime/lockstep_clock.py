@@ -30,6 +30,14 @@ exactly the messages of the ticks before t, whatever the network did: a
 message sent in tick t is seen from the next tick on. That rule, not arrival
 order, decides every input, which makes the run repeatable.
 
+The process image (hil_interface.process_image): a done may declare, per
+task, the transaction that task's next tick starts with (``"image": {task:
+[[addr, width(, value)], ...] | null}``); the master has the hardware run it
+when it publishes that tick, and the tick carries the results (``"image":
+{task: [result, ...]}``); a done's ``"writes"`` are applied, in order,
+before the clock moves on. The registers a process may batch writes to are
+confirmed once by an ``"outputs"`` registration.
+
 The recorder, which only needs the counts, gets them on ``clock/tick`` at
 most once per ``mark_ms`` of virtual time (it writes the messages of all the
 ticks up to a mark sorted by time stamp, so fewer marks give the same file).
@@ -127,14 +135,21 @@ class ClockMaster:
         (the master's own schedule, e.g. plant samples).
     :param own_counts: the master process's own counted streams.
     :param event: ``event(kind, text)`` reports to the run's events.
+    :param image: the process image's hardware side, or None (no image: every
+        access goes through the register protocol): ``image.run(process, ops)``
+        the results of a declared transaction now (None: not now),
+        ``image.write(process, writes)`` the batched writes,
+        ``image.confirm(process, outputs)`` the registers confirmed for them.
     """
 
     def __init__(self, session, layout: Layout, advance: Callable[[int], None],
                  on_time: Callable[[int], None], next_own: Callable[[int], int],
                  own_counts: Callable[[], dict], event: Callable[..., None],
                  duration_ms: int | None = None, task_timeout_s: float = 30.0,
-                 mark_ms: int = 100) -> None:
+                 mark_ms: int = 100, image=None) -> None:
         self._zenoh = zenoh
+        self.image = image
+        self.images: dict[tuple[str, str], list] = {}    # (process, task) -> declared ops
         self.session = session
         self.layout = layout
         self.advance = advance
@@ -185,6 +200,15 @@ class ClockMaster:
         with self._step:
             if msg.t_ms != self._tick_t or msg.process not in self._waiting:
                 return
+            if self.image is not None:
+                proc = msg.process
+                if msg.writes:
+                    self.image.write(proc, msg.writes)
+                for task, ops in msg.image.items():
+                    if ops is None:
+                        self.images.pop((proc, task), None)
+                    else:
+                        self.images[(proc, task)] = ops
             self._merge(msg.seq)
             self._waiting.discard(msg.process)
             if not self._waiting:
@@ -206,6 +230,11 @@ class ClockMaster:
     def _on_register(self, query) -> None:
         try:
             msg = parse(query.payload, Register)
+            if msg.op == "outputs":
+                confirmed = ([] if self.image is None
+                             else self.image.confirm(msg.process, msg.outputs))
+                reply(query, self.layout.register, {"ok": True, "outputs": confirmed})
+                return
             if msg.op == "add":
                 if not isinstance(msg.period_ms, int):
                     raise MessageRefused("register message refused: period_ms: missing")
@@ -232,12 +261,14 @@ class ClockMaster:
                 self.tasks[key] = Task(key[1], msg.period_ms, lambda t: None, msg.phase_ms)
             else:
                 self.tasks.pop(key, None)
+                self.images.pop(key, None)
             for k, v in msg.seq.items():
                 if v > self.seq.get(k, 0):
                     self.seq[k] = v
         gone = sorted({k[0] for k in self.tasks if k[0] in dead})
         for key in [k for k in self.tasks if k[0] in dead]:
             del self.tasks[key]
+            self.images.pop(key, None)
         self._declare_lost(gone)
 
     def _declare_lost(self, procs) -> None:
@@ -378,6 +409,16 @@ class ClockMaster:
             msg = {"t_ms": t, "due": {proc: names}, "seq": seq}
             if lost:
                 msg["lost"] = lost
+            if self.images:
+                results = {}
+                for name in names:
+                    ops = self.images.get((proc, name))
+                    if ops is not None:
+                        r = self.image.run(proc, ops)
+                        if r is not None:
+                            results[name] = r
+                if results:
+                    msg["image"] = results
             pub.put(encode(msg))
         if t >= self._next_mark:
             self._tick_pub.put(encode({"t_ms": t, "due": due, "seq": seq}))
@@ -406,8 +447,9 @@ class ClockParticipant:
                  counts: Callable[[], dict], on_time: Callable[[int], None],
                  input_timeout_s: float = 30.0, event: Callable[..., None] | None = None,
                  deliver: Callable[[dict], None] | None = None,
-                 on_lost: Callable[[str], None] | None = None) -> None:
+                 on_lost: Callable[[str], None] | None = None, image=None) -> None:
         self.session = session
+        self.image = image        # a ProcessImage (hil_interface.process_image) or None
         self.deliver = deliver
         self.on_lost = on_lost
         self.lost: set[str] = set()
@@ -475,6 +517,16 @@ class ClockParticipant:
                         "period_ms": task.period_ms, "phase_ms": task.phase_ms,
                         "seq": self.counts()})
 
+    def confirm_outputs(self, outputs) -> list:
+        """Ask the master which of ``outputs`` ([addr, width]) take batched
+        writes; the process image gets the answer."""
+        r = self._register({"op": "outputs", "process": self.process,
+                            "outputs": [list(o) for o in outputs]})
+        confirmed = convert(r, RegisterReply).outputs
+        if self.image is not None:
+            self.image.set_outputs(confirmed)
+        return confirmed
+
     def remove(self, name: str) -> Task | None:
         with self._lock:
             task = self.tasks.pop(name, None)
@@ -516,10 +568,24 @@ class ClockParticipant:
             self._note_lost(msg.lost)
             with self._lock:
                 due = [self.tasks[n] for n in names if n in self.tasks]
+            image = self.image
+            if image is None:
+                for task in due:
+                    task.run(t)
+                self._done_pub.put(encode({"t_ms": t, "process": self.process,
+                                           "seq": self.counts()}))
+                continue
+            image.begin_tick(msg.image)
             for task in due:
+                image.enter(task.name)
                 task.run(t)
-            self._done_pub.put(encode({"t_ms": t, "process": self.process,
-                                       "seq": self.counts()}))
+            writes, declared = image.end_tick()
+            done = {"t_ms": t, "process": self.process, "seq": self.counts()}
+            if writes:
+                done["writes"] = writes
+            if declared:
+                done["image"] = declared
+            self._done_pub.put(encode(done))
 
     def close(self) -> None:
         for e in (self._tick_sub, self._fin_sub, self._done_pub):

@@ -70,6 +70,7 @@ class Tick(_Message, kw_only=True):
     due: dict[str, list[str]]
     seq: Counts
     lost: list[str] = []
+    image: dict[str, list[int | None]] = {}   # task -> results of its declared transaction
 
 
 class Done(_Message, kw_only=True):
@@ -79,6 +80,8 @@ class Done(_Message, kw_only=True):
     t_ms: int
     process: str
     seq: Counts = {}
+    writes: list[list[int]] = []                  # batched writes [addr, width, value]
+    image: dict[str, list[list[int]] | None] = {}  # task -> its next tick's transaction
 
 
 class Finished(_Message, kw_only=True):
@@ -93,12 +96,13 @@ class Register(_Message, kw_only=True):
     """``clock/register`` request: add or remove a periodic task."""
 
     title = "register"
-    op: Literal["add", "remove"]
+    op: Literal["add", "remove", "outputs"]
     process: str
-    task: str
+    task: str = ""
     period_ms: int | UnsetType = UNSET
     phase_ms: int = 0
     seq: Counts = {}
+    outputs: list[list[int]] = []     # "outputs": registers [addr, width] for batched writes
 
 
 class RegisterReply(_Message, kw_only=True):
@@ -106,6 +110,7 @@ class RegisterReply(_Message, kw_only=True):
     ok: bool
     t_ms: int | None = None
     error: str | None = None
+    outputs: list[list[int]] = []     # the confirmed ones
 
 
 # ---------------------------------------------------------------- the run

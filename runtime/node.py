@@ -102,6 +102,7 @@ class Node:
         self._tasks: list[Task] = []
         self._stats_extra: list[Callable[[], dict]] = []
         self.executor = None
+        self.image = None       # the process image of lockstep (hil_interface.process_image)
         self.start_message: dict | None = None
         self._start_event = threading.Event()
         self._teardown: list[Callable[[], None]] = []
@@ -379,6 +380,8 @@ class Node:
     def stats(self) -> dict:
         d = {"process": self.name, "t_ms": self.time.now_ms(), "mode": self.config.mode,
              "tasks": self.task_stats(), "startup_s": startup.marks()}
+        if self.image is not None:
+            d["image"] = self.image.stats.as_dict()
         for fn in self._stats_extra:
             d.update(fn())
         return d
@@ -492,7 +495,8 @@ class Node:
         if self.config.lockstep:
             ex = ClockParticipant(self.session, self.layout, self.name, self.tracker, self.counts,
                                   self.time.set, self.config.task_timeout_s, self.event,
-                                  deliver=self.deliver, on_lost=self._lost_callbacks)
+                                  deliver=self.deliver, on_lost=self._lost_callbacks,
+                                  image=self.image)
         else:
             ex = RealtimeScheduler(self.start_message["epoch_local"])
         return ex
@@ -512,6 +516,8 @@ class Node:
                 self.executor = self.make_executor()
                 for task in list(self._tasks):
                     self.executor.add(task)
+                if self.image is not None and self.image.candidates:
+                    self.executor.confirm_outputs(self.image.candidates)
             self.declare_ready()
             if ready is not None:
                 ready()

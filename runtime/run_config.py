@@ -126,6 +126,7 @@ class RunConfig:
     stats_interval_s: float = 1.0
     start_lead_s: float = 0.2
     task_timeout_s: float = 30.0
+    process_image: bool = True     # lockstep: the per-cycle process image (docs/runtime.md)
     nice: Annotated[int, Meta(ge=-20, le=19)] = 0
     # real time: SCHED_FIFO priority 1..99 of every process (0: off)
     rt_priority: Annotated[int, Meta(ge=0, le=99)] = 0
@@ -182,10 +183,12 @@ class RunConfig:
 
     def describe(self) -> dict:
         """The settings that define the run's behaviour (no ports: two runs of
-        the same settings describe themselves alike)."""
+        the same settings describe themselves alike; nor the process image,
+        which changes how the register accesses travel, never what they do:
+        a run with it and without it records the same bytes)."""
         d = dataclasses.asdict(self)
         for k in ("ports", "supervised", "stats_interval_s", "start_lead_s", "task_timeout_s",
-                  "expect"):
+                  "expect", "process_image"):
             d.pop(k, None)
         d["controller_phase_ms"] = self.controller_phase
         d["can_timeout_ms"] = self.can_timeout_s * 1000.0

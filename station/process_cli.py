@@ -58,6 +58,9 @@ def add_run_options(p: argparse.ArgumentParser, process: bool) -> None:
     time.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep",
                       help="virtual time: deterministic, as fast as the machine allows")
     p.set_defaults(mode="realtime")
+    p.add_argument("--no-process-image", dest="process_image", action="store_false",
+                   help="lockstep: every register access as a CAN round trip, none with the "
+                        "ticks (the same run, slower; docs/runtime.md)")
     p.add_argument("--planner", choices=PLANNERS, default="hold", help="path planner (default hold)")
     p.add_argument("--setpoints", metavar="FILE", help="setpoint file of the file planner")
     p.add_argument("--set", dest="params", action="append", default=[], metavar="NAME=VALUE",
@@ -139,7 +142,8 @@ def config_from_args(args, supervised: bool) -> RunConfig:
         planner_params=dict(_param(t) for t in args.params), setpoints=args.setpoints,
         planner_period_ms=args.planner_period_ms, loopread=loop,
         expect=tuple(x for x in expect.split(",") if x), supervised=supervised, nice=args.nice,
-        rt_priority=args.rt_priority, external=tuple(getattr(args, "external", None) or ()))
+        rt_priority=args.rt_priority, external=tuple(getattr(args, "external", None) or ()),
+        process_image=args.process_image)
     # deferred: start-up cost (the laws import scipy and pinocchio; `v15` builds this parser)
     from controller.law import check_law
 

@@ -54,6 +54,7 @@ from controller.master import OperatorMessages
 from controller.processes.devices import DeviceControl
 from hil_interface import addresses as A
 from hil_interface.client import READY_PROBE_TIMEOUT_S, RegisterClient
+from hil_interface.process_image import ProcessImage
 from hil_interface.registers import RegisterWrite
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus
@@ -85,7 +86,12 @@ class Cpu2Process:
         lay = node.layout
         bus = ZenohCanBus(channel=lay.can_channel("cpu2"), connect=[cfg.ports.can("cpu2")],
                           connect_wait_ms=0)   # it probes until the emulator answers
-        self.client = RegisterClient(CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True))
+        transport = CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True)
+        if cfg.lockstep and cfg.process_image:
+            # the cycle's read and write transactions travel with the ticks
+            # and dones (hil_interface.process_image)
+            transport = node.image = ProcessImage(transport)
+        self.client = RegisterClient(transport)
         self.force_area = ForceArea()
         self.force_refused = 0
         self.devices = DeviceControl(node.session, lay, cfg.controller_period_ms)
@@ -133,6 +139,9 @@ class Cpu2Process:
         node.add_stats(self.status)
         node.add_task(Task("cpu2.control", cfg.controller_period_ms, self.tick,
                            phase_ms=cfg.controller_phase))
+        if node.image is not None:
+            node.image.declare("cpu2.control", self._next_transaction)
+            node.image.want_outputs(self.cycle.output_registers())
         node.at_close(self.close)
 
     # ---- laws and their devices ----
@@ -331,6 +340,10 @@ class Cpu2Process:
             self.node.event("planner_back", "cpu1 (path planner) is back: following its setpoints")
 
     # ---- the controller task ----
+
+    def _next_transaction(self):
+        """The process image: what the next cycle's first exchange is."""
+        return None if self.stopped else self.cycle.next_transaction()
 
     def tick(self, _t_nominal: int) -> None:
         with self._lock:

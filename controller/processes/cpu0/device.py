@@ -127,6 +127,14 @@ class DeviceServer:
         (``msg``: the READ request's arguments, empty for the loop)."""
         raise NotImplementedError
 
+    def loop_transaction(self):
+        """The op list a loop reading starts with (the same ops every time:
+        the loop's process image in lockstep), or None."""
+        return None
+
+    def _loop_image(self):
+        return self.loop_transaction() if self.looping and self.is_open else None
+
     def sample(self, msg: dict | None = None) -> dict:
         """Read, stamp, store in the shared area, tell the listeners."""
         data = self.read(msg or {})
@@ -178,6 +186,9 @@ class DeviceServer:
             if period_ms is not None:
                 self.loop_period_ms = int(period_ms)
             self.looping = True
+        image = getattr(self.node, "image", None)
+        if image is not None:
+            image.declare(self.task_name, self._loop_image)
         self.node.add_task(Task(self.task_name, self.loop_period_ms, self._loop_tick))
 
     def stop_loop(self) -> None:
@@ -185,6 +196,9 @@ class DeviceServer:
             if not self.looping:
                 return
             self.looping = False
+        image = getattr(self.node, "image", None)
+        if image is not None:
+            image.undeclare(self.task_name)
         self.node.remove_task(self.task_name)
 
     def listen(self, fn: Callable[[dict], None]) -> None:

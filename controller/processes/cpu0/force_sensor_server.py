@@ -26,8 +26,8 @@ f_t = R^T f_s, m_t = R^T (m_s - p x f_s).
 
 from __future__ import annotations
 
-from controller.force_sensor import (BIAS_SAMPLES, ForceChain, read_raw, start_conversion,
-                                     stop_conversion)
+from controller.force_sensor import (BIAS_SAMPLES, RAW_READ_OPS, ForceChain, read_raw,
+                                     start_conversion, stop_conversion)
 from controller.processes.cpu0.device import DeviceServer
 from v15base.errors import UserError
 
@@ -57,6 +57,9 @@ class ForceSensorServer(DeviceServer):
         if was_open:
             stop_conversion(self.client)
         return out
+
+    def loop_transaction(self):
+        return RAW_READ_OPS
 
     def read(self, msg: dict) -> dict:
         raw = read_raw(self.client)

@@ -8,7 +8,7 @@ LOOPREAD; a reading is ``{"volts": [6], "axes": [6]}`` with axes = volts /
 from __future__ import annotations
 
 from controller.processes.cpu0.device import DeviceServer
-from controller.processes.cpu0.rti600_server import read_channels
+from controller.processes.cpu0.rti600_server import channel_ops, read_channels
 from hil_interface.addresses import HAND_CONTROLLER
 
 __all__ = ["HandControllerServer"]
@@ -20,6 +20,9 @@ class HandControllerServer(DeviceServer):
     name = "hand"
     label = "hand controller"
     channels = list(HAND_CONTROLLER)
+
+    def loop_transaction(self):
+        return channel_ops(self.channels)
 
     def read(self, msg: dict) -> dict:
         to_volts = self.calibration.volts_of_code

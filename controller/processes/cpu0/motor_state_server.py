@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.processes.cpu0.device import DeviceServer
-from controller.processes.cpu0.rti600_server import read_channels
+from controller.processes.cpu0.rti600_server import channel_ops, read_channels
 from hil_interface.addresses import CURRENT_MONITOR, TACHOMETER
 from robot_model.parameters import load_robot
 
@@ -29,6 +29,9 @@ class MotorStateServer(DeviceServer):
     def __init__(self, node, client, loop_period_ms: int = 10) -> None:
         super().__init__(node, client, loop_period_ms)
         self.T = np.asarray(load_robot(node.config.robot).drives.motor_to_joint, float)
+
+    def loop_transaction(self):
+        return channel_ops(self.channels)
 
     def read(self, msg: dict) -> dict:
         cal = self.calibration

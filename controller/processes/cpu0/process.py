@@ -18,6 +18,7 @@ from controller.processes.cpu0.hand_controller_server import HandControllerServe
 from controller.processes.cpu0.motor_state_server import MotorStateServer
 from controller.processes.cpu0.rti600_server import Rti600Server
 from hil_interface.client import READY_PROBE_TIMEOUT_S, RegisterClient
+from hil_interface.process_image import ProcessImage
 from hil_interface.transports.can_bus import CanTransport
 from hil_interface.transports.zenoh_can import ZenohCanBus
 from runtime import startup
@@ -38,7 +39,11 @@ class Cpu0Process:
         lay = node.layout
         bus = ZenohCanBus(channel=lay.can_channel("cpu0"), connect=[cfg.ports.can("cpu0")],
                           connect_wait_ms=0)   # it probes until the emulator answers
-        client = RegisterClient(CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True))
+        transport = CanTransport(bus, timeout_s=cfg.can_timeout_s, own_bus=True)
+        if cfg.lockstep and cfg.process_image:
+            # the loops' readings travel with the ticks (hil_interface.process_image)
+            transport = node.image = ProcessImage(transport)
+        client = RegisterClient(transport)
         try:
             client.wait_ready(timeout_s=60.0, probe_timeout_s=READY_PROBE_TIMEOUT_S)
             startup.mark("emulator")

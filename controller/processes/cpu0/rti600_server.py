@@ -18,20 +18,27 @@ from hil_interface import addresses as A
 from hil_interface.registers import BusError, RegisterRead, RegisterWrite
 from v15base.errors import UserError
 
-__all__ = ["Rti600Server", "read_channels"]
+__all__ = ["Rti600Server", "channel_ops", "read_channels"]
 
 CHANNELS = A.RTI600_CHANNELS
 MAX_BUSY_POLLS = 8
+
+
+def channel_ops(channels) -> list:
+    """The pipelined exchange of one reading of ``channels``: per channel its
+    select, then two reads of the base."""
+    base = A.RTI600_BASE
+    ops = []
+    for ch in channels:
+        ops += [RegisterWrite(base, 16, int(ch)), RegisterRead(base, 16), RegisterRead(base, 16)]
+    return ops
 
 
 def read_channels(client, channels) -> list[int]:
     """The 12-bit codes of ``channels`` (BusError if the card refuses)."""
     base = A.RTI600_BASE
     codes = []
-    ops = []
-    for ch in channels:
-        ops += [RegisterWrite(base, 16, int(ch)), RegisterRead(base, 16), RegisterRead(base, 16)]
-    res = client.transact(ops)
+    res = client.transact(channel_ops(channels))
     for i, ch in enumerate(channels):
         _, r1, r2 = [r.checked() for r in res[3 * i: 3 * i + 3]]
         value = r2 if not r2 & A.RTI600_BUSY else (r1 if not r1 & A.RTI600_BUSY else None)
@@ -49,6 +56,9 @@ def read_channels(client, channels) -> list[int]:
 class Rti600Server(DeviceServer):
     name = "rti600"
     label = "RTI-600 A/D card"
+
+    def loop_transaction(self):
+        return channel_ops(range(CHANNELS))
 
     def read(self, msg: dict) -> dict:
         chans = msg.get("channels", list(range(CHANNELS)))
