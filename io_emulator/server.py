@@ -88,6 +88,7 @@ class CanRegisterServer:
         self._response_base = P.response_id(node, 0)
         self.stats = ServerStats()
         self._held: list[_Held] = []
+        self._holding = threading.Event()    # set while responses are held (direct mode wakes)
         self._seq = 0
         self._drop_counts: dict[int, int] = {}
         self._thread: threading.Thread | None = None
@@ -150,6 +151,7 @@ class CanRegisterServer:
             stats.delayed += 1
             self._seq += 1
             heapq.heappush(self._held, _Held(now + delay, self._seq, reply))
+            self._holding.set()
         else:
             out.append(reply)
         return True
@@ -335,6 +337,11 @@ class CanRegisterServer:
             while not self._stop.is_set():
                 try:
                     if self.direct:
+                        # only held (delayed) responses need this thread: it
+                        # sleeps until there are some, then looks every 2 ms
+                        if not self._held and not self._holding.wait(0.05):
+                            continue
+                        self._holding.clear()
                         if self._stop.wait(0.002):
                             break
                         self.release_due()
@@ -355,6 +362,7 @@ class CanRegisterServer:
                 self.bus.set_receiver(None)
                 self.direct = False
             self._stop.set()
+            self._holding.set()
             self._thread.join(timeout=5.0)
             self._thread = None
 

@@ -340,7 +340,8 @@ class ClockMaster:
             self._t_wait = clock()
             wall["publish_s"] += self._t_wait - t0
             if due:
-                self._wake.set()      # a process may be gone already
+                # a process gone meanwhile: its liveliness notice wakes the
+                # watcher (run), which stops waiting for it
                 return
             t = self._advance_from(t)
 
