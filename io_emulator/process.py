@@ -298,6 +298,7 @@ class HardwareProcess:
             next_own=lambda t: (t // step + 1) * step, own_counts=node.counts, event=node.event,
             duration_ms=cfg.duration_ms, task_timeout_s=cfg.task_timeout_s,
             image=ImageSide(self.servers, node.event) if cfg.process_image else None)
+        node.relay_sink = self.master.relay_own     # plant truth: relayed by the clock
         node.add_stats(lambda: {"ticks": self.master.ticks,
                                 "lockstep_wall": {k: round(v, 4)
                                                   for k, v in self.master.wall.items()}})

@@ -38,6 +38,19 @@ when it publishes that tick, and the tick carries the results (``"image":
 before the clock moves on. The registers a process may batch writes to are
 confirmed once by an ``"outputs"`` registration.
 
+The clock as the hub: the periodic data streams (``Layout.relayed``: plant
+truth, setpoints, state, CPU_0's device data) travel with the clock's own
+messages. A done carries the relayed messages its process published in the
+tick (``"data": [[key, message], ...]``, each message its own bytes); the
+master hands them to the processes that consume them with their next tick
+(``"inbox"``, declared with ``"consumes"`` at registration) and to the
+recorder with the next mark (``"messages"``); its own (plant truth) likewise.
+They are still published on their own keys too, for any other subscriber,
+which costs little when there is none. At the end every registered process
+gets its last inbox in a tick message with ``"finished": true`` (the
+broadcast ``clock/finished`` carries the recorder's rest), and a process
+sends what it published after that in a ``"final"`` done.
+
 The recorder, which only needs the counts, gets them on ``clock/tick`` at
 most once per ``mark_ms`` of virtual time (it writes the messages of all the
 ticks up to a mark sorted by time stamp, so fewer marks give the same file).
@@ -54,6 +67,7 @@ import threading
 import time
 from typing import Callable
 
+import msgspec
 import zenoh
 
 from runtime.messages import (Done, Finished, MessageRefused, Register, RegisterReply, Tick,
@@ -65,6 +79,9 @@ from v15base import log
 __all__ = ["ClockMaster", "ClockParticipant", "SeqTracker", "tick_key"]
 
 _log = log.logger("runtime.lockstep")
+
+
+_encode = msgspec.json.encode    # the clock's messages (relayed messages stay their own bytes)
 
 
 def tick_key(layout: Layout, process: str) -> str:
@@ -150,6 +167,9 @@ class ClockMaster:
         self._zenoh = zenoh
         self.image = image
         self.images: dict[tuple[str, str], list] = {}    # (process, task) -> declared ops
+        self.consumes: dict[str, set[str]] = {}   # registered process -> relayed keys it consumes
+        self.mail: dict[str, list] = {}            # process -> relayed messages for its next tick
+        self.record_mail: list = []                # relayed messages for the recorder's next mark
         self.session = session
         self.layout = layout
         self.advance = advance
@@ -197,9 +217,20 @@ class ClockMaster:
         except MessageRefused as exc:       # refused; the tick waits on for a good one
             _log.warning("%s", exc)
             return
+        if msg.final:
+            # published after the run finished: to the recorder at once
+            with self._lock:
+                for key, raw in msg.data:
+                    self._route(msg.process, key, raw)
+            self._flush_record(self.t_ms)
+            return
         with self._step:
             if msg.t_ms != self._tick_t or msg.process not in self._waiting:
                 return
+            if msg.data:
+                with self._lock:
+                    for key, raw in msg.data:
+                        self._route(msg.process, key, raw)
             if self.image is not None:
                 proc = msg.process
                 if msg.writes:
@@ -241,6 +272,8 @@ class ClockMaster:
                 Task(msg.task, msg.period_ms, lambda t: None, msg.phase_ms)   # validates
             with self._lock:
                 self._pending.append(msg)
+                if msg.op == "add":
+                    self.consumes[msg.process] = set(msg.consumes)
                 t = self.t_ms
             reply(query, self.layout.register, {"ok": True, "t_ms": t})
         except Exception as exc:  # noqa: BLE001 - answered, never raised into zenoh
@@ -248,6 +281,31 @@ class ClockMaster:
             reply(query, self.layout.register, {"ok": False, "error": str(exc)})
         finally:
             query.drop()
+
+    # ---- the relay ----
+
+    def _route(self, source: str | None, key: str, raw) -> None:
+        """A relayed message to its consumers' mail and the recorder's (``_lock`` held)."""
+        for proc, keys in self.consumes.items():
+            if key in keys and proc != source:
+                self.mail.setdefault(proc, []).append((key, raw))
+        self.record_mail.append((key, raw))
+
+    def relay_own(self, key: str, payload: bytes) -> None:
+        """A relayed message of the master's own process (plant truth)."""
+        with self._lock:
+            self._route(None, key, msgspec.Raw(payload))
+            late = self.finished.is_set()
+        if late:
+            self._flush_record(self.t_ms)
+
+    def _flush_record(self, t: int) -> None:
+        """After the finish: what the recorder has not had yet, in a mark of its own."""
+        with self._lock:
+            messages, self.record_mail = self.record_mail, []
+        if messages:
+            self._tick_pub.put(msgspec.json.encode({"t_ms": t, "due": {}, "seq": dict(self.seq),
+                                                    "messages": messages}))
 
     # ---- the loop ----
 
@@ -278,6 +336,8 @@ class ClockMaster:
             new = [p for p in procs if p not in self.declared_lost]
             self.declared_lost.update(new)
         for proc in new:
+            with self._lock:
+                self.mail.pop(proc, None)
             self.event("lost", f"{proc} is gone: lockstep continues without its tasks "
                                f"(t = {self.t_ms} ms)", process_lost=proc)
 
@@ -394,7 +454,15 @@ class ClockMaster:
         self._tick_t = None
         self._waiting = set()
         self._merge(self.own_counts())
-        self._finished_pub.put(encode({"t_ms": t, "seq": self.seq}))
+        with self._lock:
+            procs = sorted(p for p in self.consumes if p not in self.dead)
+            mail = {p: self.mail.pop(p, []) for p in procs}
+            messages, self.record_mail = self.record_mail, []
+        for proc in procs:      # each process's last inbox
+            self._tick_publisher(proc).put(msgspec.json.encode(
+                {"t_ms": t, "due": {}, "seq": self.seq, "inbox": mail[proc], "finished": True}))
+        self._finished_pub.put(msgspec.json.encode({"t_ms": t, "seq": self.seq,
+                                                    "messages": messages}))
         self.finished.set()
         self._wake.set()
 
@@ -402,14 +470,16 @@ class ClockMaster:
         seq = self.seq
         with self._lock:
             lost = sorted(self.declared_lost)
+        with self._lock:
+            mail = {proc: self.mail.pop(proc) for proc in due if proc in self.mail}
         for proc, names in due.items():
-            pub = self._proc_pubs.get(proc)
-            if pub is None:
-                pub = self._proc_pubs[proc] = self.session.declare_publisher(
-                    tick_key(self.layout, proc), **qos("realtime", json=True))
+            pub = self._tick_publisher(proc)
             msg = {"t_ms": t, "due": {proc: names}, "seq": seq}
             if lost:
                 msg["lost"] = lost
+            inbox = mail.get(proc)
+            if inbox:
+                msg["inbox"] = inbox
             if self.images:
                 results = {}
                 for name in names:
@@ -420,10 +490,22 @@ class ClockMaster:
                             results[name] = r
                 if results:
                     msg["image"] = results
-            pub.put(encode(msg))
+            pub.put(_encode(msg))
         if t >= self._next_mark:
-            self._tick_pub.put(encode({"t_ms": t, "due": due, "seq": seq}))
+            with self._lock:
+                messages, self.record_mail = self.record_mail, []
+            mark = {"t_ms": t, "due": due, "seq": seq}
+            if messages:
+                mark["messages"] = messages
+            self._tick_pub.put(_encode(mark))
             self._next_mark = t + self.mark_ms
+
+    def _tick_publisher(self, proc: str):
+        pub = self._proc_pubs.get(proc)
+        if pub is None:
+            pub = self._proc_pubs[proc] = self.session.declare_publisher(
+                tick_key(self.layout, proc), **qos("realtime", json=True))
+        return pub
 
     def close(self) -> None:
         for e in (self._done_sub, self._reg, self._alive, self._tick_pub, self._finished_pub,
@@ -448,9 +530,12 @@ class ClockParticipant:
                  counts: Callable[[], dict], on_time: Callable[[int], None],
                  input_timeout_s: float = 30.0, event: Callable[..., None] | None = None,
                  deliver: Callable[[dict], None] | None = None,
-                 on_lost: Callable[[str], None] | None = None, image=None) -> None:
+                 on_lost: Callable[[str], None] | None = None, image=None,
+                 relay=None) -> None:
         self.session = session
         self.image = image        # a ProcessImage (hil_interface.process_image) or None
+        self.relay = relay        # the Node: relayed inbox in, relayed outbox out
+        self._registered = False
         self.deliver = deliver
         self.on_lost = on_lost
         self.lost: set[str] = set()
@@ -482,6 +567,8 @@ class ClockParticipant:
         self.lost = lost          # a process back (a new token) is dropped from the list
 
     def _on_finished(self, sample) -> None:
+        if self.relay is not None and self._registered:
+            return      # its last inbox comes on its own key ("finished": true)
         self._ticks.put(b"F" + sample.payload.to_bytes())
 
     def _finish(self, msg: Finished) -> None:
@@ -509,6 +596,8 @@ class ClockParticipant:
             answer = convert(r, RegisterReply)
             if not answer.ok:
                 raise RequestFailed(f"lockstep registration refused: {answer.error}")
+            if message.get("op") == "add":
+                self._registered = True
             return r
 
     def add(self, task: Task) -> None:
@@ -516,7 +605,8 @@ class ClockParticipant:
             self.tasks[task.name] = task
         self._register({"op": "add", "process": self.process, "task": task.name,
                         "period_ms": task.period_ms, "phase_ms": task.phase_ms,
-                        "seq": self.counts()})
+                        "seq": self.counts(),
+                        "consumes": [] if self.relay is None else self.relay.relayed_keys()})
 
     def confirm_outputs(self, outputs) -> list:
         """Ask the master which of ``outputs`` ([addr, width]) take batched
@@ -554,6 +644,9 @@ class ClockParticipant:
                 _log.warning("%s", exc)
                 self.event("error", str(exc))
                 continue
+            if msg.finished:
+                self._finish_relayed(msg)
+                continue
             names = msg.due.get(self.process)
             if names is None:
                 continue
@@ -564,6 +657,9 @@ class ClockParticipant:
                 self.event("error", f"tick {t} ms: inputs missing after "
                                     f"{self.input_timeout_s:g} s: {short}")
             self.on_time(t)
+            relay = self.relay
+            if relay is not None and msg.inbox:
+                relay.take_relayed(msg.inbox)
             if self.deliver is not None:
                 self.deliver(msg.seq)
             self._note_lost(msg.lost)
@@ -573,20 +669,39 @@ class ClockParticipant:
             if image is None:
                 for task in due:
                     task.run(t)
-                self._done_pub.put(encode({"t_ms": t, "process": self.process,
-                                           "seq": self.counts()}))
-                continue
-            image.begin_tick(msg.image)
-            for task in due:
-                image.enter(task.name)
-                task.run(t)
-            writes, declared = image.end_tick()
+            else:
+                image.begin_tick(msg.image)
+                for task in due:
+                    image.enter(task.name)
+                    task.run(t)
+                writes, declared = image.end_tick()
             done = {"t_ms": t, "process": self.process, "seq": self.counts()}
-            if writes:
-                done["writes"] = writes
-            if declared:
-                done["image"] = declared
-            self._done_pub.put(encode(done))
+            if image is not None:
+                if writes:
+                    done["writes"] = writes
+                if declared:
+                    done["image"] = declared
+            if relay is not None:
+                data = relay.drain_outbox()
+                if data:
+                    done["data"] = [(k, msgspec.Raw(p)) for k, p in data]
+            self._done_pub.put(_encode(done))
+
+    def _finish_relayed(self, msg: Tick) -> None:
+        """The run finished: the last inbox, then what the finish hands over;
+        anything relayed published since goes in a final done."""
+        self.t_ms = msg.t_ms
+        self.on_time(self.t_ms)
+        if self.relay is not None and msg.inbox:
+            self.relay.take_relayed(msg.inbox)
+        self.tracker.wait(msg.seq, min(self.input_timeout_s, 5.0))
+        if self.deliver is not None:
+            self.deliver(msg.seq)
+        self.finished.set()
+        data = [] if self.relay is None else self.relay.drain_outbox()
+        if data:
+            self._done_pub.put(_encode({"t_ms": msg.t_ms, "process": self.process, "final": True,
+                                        "data": [(k, msgspec.Raw(p)) for k, p in data]}))
 
     def close(self) -> None:
         for e in (self._tick_sub, self._fin_sub, self._done_pub):

@@ -60,7 +60,10 @@ class _Message(Struct, kw_only=True):
 # ---------------------------------------------------------------- lockstep clock
 
 
-class Tick(_Message, kw_only=True):
+Relayed = list[tuple[str, msgspec.Raw]]     # (key, the message's own bytes) in order
+
+
+class Tick(_Message, kw_only=True, repr_omit_defaults=True):
     """``clock/tick/<proc>`` (and ``clock/tick`` to the recorder): the clock
     stops at ``t_ms``; ``due`` the tasks due, ``seq`` the announced counts,
     ``lost`` the processes gone."""
@@ -71,9 +74,12 @@ class Tick(_Message, kw_only=True):
     seq: Counts
     lost: list[str] = []
     image: dict[str, list[int | None]] = {}   # task -> results of its declared transaction
+    inbox: Relayed = []          # relayed messages of the streams the process consumes
+    messages: Relayed = []       # (on clock/tick, the recorder's mark) relayed since the last mark
+    finished: bool = False       # the last message of the run to this process (its last inbox)
 
 
-class Done(_Message, kw_only=True):
+class Done(_Message, kw_only=True, repr_omit_defaults=True):
     """``clock/done``: ``process`` finished its tasks of tick ``t_ms``."""
 
     title = "done"
@@ -82,6 +88,8 @@ class Done(_Message, kw_only=True):
     seq: Counts = {}
     writes: list[list[int]] = []                  # batched writes [addr, width, value]
     image: dict[str, list[list[int]] | None] = {}  # task -> its next tick's transaction
+    data: Relayed = []           # the relayed messages the process published in the tick
+    final: bool = False          # sent after the run finished: only ``data`` counts
 
 
 class Finished(_Message, kw_only=True):
@@ -90,6 +98,7 @@ class Finished(_Message, kw_only=True):
     title = "finished"
     t_ms: int
     seq: Counts = {}
+    messages: Relayed = []       # relayed messages not yet in a mark (the recorder)
 
 
 class Register(_Message, kw_only=True):
@@ -103,6 +112,7 @@ class Register(_Message, kw_only=True):
     phase_ms: int = 0
     seq: Counts = {}
     outputs: list[list[int]] = []     # "outputs": registers [addr, width] for batched writes
+    consumes: list[str] = []          # "add": the relayed streams the process consumes
 
 
 class RegisterReply(_Message, kw_only=True):

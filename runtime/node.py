@@ -108,6 +108,10 @@ class Node:
         self._teardown: list[Callable[[], None]] = []
         self._ready_token = None
         self._inboxes: dict[str, tuple[list, Callable, Callable | None]] = {}
+        self._relayed: dict[str, Callable] = {}     # lockstep: relayed key -> its handler
+        self._outbox: list = []                     # lockstep: relayed messages to send
+        self._outbox_lock = threading.Lock()
+        self.relay_sink = None      # the clock master's process: its relayed messages go there
         self._inbox_lock = threading.Lock()
         self._signalled = False
         listen, connect = config.ports.session(name)
@@ -140,6 +144,8 @@ class Node:
     def counted(self, key: str, kind: str = "data") -> CountedPublisher:
         """A counted publisher of this process (its counts go to lockstep)."""
         pub = CountedPublisher(self.session, key, kind)
+        if self.config.lockstep and self.layout.relayed(key):
+            pub.tap = self._relay_out       # also relayed through the clock
         self._counted.append(pub)
         return pub
 
@@ -170,26 +176,32 @@ class Node:
         on. ``consumed``: lockstep ticks wait for this stream's announced
         count (the callback has run for every message counted)."""
         tracker = self.tracker
-        if consumed:
+        # lockstep: a relayed stream comes with the ticks (the clock relays it,
+        # in the order of its seq), no subscription of its own
+        relayed = consumed and self.config.lockstep and self.layout.relayed(key)
+        if consumed and not relayed:
             tracker.consume(key)
-        held = consumed and self.config.lockstep
+        held = consumed and self.config.lockstep and not relayed
         if held:
             self._inboxes[key] = ([], callback, refused)
             inbox_lock = self._inbox_lock
 
         def on_sample(sample) -> None:
+            handle(str(sample.key_expr), sample.payload)
+
+        def handle(sample_key: str, payload) -> None:
             try:
                 if schema is None:
-                    msg = decode(sample.payload)
+                    msg = decode(payload)
                     seq = msg.get("seq")
                 elif raw:
-                    msg = decode(sample.payload)
+                    msg = decode(payload)
                     seq = convert(msg, schema).seq
                 else:
-                    msg = parse(sample.payload, schema)
+                    msg = parse(payload, schema)
                     seq = msg.seq
             except UserError as exc:
-                seq = _seq_of(sample.payload)
+                seq = _seq_of(payload)
                 _log.warning("%s: %s", key, exc)
                 if not isinstance(exc, MessageRefused):
                     exc = MessageRefused(str(exc))
@@ -199,7 +211,7 @@ class Node:
                 elif refused is not None:
                     refused(exc, seq)
                 if seq:                       # counted: lockstep does not wait for it
-                    tracker.note(str(sample.key_expr), seq)
+                    tracker.note(sample_key, seq)
                 return
             if not isinstance(seq, int):
                 seq = 0
@@ -210,9 +222,40 @@ class Node:
             else:
                 callback(msg)
             if seq:
-                tracker.note(str(sample.key_expr), seq)
+                tracker.note(sample_key, seq)
 
-        self._entities.append(self.session.declare_subscriber(key, on_sample))
+        if relayed:
+            self._relayed[key] = handle
+        else:
+            self._entities.append(self.session.declare_subscriber(key, on_sample))
+
+    def take_relayed(self, inbox) -> None:
+        """Lockstep: the relayed messages a tick brings (``(key, payload)`` in
+        the order of their seq per stream) to their callbacks, stream by
+        stream in the order of subscription."""
+        by_key: dict[str, list] = {}
+        for key, payload in inbox:
+            by_key.setdefault(key, []).append(payload)
+        for key, handle in self._relayed.items():
+            for payload in by_key.get(key, ()):
+                handle(key, bytes(payload))
+
+    def relayed_keys(self) -> list[str]:
+        return list(self._relayed)
+
+    def _relay_out(self, key: str, payload: bytes) -> None:
+        sink = self.relay_sink
+        if sink is not None:
+            sink(key, payload)
+            return
+        with self._outbox_lock:
+            self._outbox.append((key, payload))
+
+    def drain_outbox(self) -> list:
+        """The relayed messages published since the last call, in order."""
+        with self._outbox_lock:
+            out, self._outbox = self._outbox, []
+        return out
 
     def deliver(self, announced: dict) -> None:
         """Lockstep: hand the consumed messages a tick may see (seq up to the
@@ -496,7 +539,7 @@ class Node:
             ex = ClockParticipant(self.session, self.layout, self.name, self.tracker, self.counts,
                                   self.time.set, self.config.task_timeout_s, self.event,
                                   deliver=self.deliver, on_lost=self._lost_callbacks,
-                                  image=self.image)
+                                  image=self.image, relay=self)
         else:
             ex = RealtimeScheduler(self.start_message["epoch_local"])
         return ex

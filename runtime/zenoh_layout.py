@@ -43,6 +43,7 @@ from __future__ import annotations
 import json
 import struct
 import threading
+from typing import Callable
 
 import msgspec
 import numpy as np
@@ -136,6 +137,17 @@ class Layout:
         p = self.prefix
         return [self.plant, self.setpoint, self.state, f"{p}/cpu0/*/data", self.all_events]
 
+    def relayed(self, key: str) -> bool:
+        """A stream the clock master relays in lockstep (docs/runtime.md, "The
+        clock as the hub"): the periodic data - plant truth, setpoints, state,
+        CPU_0's device data - reaches the processes that consume it with
+        their ticks and the recorder with the marks, besides its own key."""
+        key = str(key)
+        if key in (self.plant, self.setpoint, self.state):
+            return True
+        p = f"{self.prefix}/cpu0/"
+        return key.startswith(p) and key.endswith("/data") and key.count("/") == p.count("/") + 1
+
 
 # ---------------------------------------------------------------- QoS
 
@@ -220,6 +232,9 @@ class CountedPublisher:
 
     def __init__(self, session, key: str, kind: str = "data") -> None:
         self.key = key
+        # lockstep: every message also goes to the clock's relay, in order
+        # (``tap(key, payload)``, under this publisher's lock)
+        self.tap: Callable[[str, bytes], None] | None = None
         self._pub = session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
                                               **qos(kind))
         self._lock = threading.Lock()
@@ -230,7 +245,10 @@ class CountedPublisher:
         with self._lock:
             self.count += 1
             message["seq"] = self.count
-            self._pub.put(encode(message))
+            payload = encode(message)
+            self._pub.put(payload)
+            if self.tap is not None:
+                self.tap(self.key, payload)
             return self.count
 
     def undeclare(self) -> None:

@@ -17,7 +17,8 @@ import json
 import threading
 from typing import Callable
 
-from runtime.zenoh_layout import Layout, decode, undeclare
+from runtime.messages import Finished, MessageRefused, Tick, parse
+from runtime.zenoh_layout import Layout, undeclare
 from station.recording.mcap_writer import RecordingWriter
 from v15base import log
 
@@ -54,7 +55,10 @@ class RunRecorder:
         self.dead: set[str] = set()
         self.finished = threading.Event()
         self.final_counts: dict | None = None
-        self._subs = [session.declare_subscriber(k, self._on_sample) for k in layout.recorded()]
+        # lockstep: the relayed streams come with the clock's marks, the others
+        # (events) on their keys
+        keys = [k for k in layout.recorded() if not (lockstep and layout.relayed(k))]
+        self._subs = [session.declare_subscriber(k, self._on_sample) for k in keys]
         if lockstep:
             self._subs.append(session.declare_subscriber(layout.tick, self._on_tick))
             self._subs.append(session.declare_subscriber(layout.finished, self._on_finished))
@@ -62,15 +66,18 @@ class RunRecorder:
     # ---- arrival ----
 
     def _on_sample(self, sample) -> None:
-        data = sample.payload.to_bytes()
+        with self._lock:
+            self._take(str(sample.key_expr), sample.payload.to_bytes())
+
+    def _take(self, key: str, data: bytes, release: bool = True) -> None:
+        """One message (``_lock`` held)."""
         try:
             msg = json.loads(data)
         except ValueError as exc:
-            _log.warning("%s: a message that is not JSON, not recorded (%s)", sample.key_expr, exc)
+            _log.warning("%s: a message that is not JSON, not recorded (%s)", key, exc)
             return
         if not isinstance(msg, dict):
             return
-        key = str(sample.key_expr)
         seq = msg.get("seq", 0)
         m = _Msg(key, float(msg.get("t_ms", 0)), int(seq) if isinstance(seq, int) else 0, data)
         if self.on_message is not None:
@@ -81,33 +88,37 @@ class RunRecorder:
                 if self.display_errors == 1:
                     _log.warning("the run's display failed on %s (recording goes on)", key,
                                  exc_info=True)
-        with self._lock:
-            if m.seq > self.received.get(key, 0):
-                self.received[key] = m.seq
-            if not self.lockstep:
-                self.writer.write(key, m.t_ms, m.seq, data)
-                return
-            self._pending.append(m)
+        if m.seq > self.received.get(key, 0):
+            self.received[key] = m.seq
+        if not self.lockstep:
+            self.writer.write(key, m.t_ms, m.seq, data)
+            return
+        self._pending.append(m)
+        if release:
             self._release()
 
     def _on_tick(self, sample) -> None:
         try:
-            seq = decode(sample.payload).get("seq") or {}
-        except Exception as exc:  # noqa: BLE001 - never raised into zenoh
-            _log.warning("a malformed tick mark ignored (%s: %s)", type(exc).__name__, exc)
+            mark = parse(sample.payload, Tick)
+        except MessageRefused as exc:
+            _log.warning("a malformed tick mark ignored (%s)", exc)
             return
         with self._lock:
-            self._marks.append(seq)
+            for key, raw in mark.messages:      # the relayed messages since the last mark
+                self._take(key, bytes(raw), release=False)
+            self._marks.append(mark.seq)
             self._release()
 
     def _on_finished(self, sample) -> None:
         try:
-            seq = decode(sample.payload).get("seq") or {}
-        except Exception as exc:  # noqa: BLE001 - never raised into zenoh
-            _log.warning("a malformed finish mark: its counts ignored (%s: %s)",
-                         type(exc).__name__, exc)
-            seq = {}
+            fin = parse(sample.payload, Finished)
+            seq, messages = fin.seq, fin.messages
+        except MessageRefused as exc:
+            _log.warning("a malformed finish mark: its counts ignored (%s)", exc)
+            seq, messages = {}, []
         with self._lock:
+            for key, raw in messages:
+                self._take(key, bytes(raw), release=False)
             self.final_counts = seq
             self._marks.append(seq)
             self._release()

@@ -96,8 +96,14 @@ def test_a_process_is_woken_only_by_its_own_ticks(nodes):
                          next_own=lambda t: t + 1000, own_counts=dict, event=lambda *a, **k: None,
                          duration_ms=100, mark_ms=50)
     got = {"cpu0": [], "cpu1": [], "marks": []}
-    subs = [hw.session.declare_subscriber(tick_key(lay, p), lambda s, p=p: got[p].append(
-        decode(s.payload)["t_ms"])) for p in ("cpu0", "cpu1")]
+    finals = {"cpu0": [], "cpu1": []}      # each process's last message: its last inbox
+
+    def on_tick(s, p):
+        m = decode(s.payload)
+        (finals[p] if m.get("finished") else got[p]).append(m["t_ms"])
+
+    subs = [hw.session.declare_subscriber(tick_key(lay, p), lambda s, p=p: on_tick(s, p))
+            for p in ("cpu0", "cpu1")]
     subs.append(hw.session.declare_subscriber(lay.tick, lambda s: got["marks"].append(
         decode(s.payload)["t_ms"])))
     ran = {"a": [], "b": []}
@@ -111,9 +117,11 @@ def test_a_process_is_woken_only_by_its_own_ticks(nodes):
     master.run(threading.Event())
     master.close()
     # the observer's own subscription may get the last ticks a little later
-    wait_until(lambda: len(got["cpu0"]) >= 10 and len(got["cpu1"]) >= 4, 10.0, "the ticks")
+    wait_until(lambda: len(got["cpu0"]) >= 10 and len(got["cpu1"]) >= 4
+               and finals["cpu0"] and finals["cpu1"], 10.0, "the ticks")
     for s in subs:
         s.undeclare()
     assert ran["a"] == list(range(0, 100, 10)) and ran["b"] == [5, 30, 55, 80]
     assert got["cpu0"] == ran["a"] and got["cpu1"] == ran["b"]
+    assert finals == {"cpu0": [100], "cpu1": [100]}
     assert got["marks"] == [0, 50]

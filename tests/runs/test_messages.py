@@ -86,8 +86,9 @@ def test_requests_through_their_types():
 
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_a_subscriber_refuses_a_bad_message_and_goes_on(mode):
-    """On real sessions: the bad message reaches ``refused`` (one line naming
-    the field), the good ones the callback; both count for lockstep."""
+    """On real sessions (real time) or the clock's relay (lockstep): the bad
+    message reaches ``refused`` (one line naming the field), the good ones
+    the callback; both count for lockstep."""
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=1.0)
     pub_node, sub_node = Node("cpu1", cfg), Node("cpu2", cfg)
     try:
@@ -95,15 +96,21 @@ def test_a_subscriber_refuses_a_bad_message_and_goes_on(mode):
         got, refused = [], []
         sub_node.subscribe(key, got.append, consumed=True, schema=Setpoint,
                            refused=lambda exc, seq: refused.append((str(exc), seq)))
-        pub = CountedPublisher(pub_node.session, key, "realtime")
-        sub_node.declare_ready()     # declared after the subscriber: seen after it
-        assert not pub_node.wait_alive(["cpu2"], 20.0)
-        for q in ([0.1, 0.2, 0.3], [0.1, "x", 0.3], [0.4, 0.5, 0.6]):
-            pub.put({"t_ms": 10, "q": q})
-        wait_until(lambda: sub_node.tracker.received.get(key) == 3, 10.0, "3 setpoints counted")
+        qs = ([0.1, 0.2, 0.3], [0.1, "x", 0.3], [0.4, 0.5, 0.6])
         if mode == "lockstep":
-            assert got == [] and refused == []      # held until the tick that may see them
-            sub_node.deliver({key: 3})
+            # a relayed stream: no subscription of its own, the tick's inbox brings it
+            assert sub_node.relayed_keys() == [key]
+            sub_node.take_relayed([(key, encode({"t_ms": 10, "q": q, "seq": i + 1}))
+                                   for i, q in enumerate(qs)])
+            assert sub_node.tracker.received.get(key) == 3
+        else:
+            pub = CountedPublisher(pub_node.session, key, "realtime")
+            sub_node.declare_ready()     # declared after the subscriber: seen after it
+            assert not pub_node.wait_alive(["cpu2"], 20.0)
+            for q in qs:
+                pub.put({"t_ms": 10, "q": q})
+            wait_until(lambda: sub_node.tracker.received.get(key) == 3, 10.0,
+                       "3 setpoints counted")
         assert [m.q for m in got] == [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]]
         assert refused == [("setpoint message refused: q[1]: expected `float`, got `str`", 2)]
     finally:
