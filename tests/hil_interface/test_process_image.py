@@ -315,8 +315,9 @@ def test_ops_round_trip_with_values_as_the_can_request_carries_them():
     assert wire[1] == [A.SERVO_DRIVER[0], 16, 0x10000 - 300] and wire[4][2] == 0x80
     assert all(0 <= item[2] < (1 << item[1]) for item in wire if len(item) == 3)
     back = decode_ops(wire)
-    assert back == [op if isinstance(op, R) else W(op.addr, op.width, op.value & ((1 << op.width) - 1))
-                    for op in ops]
+    unsigned = [op if isinstance(op, R) else W(op.addr, op.width, op.value & ((1 << op.width) - 1))
+                for op in ops]
+    assert back == unsigned
     assert encode_ops(back) == wire
     assert decode_ops([tuple(x) for x in wire]) == back
 

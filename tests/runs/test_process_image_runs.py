@@ -10,17 +10,24 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import math
 import subprocess
 import sys
 
 import numpy as np
 
+from io_emulator.io_parameters import load_io
+from robot_model.parameters import load_robot
+
 from .conftest import read
-from .test_cpu2_homed import EDGE
 
 V15 = [sys.executable, "-m", "v15hil.cli"]
 SINE = {"amplitude": [0.1, 0.05, 0.05], "frequency": 1.0}
 CPUS = ("cpu0", "cpu2")
+IO = load_io("v15")
+# each joint's home edge (the hardware's figures, as tests/runs/test_cpu2_homed.py has them)
+EDGE = np.asarray(IO.home_q) + np.asarray(IO.home_edge_offset_rev) * 2 * math.pi * np.abs(
+    np.diag(load_robot("v15").drives.motor_to_joint))
 
 
 def sha(path) -> str:
