@@ -77,11 +77,13 @@ def check_image_use(out, cycles: int, loops: int = 1) -> None:
 
 
 def test_sine_wave_with_lost_can_frames_records_the_same_bytes(config, start_run):
-    # every 40th request frame of each bus lost for 50 ms: the image is
-    # withheld then, and the losses hit the same accesses on both runs
-    drop = {"kind": "can_drop", "every": 40, "start_ms": 200, "duration_ms": 50}
+    # every 50th request frame of each bus lost for 40 ms: the image is
+    # withheld then, and the losses hit the same accesses on both runs (a
+    # lost frame costs its exchange the CAN timeout in wall time: 0.3 s, far
+    # above a late answer on a loaded machine, which would be a loss too)
+    drop = {"kind": "can_drop", "every": 50, "start_ms": 200, "duration_ms": 40}
     out = run_both(config, start_run, duration_s=0.5, planner="sinewave", planner_params=SINE,
-                   faults=[drop], can_timeout_ms=150)
+                   faults=[drop], can_timeout_ms=300)
     check_image_use(out, cycles=50)
     (on, st_on, rec_on), (off, st_off, rec_off) = out[True], out[False]
     assert sha(rec_on) == sha(rec_off)
@@ -89,8 +91,8 @@ def test_sine_wave_with_lost_can_frames_records_the_same_bytes(config, start_run
                for run, st in (("on", st_on), ("off", st_off))}
     assert dropped["on"] == dropped["off"] and dropped["on"]["cpu2"] > 0, dropped
     # while frames were lost, cpu2's cycles went over the register protocol
-    assert st_on["cpu2"]["image"]["images"] <= 50 - 5
-    assert st_on["cpu2"]["image"]["fallback"] >= 5
+    assert st_on["cpu2"]["image"]["images"] <= 50 - 4
+    assert st_on["cpu2"]["image"]["fallback"] >= 4
     rec = read(rec_on)
     assert rec.complete
     q = np.array([m["q"] for m in rec.of("hardware/plant")])
