@@ -247,7 +247,8 @@ class ProcessImage:
                    for op in ops):
                 self._batch.extend(ops)
                 return [WRITTEN] * len(ops)
-            self._flush()
+        if self._batch:
+            self._flush()       # an earlier task's writes of this tick too
         self.stats.fallback += 1
         return self.inner.exchange(ops)
 

@@ -105,7 +105,7 @@ class ReisIoCard:
             Register(A.HOME_STATUS[c], 8, "r", f"home_status[{c}]", self._home_status,
                      "home status"),
             Register(A.HOME_LATCH[c], 8, "w", f"home_latch_enable[{c}]", self._write_home_latch,
-                     "home latch enable"),
+                     "home latch enable", checks_values=True),     # high nibble 0xF
             Register(A.BINARY_INPUT_LATCH[c], 8, "w", f"binary_input_latch[{c}]",
                      self._write_input_latch, "binary input latch"),
         ]

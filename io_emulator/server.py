@@ -163,7 +163,10 @@ class CanRegisterServer:
         emu = self.emulator
         try:
             if op == P.OP_READ:
-                return emu.map.read(addr, width), 0
+                value = emu.map.read(addr, width)
+                if not 0 <= value < 1 << width:     # a register's own fault, never a frame's
+                    raise ValueError(f"read {value!r} does not fit {width} bits")
+                return value, 0
             emu.map.write(addr, width, value)
             return None, 0
         except BusError as exc:
