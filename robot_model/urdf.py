@@ -26,7 +26,7 @@ import numpy as np
 from robot_model.parameters import Robot, load_robot
 from v15base.errors import UserError
 
-__all__ = ["FRAMES", "link_transforms", "quaternion_rpy", "urdf"]
+__all__ = ["FRAMES", "JointFrames", "link_transforms", "quaternion_rpy", "urdf"]
 
 FRAMES = ("base_link", "link1", "link2", "link3", "tool")
 
@@ -46,34 +46,59 @@ def _v(xs) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+def _rpy_quaternion(rpy) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of the rotation Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (0.5 * float(a) for a in rpy)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def _turned(wxyz: tuple[float, float, float, float], angle) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the rotation ``wxyz`` followed by a turn of ``angle``
+    about the resulting frame's own z axis."""
+    qw, qx, qy, qz = wxyz
+    h = 0.5 * float(angle)
+    bw, bz = math.cos(h), math.sin(h)
+    # (qw, qx, qy, qz) * (bw, 0, 0, bz)
+    return (qx * bw + qy * bz, qy * bw - qx * bz, qz * bw + qw * bz, qw * bw - qz * bz)
+
+
 def quaternion_rpy(rpy, yaw_extra: float = 0.0) -> tuple[float, float, float, float]:
     """(x, y, z, w) of the rotation Rz(yaw) Ry(pitch) Rx(roll) followed by a
     rotation of ``yaw_extra`` about the resulting frame's own z axis (a
     revolute-z joint at angle q): R(rpy) Rz(q)."""
-    r, p, y = (0.5 * float(a) for a in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    qw = cr * cp * cy + sr * sp * sy
-    qx = sr * cp * cy - cr * sp * sy
-    qy = cr * sp * cy + sr * cp * sy
-    qz = cr * cp * sy - sr * sp * cy
-    h = 0.5 * float(yaw_extra)
-    bw, bz = math.cos(h), math.sin(h)
-    # (qw, qx, qy, qz) * (bw, 0, 0, bz)
-    return (qx * bw + qy * bz, qy * bw - qx * bz, qz * bw + qw * bz, qw * bw - qz * bz)
+    return _turned(_rpy_quaternion(rpy), yaw_extra)
+
+
+class JointFrames:
+    """The arm's frame tree (:data:`FRAMES`) with what does not move worked
+    out once: the translations parent -> child of joints 1-3 and the tool
+    point, the rotations R(rpy) of the joint placements. Per sample only
+    each joint's turn about its z axis is left (two trigonometric calls and
+    eight products a joint); the numbers are those of :func:`quaternion_rpy`
+    to the last bit (the same operations in the same order)."""
+
+    def __init__(self, robot) -> None:
+        kin = _robot(robot).kinematics
+        self.translations = tuple(tuple(float(x) for x in xyz)
+                                  for xyz in (*kin.joint_xyz[:3], kin.tool_xyz))
+        self.placements = tuple(_rpy_quaternion(kin.joint_rpy[j]) for j in range(3))
+
+    def rotations(self, q) -> tuple[tuple[float, float, float, float], ...]:
+        """Rotation quaternions (x, y, z, w) parent -> child of joints 1-3 at
+        joint angles ``q`` (the tool's is the identity)."""
+        a, b, c = self.placements
+        return _turned(a, q[0]), _turned(b, q[1]), _turned(c, q[2])
 
 
 def link_transforms(robot, q) -> list[tuple[str, str, tuple, tuple]]:
     """The arm's frame tree at joint angles ``q``: (parent, child, translation
     (x, y, z) m, rotation quaternion (x, y, z, w)) for joint 1, 2, 3 and the
     tool point - the transform from the parent frame to the child frame."""
-    r = _robot(robot)
-    kin = r.kinematics
-    out = []
-    for j in range(3):
-        out.append((FRAMES[j], FRAMES[j + 1], tuple(float(x) for x in kin.joint_xyz[j]),
-                    quaternion_rpy(kin.joint_rpy[j], float(q[j]))))
-    out.append((FRAMES[3], FRAMES[4], tuple(float(x) for x in kin.tool_xyz), (0.0, 0.0, 0.0, 1.0)))
-    return out
+    frames = JointFrames(robot)
+    rotations = (*frames.rotations(q), (0.0, 0.0, 0.0, 1.0))
+    return [(FRAMES[j], FRAMES[j + 1], frames.translations[j], rotations[j]) for j in range(4)]
 
 
 def _cylinder_between(a, b, radius: float, colour: str) -> str:

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import json
 
-from robot_model.urdf import link_transforms
+from robot_model.urdf import FRAMES, JointFrames, link_transforms
 
-__all__ = ["FRAME_TRANSFORMS", "LOG", "frame_transforms", "log_entry", "log_level"]
+__all__ = ["FRAME_TRANSFORMS", "LOG", "FrameTransformsEncoder", "frame_transforms", "log_entry",
+           "log_level"]
 
 _TIME = {"type": "object", "title": "time", "properties": {
     "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0,
@@ -79,6 +80,47 @@ def frame_transforms(robot, q, ns: int) -> bytes:
                     "translation": {"x": xyz[0], "y": xyz[1], "z": xyz[2]},
                     "rotation": {"x": quat[0], "y": quat[1], "z": quat[2], "w": quat[3]}})
     return json.dumps({"transforms": out}, separators=(",", ":")).encode()
+
+
+class FrameTransformsEncoder:
+    """:func:`frame_transforms` of one robot, the same bytes at a fraction
+    of the cost (the recording derives one per plant sample): the frame
+    names, the translations and the tool's rotation are JSON text made once,
+    the rotations of joints 1-3 come from :class:`JointFrames` and go into
+    a text template as ``repr`` - what the json module writes for a finite
+    float. Joint angles that are not all finite (NaN, infinite) take
+    :func:`frame_transforms` itself."""
+
+    def __init__(self, robot) -> None:
+        self.robot = robot
+        self._frames = JointFrames(robot)
+        items = []
+        for j in range(4):
+            xyz = self._frames.translations[j]
+            fixed = json.dumps({"parent_frame_id": FRAMES[j], "child_frame_id": FRAMES[j + 1],
+                                "translation": {"x": xyz[0], "y": xyz[1], "z": xyz[2]}},
+                               separators=(",", ":"))[1:-1].replace("%", "%%")
+            if j < 3:
+                rotation = '{"x":%r,"y":%r,"z":%r,"w":%r}'
+            else:
+                rotation = json.dumps({"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                                      separators=(",", ":"))
+            items.append('{"timestamp":{"sec":%d,"nsec":%d},' + fixed + ',"rotation":'
+                         + rotation + "}")
+        self._template = '{"transforms":[' + ",".join(items) + "]}"
+        constants = [x for t in self._frames.translations for x in t]
+        constants += [x for w in self._frames.placements for x in w]
+        self._fast = all(x - x == 0.0 for x in constants)    # all finite
+
+    def __call__(self, q, ns: int) -> bytes:
+        """FrameTransforms JSON of the arm at joint angles ``q``, time stamp
+        ``ns``: ``frame_transforms(robot, q, ns)``."""
+        a, b, c = self._frames.rotations(q)
+        if not self._fast or (a[0] - a[0]) + (b[0] - b[0]) + (c[0] - c[0]) != 0.0:
+            return frame_transforms(self.robot, q, ns)
+        ns = int(ns)
+        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
+        return (self._template % (sec, nsec, *a, sec, nsec, *b, sec, nsec, *c, sec, nsec)).encode()
 
 
 def log_level(event: dict) -> int:

@@ -35,11 +35,10 @@ import threading
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
-
 from robot_model.parameters import load_robot
 from robot_model.urdf import urdf
 from station.recording import foxglove
+from station.recording.mcap_chunks import ChunkedWriter
 from station.recording.schemas import schema_for
 from v15base.errors import UserError
 from v15base.json_text import plain
@@ -87,15 +86,16 @@ class RecordingWriter:
             raise UserError(f"{self.path}: cannot create the recording ({exc.strerror})") from None
         self.clock = clock
         self.chunk_ns = int(round(float(chunk_ms) * 1e6))
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES,
-                              compression=CompressionType.NONE)
+        self._writer = ChunkedWriter(self._file, chunk_size=CHUNK_BYTES)
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._derived_seq: dict[str, int] = {}
-        self._robot = None
+        self._derived: dict[str, tuple[str, str] | None] = {}   # topic -> (kind, derived topic)
+        self._robot = self._transforms = None
         if robot is not None:
             self._robot = load_robot(robot) if isinstance(robot, str) else robot
+            self._transforms = foxglove.FrameTransformsEncoder(self._robot)
         self.messages = 0
         self.closed = False
         self._last_log_ns = 0
@@ -179,9 +179,12 @@ class RecordingWriter:
         self._in_chunk += 1
         self.messages += 1
 
-    def write(self, topic: str, t_ms: float, seq: int, data: bytes) -> None:
+    def write(self, topic: str, t_ms: float, seq: int, data: bytes,
+              decoded: dict | None = None) -> None:
         """One message: the JSON bytes as received (no re-encoding); a plant
-        message also gives the frame transforms, an event a log entry."""
+        message also gives the frame transforms, an event a log entry.
+        ``decoded``: ``json.loads(data)`` when the caller has it already (it
+        is not parsed again; the file is the same)."""
         data = bytes(data)
         with self._lock:
             if self.closed:
@@ -189,24 +192,37 @@ class RecordingWriter:
             log, publish = self._times(t_ms)
             self._add(topic, log, publish, seq, data)
             if self._robot is not None:
-                self._derive(topic, log, publish, data)
+                self._derive(topic, log, publish, data, decoded)
 
-    def _derive(self, topic: str, log: int, publish: int, data: bytes) -> None:
+    def _derivation(self, topic: str) -> tuple[str, str] | None:
+        """("transforms" | "log", the derived topic) of a recorded topic, or None."""
         if topic.endswith("/hardware/plant"):
-            derived = topic[:-len("plant")] + "transforms"
+            return "transforms", topic[:-len("plant")] + "transforms"
+        if topic.endswith("/events"):
+            return "log", topic.rsplit("/", 2)[0] + "/" + LOG_TOPIC
+        return None
+
+    def _derive(self, topic: str, log: int, publish: int, data: bytes,
+                decoded: dict | None) -> None:
+        try:
+            derivation = self._derived[topic]
+        except KeyError:
+            derivation = self._derived[topic] = self._derivation(topic)
+        if derivation is None:
+            return
+        kind, derived = derivation
+        if kind == "transforms":
             try:
-                q = json.loads(data)["q"]
-                payload = foxglove.frame_transforms(self._robot, q, publish)
+                q = (json.loads(data) if decoded is None else decoded)["q"]
+                payload = self._transforms(q, publish)
             except (ValueError, KeyError, TypeError, IndexError):
                 return
-        elif topic.endswith("/events"):
-            derived = topic.rsplit("/", 2)[0] + "/" + LOG_TOPIC
+        else:
             try:
-                payload = foxglove.log_entry(json.loads(data), publish)
+                payload = foxglove.log_entry(json.loads(data) if decoded is None else decoded,
+                                             publish)
             except (ValueError, AttributeError):
                 return
-        else:
-            return
         n = self._derived_seq[derived] = self._derived_seq.get(derived, 0) + 1
         self._add(derived, log, publish, n, payload)
 
