@@ -1,107 +1,219 @@
-"""Recording speed: 60 s of a run's message mix written to the chunked MCAP
-file (controller/recording/mcap_writer.py: JSON Schemas, chunks closed every
-50 ms of virtual time with their message indexes, the frame transforms and
-log entries derived) and read back (mcap_reader.py, CRC checked).
+"""Recording cost: the CPU time the recorder (station/recording/mcap_writer.py,
+in the supervisor process) spends per recorded message and per 10 ms period
+of a run, on the messages of a real run.
 
-Per 10 ms of the run: a setpoint, a state, a plant truth and a motor sample
-(24 000 messages; the writer adds 6 000 frame transforms). Baseline, measured
-in the same run: the same messages through the mcap package's Writer with no
-chunks, no schemas and nothing derived (the format's floor). Target: the
-recorder keeps up with a lockstep run at the project's 10x real-time goal,
-i.e. 60 s of messages written in well under 6 s.
+The messages are those of a real lockstep run (``v15 run --lockstep
+--planner sinewave --duration 10``, made here; or ``--recording FILE``, a
+lockstep recording): its recorded messages (not the derived channels) with
+their time stamps, sequence numbers and JSON bytes, fed to a
+:class:`RecordingWriter` with the run's metadata in the order of the file.
+Per repetition (``--runs``, medians reported), in turn:
 
-    .venv/bin/python benchmarks/bench_recording.py [--runs 5] [--json]
+- baseline: the mcap package's ``Writer`` writing the same messages on the
+  same channels and schemas, chunked at the same size, nothing derived
+  (what the bare format costs through the package);
+- reference: the recorder with the package's ``Writer`` and the frame
+  transforms as a dict through the json module (``foxglove.frame_transforms``)
+  in place of its chunk writer and transforms encoder - the recorder as it
+  was before both (issue 17); skipped on a tree without them;
+- recorder: ``RecordingWriter.write(topic, t_ms, seq, data)``, as the
+  receiver (run_recorder.py) calls it;
+- recorder, decoded given: the same with the payload the receiver has
+  already parsed (``decoded=``), where the writer takes it.
+
+CPU time is ``time.process_time`` of this process (all its threads: the
+writer's flusher too) over the writes; opening the file (the URDF
+attachment) and closing it (summary, fsync) are reported apart. Per period:
+the writes' CPU time over the run's 10 ms periods. The recorder's file is
+compared with the run's own: byte for byte the same (the writer is
+deterministic in lockstep).
+
+Target (issue 17): the four processes of a lockstep run together under
+2 ms of CPU per 10 ms period on 2 cores; the recorder's share was about
+0.75 ms (bench_runtime.py, recorder = the supervisor), the writer's part of
+it is what this measures.
+
+    .venv/bin/python benchmarks/bench_recording.py [--runs 7] [--duration 10] [--recording FILE] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import inspect
 import json
+import statistics
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import median_time, report  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.common import report  # noqa: E402
+from station.recording import foxglove, mcap_writer  # noqa: E402
 from station.recording.mcap_reader import read_recording  # noqa: E402
-from station.recording.mcap_writer import RecordingWriter  # noqa: E402
-
-RUN_S = 60
+from station.recording.mcap_writer import LOG_TOPIC, TRANSFORMS, RecordingWriter  # noqa: E402
 
 
-def messages() -> list[tuple[str, int, int, bytes]]:
+def real_run(folder: Path, seconds: float) -> Path:
+    """A lockstep sinewave run of ``seconds``, recorded."""
+    from runtime.run_config import Ports
+
+    path = folder / "run.mcap"
+    subprocess.run([sys.executable, "-m", "v15hil.cli", "run", "--lockstep", "--planner",
+                    "sinewave", "--duration", str(seconds), "--record", str(path),
+                    "--overwrite", "--quiet", "--base-port", str(Ports.free().hardware)],
+                   check=True, stdout=subprocess.DEVNULL)
+    return path
+
+
+def recorded(path: Path):
+    """(messages (topic, t_ms, seq, data, decoded), run metadata, summary
+    metadata, 10 ms periods) of a recording, the derived channels left out."""
+    rec = read_recording(path)
+    if rec.metadata.get("time", {}).get("clock") != "virtual":
+        raise SystemExit(f"{path}: not a lockstep recording (the messages' order and times "
+                         "would not be the run's)")
     out = []
-    for k in range(RUN_S * 100):
-        t = 10 * k
-        q = [0.7853 + 1e-3 * k % 0.2, -0.7853, -0.524]
-        for topic, msg in (
-            ("v15/cpu1/setpoint", {"t_ms": t, "q": q, "qd": [0.0, 0.0, 0.0], "planner": "sinewave"}),
-            ("v15/cpu2/state", {"t_ms": t, "cycle": k + 1, "q": q, "setpoint": q, "fresh": True,
-                                "servo_counts": [12, -40, 3], "servo_on": True, "faults": 0,
-                                "mode": "running", "homed": [True] * 3, "stale": 0,
-                                "planner_alive": True, "law": "pi"}),
-            ("v15/hardware/plant", {"t_ms": t, "q": q, "qd": [0.01, 0.0, 0.0],
-                                    "motor_speed": [1.0, 0.0, 0.0], "current": [0.5, 8.1, 0.2],
-                                    "motor_torque": [0.1, 2.3, 0.05], "energy_J": 0.1 * k,
-                                    "servo_powered": True, "brake_engaged": False,
-                                    "overcurrent": False}),
-            ("v15/cpu0/motor/data", {"t_ms": t, "current_A": [0.5, 8.1, 0.2],
-                                     "motor_speed_rad_s": [1.0, 0.0, 0.0],
-                                     "joint_velocity_rad_s": [0.01, 0.0, 0.0]}),
-        ):
-            msg["seq"] = k + 1
-            out.append((topic, t, k + 1, json.dumps(msg, separators=(",", ":")).encode()))
-    return out
+    for m in rec.messages:
+        if m.topic.endswith("/" + TRANSFORMS) or m.topic.endswith("/" + LOG_TOPIC):
+            continue
+        msg = json.loads(m.data)          # as the receiver parses it
+        out.append((m.topic, float(msg.get("t_ms", 0)), m.seq, m.data, msg))
+    stamps = [t for _, t, *_ in out]
+    periods = int((max(stamps) - min(stamps)) // 10) + 1
+    return out, rec.metadata.get("run"), rec.metadata.get("summary"), periods
+
+
+@contextlib.contextmanager
+def reference_parts():
+    """The recorder with the mcap package's Writer and the dict/json frame
+    transforms in place of its own (the recorder before issue 17)."""
+    from mcap.writer import CompressionType, Writer
+
+    class Transforms:
+        def __init__(self, robot) -> None:
+            self.robot = robot
+
+        def __call__(self, q, ns):
+            return foxglove.frame_transforms(self.robot, q, ns)
+
+    saved = mcap_writer.ChunkedWriter, foxglove.FrameTransformsEncoder
+    mcap_writer.ChunkedWriter = lambda stream, chunk_size: Writer(
+        stream, chunk_size=chunk_size, compression=CompressionType.NONE)
+    foxglove.FrameTransformsEncoder = Transforms
+    try:
+        yield
+    finally:
+        mcap_writer.ChunkedWriter, foxglove.FrameTransformsEncoder = saved
+
+
+def time_recorder(path: Path, msgs, run_meta, summary, decoded: bool) -> dict:
+    c0 = time.process_time()
+    w = RecordingWriter(path, run_meta, overwrite=True)
+    c1 = time.process_time()
+    if decoded:
+        for topic, t, seq, data, msg in msgs:
+            w.write(topic, t, seq, data, decoded=msg)
+    else:
+        for topic, t, seq, data, _ in msgs:
+            w.write(topic, t, seq, data)
+    c2 = time.process_time()
+    w.close(summary)
+    c3 = time.process_time()
+    return {"open": c1 - c0, "write": c2 - c1, "close": c3 - c2, "written": w.messages}
+
+
+def time_baseline(path: Path, msgs, schemas: dict) -> dict:
+    from mcap.writer import CompressionType, Writer
+
+    c0 = time.process_time()
+    fh = open(path, "wb")
+    w = Writer(fh, chunk_size=mcap_writer.CHUNK_BYTES, compression=CompressionType.NONE)
+    w.start(profile=mcap_writer.PROFILE, library=mcap_writer.LIBRARY)
+    channels: dict[str, int] = {}
+    c1 = time.process_time()
+    for topic, t, seq, data, _ in msgs:
+        cid = channels.get(topic)
+        if cid is None:
+            name, enc, text = schemas[topic]
+            sid = w.register_schema(name=name, encoding=enc, data=text)
+            cid = channels[topic] = w.register_channel(topic, "json", sid)
+        ns = mcap_writer.VIRTUAL_EPOCH_NS + int(round(t * 1e6))
+        w.add_message(cid, log_time=ns, publish_time=ns, data=data, sequence=seq)
+    c2 = time.process_time()
+    w.finish()
+    fh.close()
+    c3 = time.process_time()
+    return {"open": c1 - c0, "write": c2 - c1, "close": c3 - c2, "written": len(msgs)}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds of the real run made")
+    ap.add_argument("--recording", type=Path, help="a lockstep recording to take the messages of")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    msgs = messages()
     tmp = Path(tempfile.mkdtemp(prefix="bench-recording-"))
+    source = args.recording or real_run(tmp, args.duration)
+    msgs, run_meta, summary, periods = recorded(source)
+    schemas = read_recording(source).schemas
+    takes_decoded = "decoded" in inspect.signature(RecordingWriter.write).parameters
+    has_parts = hasattr(mcap_writer, "ChunkedWriter") and hasattr(foxglove,
+                                                                  "FrameTransformsEncoder")
 
-    def ours():
-        w = RecordingWriter(tmp / "ours.mcap", {"settings": {}}, overwrite=True)
-        for m in msgs:
-            w.write(*m)
-        w.close({})
-
-    def baseline():
-        from mcap.writer import CompressionType, Writer
-
-        with open(tmp / "plain.mcap", "wb") as fh:
-            w = Writer(fh, use_chunking=False, compression=CompressionType.NONE)
-            w.start()
-            channels = {}
-            for topic, t, seq, data in msgs:
-                cid = channels.get(topic)
-                if cid is None:
-                    sid = w.register_schema(name=topic, encoding="jsonschema", data=b"{}")
-                    cid = channels[topic] = w.register_channel(topic, "json", sid)
-                w.add_message(cid, log_time=t * 1_000_000, publish_time=t * 1_000_000,
-                              data=data, sequence=seq)
-            w.finish()
-
-    r_ours = median_time(ours, runs=args.runs)
-    r_base = median_time(baseline, runs=args.runs)
-    r_read = median_time(lambda: read_recording(tmp / "ours.mcap"), runs=args.runs)
-    rec = read_recording(tmp / "ours.mcap")
-    results = {
-        "messages written (of the run)": len(msgs),
-        "messages in the file (with derived)": len(rec.messages),
-        "chunks": rec.chunks,
-        "write, chunked with schemas and derived channels": r_ours,
-        "write, baseline (unchunked, nothing derived)": r_base,
-        "read back (CRC checked)": r_read,
-        "ratio write ours / baseline": round(r_ours["median_s"] / r_base["median_s"], 2),
-        "write, x real time (60 s of messages)": round(RUN_S / r_ours["median_s"], 1),
-        "file size (bytes)": (tmp / "ours.mcap").stat().st_size,
-        "target (60 s written in < 6 s)": "met" if r_ours["median_s"] < 6.0 else "missed",
+    variants = {"baseline": lambda p: time_baseline(p, msgs, schemas)}
+    if has_parts:
+        def reference(p):
+            with reference_parts():
+                return time_recorder(p, msgs, run_meta, summary, decoded=False)
+        variants["reference"] = reference
+    variants["recorder"] = lambda p: time_recorder(p, msgs, run_meta, summary, decoded=False)
+    if takes_decoded:
+        variants["recorder, decoded given"] = lambda p: time_recorder(p, msgs, run_meta, summary,
+                                                                      decoded=True)
+    samples: dict[str, list[dict]] = {k: [] for k in variants}
+    for rep in range(args.runs + 1):            # the first round warms up, not counted
+        for name, fn in variants.items():
+            out = fn(tmp / f"{name.split(',')[0]}-{name.endswith('given')}.mcap")
+            if rep:
+                samples[name].append(out)
+    original = source.read_bytes()
+    results: dict = {
+        "source": f"{source} ({len(msgs)} messages of a {periods * 10 / 1000:g} s run, "
+                  f"{len(msgs) / periods:.2f} a 10 ms period; {len(read_recording(source).messages)}"
+                  " in its file with the derived)",
     }
-    report("recording: 60 s of a run's messages", results, args.json)
+    base = statistics.median(s["write"] for s in samples["baseline"])
+    for name, runs in samples.items():
+        write = statistics.median(s["write"] for s in runs)
+        results[name] = {
+            "CPU us per message (median)": round(write / len(msgs) * 1e6, 2),
+            "CPU us per 10 ms period (median)": round(write / periods * 1e6, 1),
+            "min / max per period (us)": [round(min(s["write"] for s in runs) / periods * 1e6, 1),
+                                          round(max(s["write"] for s in runs) / periods * 1e6, 1)],
+            "ratio to the baseline": round(write / base, 2),
+            "open / close CPU ms (median)": [
+                round(statistics.median(s["open"] for s in runs) * 1e3, 2),
+                round(statistics.median(s["close"] for s in runs) * 1e3, 2)],
+            "messages in the file": runs[0]["written"],
+        }
+    for name in variants:
+        if name != "baseline":
+            same = (tmp / f"{name.split(',')[0]}-{name.endswith('given')}.mcap").read_bytes() \
+                == original
+            results[name]["file byte for byte the run's"] = "yes" if same else "NO"
+    if "reference" in samples:
+        ref = statistics.median(s["write"] for s in samples["reference"])
+        for name in ("recorder", "recorder, decoded given"):
+            if name in samples:
+                results[f"ratio {name} / reference"] = round(
+                    statistics.median(s["write"] for s in samples[name]) / ref, 3)
+    results["runs"] = args.runs
+    report("recording: CPU per message of a real run", results, args.json)
     return 0
 
 

@@ -105,8 +105,7 @@ class FrameTransformsEncoder:
             else:
                 rotation = json.dumps({"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
                                       separators=(",", ":"))
-            items.append('{"timestamp":{"sec":%d,"nsec":%d},' + fixed + ',"rotation":'
-                         + rotation + "}")
+            items.append("%s" + fixed + ',"rotation":' + rotation + "}")
         self._template = '{"transforms":[' + ",".join(items) + "]}"
         constants = [x for t in self._frames.translations for x in t]
         constants += [x for w in self._frames.placements for x in w]
@@ -119,8 +118,8 @@ class FrameTransformsEncoder:
         if not self._fast or (a[0] - a[0]) + (b[0] - b[0]) + (c[0] - c[0]) != 0.0:
             return frame_transforms(self.robot, q, ns)
         ns = int(ns)
-        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
-        return (self._template % (sec, nsec, *a, sec, nsec, *b, sec, nsec, *c, sec, nsec)).encode()
+        t = '{"timestamp":{"sec":%d,"nsec":%d},' % (ns // 1_000_000_000, ns % 1_000_000_000)
+        return (self._template % (t, *a, t, *b, t, *c, t)).encode()
 
 
 def log_level(event: dict) -> int:

@@ -51,6 +51,7 @@ class ChunkedWriter:
 
     def __init__(self, stream: IO[bytes], chunk_size: int) -> None:
         self._stream = stream
+        self._pos = stream.tell()      # the file's length: counted here, not asked of the OS
         self._chunk_size = int(chunk_size)
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
@@ -74,27 +75,31 @@ class ChunkedWriter:
 
     # ---- records outside the chunks ----
 
+    def _write(self, data: bytes) -> None:
+        self._stream.write(data)
+        self._pos += len(data)
+
     def _record(self, record: McapRecord) -> int:
         """Write one record at the end of the file; its length in bytes."""
         builder = RecordBuilder()
         record.write(builder)
         data = builder.end()
-        self._stream.write(data)
+        self._write(data)
         return len(data)
 
     def start(self, profile: str = "", library: str = "") -> None:
-        self._stream.write(MCAP0_MAGIC)
+        self._write(MCAP0_MAGIC)
         self._record(Header(profile, library))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        offset = self._stream.tell()
+        offset = self._pos
         self._metadata_count += 1
         length = self._record(Metadata(name=name, metadata=data))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
                        data: bytes) -> None:
-        offset = self._stream.tell()
+        offset = self._pos
         self._attachment_count += 1
         length = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
                                          media_type=media_type, data=data))
@@ -153,21 +158,18 @@ class ChunkedWriter:
             self._close_chunk()
 
     def _close_chunk(self) -> None:
-        """The open chunk and its message indexes to the file (nothing
-        without a message: schemas and channels stay for the next)."""
+        """The open chunk and its message indexes to the file, in one write
+        (nothing without a message: schemas and channels stay for the next)."""
         if self._chunk_messages == 0:
             return
         self._chunk_count += 1
         data = self._chunk
         size = len(data)
-        stream = self._stream
-        chunk_offset = stream.tell()
-        stream.write(_CHUNK.pack(Opcode.CHUNK, _CHUNK_FIXED + size, self._chunk_start,
-                                 self._chunk_end, size, zlib.crc32(data), 0, size))
-        stream.write(data)
+        chunk_offset = self._pos
+        parts = [_CHUNK.pack(Opcode.CHUNK, _CHUNK_FIXED + size, self._chunk_start,
+                             self._chunk_end, size, zlib.crc32(data), 0, size), data]
         index_offset = chunk_offset + 9 + _CHUNK_FIXED + size
         offsets: dict[int, int] = {}
-        parts = []
         length = 0
         for cid, entries in self._index.items():
             offsets[cid] = index_offset + length
@@ -175,7 +177,7 @@ class ChunkedWriter:
             parts.append(_MESSAGE_INDEX.pack(Opcode.MESSAGE_INDEX, 6 + 8 * n, cid, 8 * n))
             parts.append(struct.pack(f"<{n}Q", *entries))
             length += 9 + 6 + 8 * n
-        stream.write(b"".join(parts))
+        self._write(b"".join(parts))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=self._chunk_start, message_end_time=self._chunk_end,
             chunk_start_offset=chunk_offset, chunk_length=9 + _CHUNK_FIXED + size,
@@ -198,7 +200,7 @@ class ChunkedWriter:
         the closing magic (the stream stays open)."""
         self._close_chunk()
         self._record(DataEnd(0))
-        summary_start = self._stream.tell()
+        summary_start = self._pos
         builder = RecordBuilder()
         offsets = []
 
@@ -227,7 +229,7 @@ class ChunkedWriter:
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4,
                                      summary_start if summary else 0, summary_offset_start),
                          zlib.crc32(summary))
-        self._stream.write(summary)
+        self._write(summary)
         self._record(Footer(summary_start=summary_start if summary else 0,
                             summary_offset_start=summary_offset_start, summary_crc=crc))
-        self._stream.write(MCAP0_MAGIC)
+        self._write(MCAP0_MAGIC)

@@ -85,6 +85,7 @@ class RecordingWriter:
         except OSError as exc:
             raise UserError(f"{self.path}: cannot create the recording ({exc.strerror})") from None
         self.clock = clock
+        self._virtual = clock == "virtual"
         self.chunk_ns = int(round(float(chunk_ms) * 1e6))
         self._writer = ChunkedWriter(self._file, chunk_size=CHUNK_BYTES)
         self._lock = threading.Lock()
@@ -156,7 +157,7 @@ class RecordingWriter:
     def _times(self, t_ms: float) -> tuple[int, int]:
         """(log time, publish time) in ns of a message stamped t_ms."""
         stamp = int(round(float(t_ms) * 1e6))
-        if self.clock == "virtual":
+        if self._virtual:
             publish = log = VIRTUAL_EPOCH_NS + stamp
         else:
             log = time.time_ns()
@@ -167,15 +168,15 @@ class RecordingWriter:
         return log, publish
 
     def _add(self, topic: str, log: int, publish: int, seq: int, data: bytes) -> None:
-        if self.clock == "virtual":
+        if self._virtual:
             window = (log - VIRTUAL_EPOCH_NS) // self.chunk_ns
             if window != self._window:
                 if self._in_chunk:
                     self._writer.flush()      # close the chunk (and its message index)
                     self._in_chunk = 0
                 self._window = window
-        self._writer.add_message(self._channel(topic), log_time=log, publish_time=publish,
-                                 data=data, sequence=int(seq) & 0xFFFFFFFF)
+        cid = self._channels.get(topic) or self._channel(topic)
+        self._writer.add_message(cid, log, data, publish, int(seq) & 0xFFFFFFFF)
         self._in_chunk += 1
         self.messages += 1
 
