@@ -52,6 +52,7 @@ VIRTUAL_EPOCH_NS = 946_684_800 * 1_000_000_000
 TRANSFORMS = "hardware/transforms"   # <p>/hardware/transforms: foxglove.FrameTransforms
 LOG_TOPIC = "log"                    # <p>/log: foxglove.Log of every event
 CHUNK_BYTES = 256 * 1024             # a chunk is also closed when it grows beyond this
+_UNSEEN = object()
 
 
 def _iso(ns: int) -> str:
@@ -193,7 +194,11 @@ class RecordingWriter:
             log, publish = self._times(t_ms)
             self._add(topic, log, publish, seq, data)
             if self._robot is not None:
-                self._derive(topic, log, publish, data, decoded)
+                derivation = self._derived.get(topic, _UNSEEN)
+                if derivation is _UNSEEN:
+                    derivation = self._derived[topic] = self._derivation(topic)
+                if derivation is not None:
+                    self._derive(derivation, log, publish, data, decoded)
 
     def _derivation(self, topic: str) -> tuple[str, str] | None:
         """("transforms" | "log", the derived topic) of a recorded topic, or None."""
@@ -203,14 +208,8 @@ class RecordingWriter:
             return "log", topic.rsplit("/", 2)[0] + "/" + LOG_TOPIC
         return None
 
-    def _derive(self, topic: str, log: int, publish: int, data: bytes,
+    def _derive(self, derivation: tuple[str, str], log: int, publish: int, data: bytes,
                 decoded: dict | None) -> None:
-        try:
-            derivation = self._derived[topic]
-        except KeyError:
-            derivation = self._derived[topic] = self._derivation(topic)
-        if derivation is None:
-            return
         kind, derived = derivation
         if kind == "transforms":
             try:
