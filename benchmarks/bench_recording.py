@@ -26,7 +26,8 @@ writer's flusher too) over the writes; opening the file (the URDF
 attachment) and closing it (summary, fsync) are reported apart. Per period:
 the writes' CPU time over the run's 10 ms periods. The recorder's file is
 compared with the run's own: byte for byte the same (the writer is
-deterministic in lockstep).
+deterministic in lockstep). The recorder's file read back
+(``read_recording``, CRC checked) is timed too.
 
 Target (issue 17): the four processes of a lockstep run together under
 2 ms of CPU per 10 ms period on 2 cores; the recorder's share was about
@@ -62,10 +63,12 @@ def real_run(folder: Path, seconds: float) -> Path:
     from runtime.run_config import Ports
 
     path = folder / "run.mcap"
-    subprocess.run([sys.executable, "-m", "v15hil.cli", "run", "--lockstep", "--planner",
-                    "sinewave", "--duration", str(seconds), "--record", str(path),
-                    "--overwrite", "--quiet", "--base-port", str(Ports.free().hardware)],
-                   check=True, stdout=subprocess.DEVNULL)
+    done = subprocess.run([sys.executable, "-m", "v15hil.cli", "run", "--lockstep", "--planner",
+                           "sinewave", "--duration", str(seconds), "--record", str(path),
+                           "--overwrite", "--quiet", "--base-port", str(Ports.free().hardware)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"the run to record failed (exit code {done.returncode}):\n{done.stderr}")
     return path
 
 
@@ -206,6 +209,14 @@ def main(argv=None) -> int:
             same = (tmp / f"{name.split(',')[0]}-{name.endswith('given')}.mcap").read_bytes() \
                 == original
             results[name]["file byte for byte the run's"] = "yes" if same else "NO"
+    reads = []
+    for _ in range(args.runs):
+        c0 = time.process_time()
+        back = read_recording(tmp / "recorder-False.mcap")
+        reads.append(time.process_time() - c0)
+    results["read back (read_recording, CRC checked)"] = {
+        "CPU us per message in the file (median)": round(
+            statistics.median(reads) / len(back.messages) * 1e6, 2)}
     if "reference" in samples:
         ref = statistics.median(s["write"] for s in samples["reference"])
         for name in ("recorder", "recorder, decoded given"):
