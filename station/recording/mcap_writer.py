@@ -24,6 +24,10 @@ index and a summary, and still safe against a run killed at any moment.
 - metadata ``run`` (the run's settings) and ``time`` (clock, epoch, start)
   at the start, ``summary`` at the end; a clean close writes MCAP's summary
   section (schemas, channels, statistics, chunk indexes) and the footer.
+
+The records are written by mcap_chunks.py (the mcap package's layout, byte
+for byte, at a fraction of its CPU per message); docs/recording_format.md
+(Speed).
 """
 
 from __future__ import annotations
