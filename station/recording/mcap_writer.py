@@ -24,6 +24,10 @@ index and a summary, and still safe against a run killed at any moment.
 - metadata ``run`` (the run's settings) and ``time`` (clock, epoch, start)
   at the start, ``summary`` at the end; a clean close writes MCAP's summary
   section (schemas, channels, statistics, chunk indexes) and the footer.
+
+The records are written by mcap_chunks.py (the mcap package's layout, byte
+for byte, at a fraction of its CPU per message); docs/recording_format.md
+(Speed).
 """
 
 from __future__ import annotations
@@ -35,11 +39,10 @@ import threading
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
-
 from robot_model.parameters import load_robot
 from robot_model.urdf import urdf
 from station.recording import foxglove
+from station.recording.mcap_chunks import ChunkedWriter
 from station.recording.schemas import schema_for
 from v15base.errors import UserError
 from v15base.json_text import plain
@@ -53,6 +56,7 @@ VIRTUAL_EPOCH_NS = 946_684_800 * 1_000_000_000
 TRANSFORMS = "hardware/transforms"   # <p>/hardware/transforms: foxglove.FrameTransforms
 LOG_TOPIC = "log"                    # <p>/log: foxglove.Log of every event
 CHUNK_BYTES = 256 * 1024             # a chunk is also closed when it grows beyond this
+_UNSEEN = object()
 
 
 def _iso(ns: int) -> str:
@@ -86,16 +90,18 @@ class RecordingWriter:
         except OSError as exc:
             raise UserError(f"{self.path}: cannot create the recording ({exc.strerror})") from None
         self.clock = clock
+        self._virtual = clock == "virtual"
         self.chunk_ns = int(round(float(chunk_ms) * 1e6))
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES,
-                              compression=CompressionType.NONE)
+        self._writer = ChunkedWriter(self._file, chunk_size=CHUNK_BYTES)
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._derived_seq: dict[str, int] = {}
-        self._robot = None
+        self._derived: dict[str, tuple[str, str] | None] = {}   # topic -> (kind, derived topic)
+        self._robot = self._transforms = None
         if robot is not None:
             self._robot = load_robot(robot) if isinstance(robot, str) else robot
+            self._transforms = foxglove.FrameTransformsEncoder(self._robot)
         self.messages = 0
         self.closed = False
         self._last_log_ns = 0
@@ -156,7 +162,7 @@ class RecordingWriter:
     def _times(self, t_ms: float) -> tuple[int, int]:
         """(log time, publish time) in ns of a message stamped t_ms."""
         stamp = int(round(float(t_ms) * 1e6))
-        if self.clock == "virtual":
+        if self._virtual:
             publish = log = VIRTUAL_EPOCH_NS + stamp
         else:
             log = time.time_ns()
@@ -167,21 +173,24 @@ class RecordingWriter:
         return log, publish
 
     def _add(self, topic: str, log: int, publish: int, seq: int, data: bytes) -> None:
-        if self.clock == "virtual":
+        if self._virtual:
             window = (log - VIRTUAL_EPOCH_NS) // self.chunk_ns
             if window != self._window:
                 if self._in_chunk:
                     self._writer.flush()      # close the chunk (and its message index)
                     self._in_chunk = 0
                 self._window = window
-        self._writer.add_message(self._channel(topic), log_time=log, publish_time=publish,
-                                 data=data, sequence=int(seq) & 0xFFFFFFFF)
+        cid = self._channels.get(topic) or self._channel(topic)
+        self._writer.add_message(cid, log, data, publish, int(seq) & 0xFFFFFFFF)
         self._in_chunk += 1
         self.messages += 1
 
-    def write(self, topic: str, t_ms: float, seq: int, data: bytes) -> None:
+    def write(self, topic: str, t_ms: float, seq: int, data: bytes,
+              decoded: dict | None = None) -> None:
         """One message: the JSON bytes as received (no re-encoding); a plant
-        message also gives the frame transforms, an event a log entry."""
+        message also gives the frame transforms, an event a log entry.
+        ``decoded``: ``json.loads(data)`` when the caller has it already (it
+        is not parsed again; the file is the same)."""
         data = bytes(data)
         with self._lock:
             if self.closed:
@@ -189,24 +198,35 @@ class RecordingWriter:
             log, publish = self._times(t_ms)
             self._add(topic, log, publish, seq, data)
             if self._robot is not None:
-                self._derive(topic, log, publish, data)
+                derivation = self._derived.get(topic, _UNSEEN)
+                if derivation is _UNSEEN:
+                    derivation = self._derived[topic] = self._derivation(topic)
+                if derivation is not None:
+                    self._derive(derivation, log, publish, data, decoded)
 
-    def _derive(self, topic: str, log: int, publish: int, data: bytes) -> None:
+    def _derivation(self, topic: str) -> tuple[str, str] | None:
+        """("transforms" | "log", the derived topic) of a recorded topic, or None."""
         if topic.endswith("/hardware/plant"):
-            derived = topic[:-len("plant")] + "transforms"
+            return "transforms", topic[:-len("plant")] + "transforms"
+        if topic.endswith("/events"):
+            return "log", topic.rsplit("/", 2)[0] + "/" + LOG_TOPIC
+        return None
+
+    def _derive(self, derivation: tuple[str, str], log: int, publish: int, data: bytes,
+                decoded: dict | None) -> None:
+        kind, derived = derivation
+        if kind == "transforms":
             try:
-                q = json.loads(data)["q"]
-                payload = foxglove.frame_transforms(self._robot, q, publish)
+                q = (json.loads(data) if decoded is None else decoded)["q"]
+                payload = self._transforms(q, publish)
             except (ValueError, KeyError, TypeError, IndexError):
                 return
-        elif topic.endswith("/events"):
-            derived = topic.rsplit("/", 2)[0] + "/" + LOG_TOPIC
+        else:
             try:
-                payload = foxglove.log_entry(json.loads(data), publish)
+                payload = foxglove.log_entry(json.loads(data) if decoded is None else decoded,
+                                             publish)
             except (ValueError, AttributeError):
                 return
-        else:
-            return
         n = self._derived_seq[derived] = self._derived_seq.get(derived, 0) + 1
         self._add(derived, log, publish, n, payload)
 
