@@ -32,7 +32,7 @@ the value read (an integer >= 0), ``null`` (a write done) or ``-code`` (a
 bus error with that :class:`~hil_interface.registers.BusErrorCode`, built as
 the CAN client builds it: :meth:`BusError.from_code`).
 
->>> ops = [RegisterRead(0x00FC0301, 8), RegisterWrite(0x00FC0303, 8, 0x1FF)]
+>>> ops = [RegisterRead(0x00FC0301, 8), RegisterWrite(0x00FC0303, 8, -1)]
 >>> encode_ops(ops)
 [[16515841, 8], [16515843, 8, 255]]
 >>> decode_ops(encode_ops(ops)) == [RegisterRead(0x00FC0301, 8), RegisterWrite(0x00FC0303, 8, 255)]

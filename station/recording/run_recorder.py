@@ -28,10 +28,11 @@ _log = log.logger("station.recorder")
 
 
 class _Msg:
-    __slots__ = ("key", "t_ms", "seq", "data")
+    __slots__ = ("key", "t_ms", "seq", "data", "decoded")
 
-    def __init__(self, key: str, t_ms: float, seq: int, data: bytes) -> None:
+    def __init__(self, key: str, t_ms: float, seq: int, data: bytes, decoded: dict) -> None:
         self.key, self.t_ms, self.seq, self.data = key, t_ms, seq, data
+        self.decoded = decoded      # json.loads(data): the writer does not parse it again
 
 
 class RunRecorder:
@@ -79,7 +80,8 @@ class RunRecorder:
         if not isinstance(msg, dict):
             return
         seq = msg.get("seq", 0)
-        m = _Msg(key, float(msg.get("t_ms", 0)), int(seq) if isinstance(seq, int) else 0, data)
+        m = _Msg(key, float(msg.get("t_ms", 0)), int(seq) if isinstance(seq, int) else 0, data,
+                 msg)
         if self.on_message is not None:
             try:
                 self.on_message(key, msg)
@@ -91,7 +93,7 @@ class RunRecorder:
         if m.seq > self.received.get(key, 0):
             self.received[key] = m.seq
         if not self.lockstep:
-            self.writer.write(key, m.t_ms, m.seq, data)
+            self.writer.write(key, m.t_ms, m.seq, data, msg)
             return
         self._pending.append(m)
         if release:
@@ -148,7 +150,7 @@ class RunRecorder:
     def _write_sorted(self, batch: list[_Msg]) -> None:
         batch.sort(key=lambda m: (m.t_ms, m.key, m.seq))
         for m in batch:
-            self.writer.write(m.key, m.t_ms, m.seq, m.data)
+            self.writer.write(m.key, m.t_ms, m.seq, m.data, m.decoded)
 
     def caught_up(self) -> bool:
         """All announced messages written (lockstep), or nothing pending."""
