@@ -7,7 +7,10 @@ unknown name, a malformed scenario file: nothing runs)."""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from v15base.errors import UserError
@@ -53,9 +56,20 @@ def _check_runs(scenarios, out: Path) -> None:
             raise UserError(f"scenario {s.name}: {out}: {exc.strerror}") from None
 
 
-def _run(args) -> int:
+def _one(scenario, out: Path) -> dict:
+    """One scenario's result (in a worker process of ``--jobs``, or here)."""
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.fault_scenarios.runner import ScenarioResult, run_scenario
+
+    try:
+        return run_scenario(scenario, out).as_dict()
+    except UserError as exc:          # the run could not be made: say so, go on
+        return ScenarioResult(scenario, None, [], str(out / f"{scenario.name}.mcap"), 0.0,
+                              error=str(exc)).as_dict()
+
+
+def _run(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
 
     if args.list:
@@ -74,16 +88,22 @@ def _run(args) -> int:
                         "another --out (nothing recorded is overwritten)")
     _check_runs(scenarios, out)
     show = not args.json and not args.quiet
+    if isinstance(args.jobs, bool) or not isinstance(args.jobs, int) or not 1 <= args.jobs <= 16:
+        raise UserError(f"--jobs {args.jobs!r}: a number of scenarios at a time in 1..16")
+    jobs = min(args.jobs, len(scenarios))
+    pool = None
+    if jobs > 1:
+        # each scenario is a whole run of its own (its ports, its recording) in
+        # a worker process: the runs are lockstep, so their results do not
+        # depend on how many share the machine
+        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+        futures = [pool.submit(_one, s, out) for s in scenarios]
     results = []
     for k, s in enumerate(scenarios):
         if show:
             print(f"[{k + 1}/{len(scenarios)}] {s.name}: {s.description}", file=sys.stderr,
                   flush=True)
-        try:
-            d = run_scenario(s, out).as_dict()
-        except UserError as exc:          # the run could not be made: say so, go on
-            d = ScenarioResult(s, None, [], str(out / f"{s.name}.mcap"), 0.0,
-                               error=str(exc)).as_dict()
+        d = _one(s, out) if pool is None else futures[k].result()
         results.append(d)
         if show:
             verdict = "passed" if d["passed"] else "FAILED"
@@ -95,6 +115,8 @@ def _run(args) -> int:
                     print(f"      failed {c['name']}: {c['detail']}", file=sys.stderr)
             if d["error"]:
                 print(f"      error: {d['error']}", file=sys.stderr)
+    if pool is not None:
+        pool.shutdown()
     (out / "faults.json").write_text(json_text({"scenarios": results}, indent=1))
     table = faults_table(results)
     (out / "faults.md").write_text(table + "\n")
@@ -117,6 +139,9 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="folder of the recordings and results "
                                                "(default out/faults-<time>/)")
     p.add_argument("--list", action="store_true", help="list the catalogue and exit")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="scenarios run at a time, each in a process of its own (default: 2, "
+                        "or 1 on a one-core machine)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true",
                    help='print {"scenarios": [...]} (one object per scenario)')
