@@ -112,7 +112,8 @@ def cpu_times(run) -> dict:
 
 
 def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
-         rt_priority: int = 0, with_probe: bool = False) -> tuple[dict, dict]:
+         rt_priority: int = 0, with_probe: bool = False,
+         process_image: bool = True) -> tuple[dict, dict]:
     """(summary, hardware stats) of one run; the hardware stats get
     ``startup_s`` and ``run_s`` (wall seconds) of this run, ``cpu_s`` (CPU
     seconds of each process over the run, start-up excluded), and with
@@ -124,7 +125,8 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
     from runtime.zenoh_layout import request
 
     cfg = RunConfig(ports=Ports.free(), mode=mode, duration_s=seconds, planner="sinewave",
-                    planner_params=SINE, nice=nice, rt_priority=rt_priority)
+                    planner_params=SINE, nice=nice, rt_priority=rt_priority,
+                    process_image=process_image)
     run = Run(cfg, record=folder / f"{name}.mcap")
     prober = out = None
     try:
@@ -141,6 +143,7 @@ def _run(mode: str, seconds: float, folder: Path, name: str, nice: int = 0,
         t2 = time.perf_counter()
         cpu1 = cpu_times(run)
         hw = request(run.session, run.layout.control("hardware"), {"command": "stats"})
+        hw["cpu2_stats"] = request(run.session, run.layout.control("cpu2"), {"command": "stats"})
         summary = run.stop()
         if prober is not None:
             hw["probe"] = out.get(timeout=seconds + 30)
@@ -162,7 +165,10 @@ def realtime(seconds: float, folder: Path, nice: int = 0, rt_priority: int = 0) 
                                             "max_ms")}
              for p, ts in s["tasks"].items() for n, t in ts.items()}
     worst_p99 = max(t["p99_ms"] for t in tasks.values())
-    return {"duration_s": s["duration_s"], "controller_cycles": s["cycles"],
+    ex = hw["cpu2_stats"].get("register_exchanges") or {}
+    n = ex.get("exchanges") or 0
+    return {"cpu2_register_exchanges": n, "cpu2_exchanges_per_cycle": round(n / max(s["cycles"], 1), 2),
+            "cpu2_round_trip_ms_mean": round(ex["exchange_s"] / n * 1e3, 3) if n else None,"duration_s": s["duration_s"], "controller_cycles": s["cycles"],
             "missed_cycles": s["missed_cycles"], "stale_setpoints": s["stale_setpoints"],
             "jitter_ms": s["jitter_ms"], "tasks": tasks, "faults": s["faults"],
             "probe": {k: hw["probe"][k] for k in ("period_ms", "cycles", "missed", "p50_ms",
@@ -187,8 +193,12 @@ def baseline(seconds: float, transport: str) -> float:
 
 def lockstep(seconds: float, runs: int, folder: Path) -> dict:
     speeds, run_s, startup_s, master_s, base_in, base_can, walls = [], [], [], [], [], [], []
-    faults, cpu = [], []
+    faults, cpu, rt_speeds, rt_cpu = [], [], [], []
     for k in range(runs):
+        # the baseline of the process image, same round: every access a round trip
+        _, hw_rt = _run("lockstep", seconds, folder, f"lockstep-rt{k}", process_image=False)
+        rt_speeds.append(round(seconds / hw_rt["run_s"], 3))
+        rt_cpu.append(hw_rt["cpu_s"])
         s, hw = _run("lockstep", seconds, folder, f"lockstep{k}")
         run_s.append(hw["run_s"])
         startup_s.append(hw["startup_s"])
@@ -204,11 +214,17 @@ def lockstep(seconds: float, runs: int, folder: Path) -> dict:
     per_period = {k: round(statistics.median(w[k] for w in walls) / (seconds * 100) * 1e3, 3)
                   for k in walls[0]} if walls and walls[0] else {}
     periods = seconds * 100
-    cpu_ms = {}
-    for k in cpu[0]:
-        got = [c[k] for c in cpu if c[k] is not None]
-        cpu_ms[k] = round(statistics.median(got) / periods * 1e3, 3) if got else None
-    cpu_ms["sum"] = round(sum(v for v in cpu_ms.values() if v is not None), 3)
+
+    def per_period_ms(cpus):
+        ms = {}
+        for k in cpus[0]:
+            got = [c[k] for c in cpus if c[k] is not None]
+            ms[k] = round(statistics.median(got) / periods * 1e3, 3) if got else None
+        ms["sum"] = round(sum(v for v in ms.values() if v is not None), 3)
+        return ms
+
+    cpu_ms = per_period_ms(cpu)
+    rt_med = statistics.median(rt_speeds)
     return {"runs": runs, "virtual_s": seconds, "speed_median": med, "speeds": speeds,
             "run_s_median": round(statistics.median(run_s), 3),
             "startup_s_median": round(statistics.median(startup_s), 3),
@@ -219,6 +235,9 @@ def lockstep(seconds: float, runs: int, folder: Path) -> dict:
             "ratio_to_inprocess": round(med / statistics.median(base_in), 3),
             "ratio_to_virtual_can": round(med / statistics.median(base_can), 3),
             "master_ms_per_10ms": per_period, "cpu_ms_per_10ms": cpu_ms, "faults": faults,
+            "round_trips_speed_median": rt_med, "round_trips_speeds": rt_speeds,
+            "round_trips_cpu_ms_per_10ms": per_period_ms(rt_cpu),
+            "ratio_to_round_trips": round(med / rt_med, 3),
             "target_met": med >= TARGET_SPEED}
 
 
@@ -346,6 +365,9 @@ def main(argv=None) -> int:
         print(f"  {'baseline: bare 1 kHz probe':<24} {t['period_ms']:>3} ms  cycles {t['cycles']:>6}  "
               f"missed {t['missed']:>4}  jitter p50 {t['p50_ms']:.3f}  p99 {t['p99_ms']:.3f}  "
               f"max {t['max_ms']:.3f} ms (no Zenoh, no work: what it misses, the machine missed)")
+        print(f"  cpu2's register round trips (real time keeps them): "
+              f"{r['cpu2_exchanges_per_cycle']} per cycle, {r['cpu2_round_trip_ms_mean']} ms "
+              f"each (mean)")
         print(f"  target p99 <= {TARGET_P99_MS} ms and no missed cycle: "
               f"{'met' if r['target_p99_met'] else 'not met'}")
     st = results.get("startup")
@@ -377,6 +399,9 @@ def main(argv=None) -> int:
     print(f"  clock master per 10 ms of virtual time (ms): {lk['master_ms_per_10ms']}")
     print(f"  CPU time per 10 ms period (ms, median of runs; recorder = the supervisor): "
           f"{lk['cpu_ms_per_10ms']}")
+    print(f"  baseline, same rounds: every access a round trip (--no-process-image) "
+          f"{lk['round_trips_speed_median']:.2f}x (runs {lk['round_trips_speeds']}), CPU per "
+          f"period {lk['round_trips_cpu_ms_per_10ms']}; ratio {lk['ratio_to_round_trips']}")
     print(f"  target >= {TARGET_SPEED:g}x: {'met' if lk['target_met'] else 'not met'}")
     return 0
 

@@ -62,7 +62,6 @@ shutdown's servo power-off).
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 from typing import Callable
@@ -547,17 +546,18 @@ class ClockParticipant:
         self.input_timeout_s = float(input_timeout_s)
         self.event = event or (lambda *a, **k: None)
         self.tasks: dict[str, Task] = {}
-        self._ticks: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
         self._done_pub = session.declare_publisher(layout.done, **qos("realtime", json=True))
-        self._tick_sub = session.declare_subscriber(tick_key(layout, process), self._on_tick)
+        # the ticks wait in Zenoh's own channel for the task thread's recv (no
+        # Python callback in a Zenoh thread, no hand-over); this process's
+        # own wake-ups (stop, the broadcast finish) go in the same channel
+        key = tick_key(layout, process)
+        self._tick_sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(256))
+        self._local = session.declare_publisher(key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
         self._fin_sub = session.declare_subscriber(layout.finished, self._on_finished)
         self.finished = threading.Event()
         self._stop = threading.Event()
         self.t_ms = 0
-
-    def _on_tick(self, sample) -> None:
-        self._ticks.put(sample.payload.to_bytes())
 
     def _note_lost(self, lost) -> None:
         lost = set(lost)
@@ -569,7 +569,7 @@ class ClockParticipant:
     def _on_finished(self, sample) -> None:
         if self.relay is not None and self._registered:
             return      # its last inbox comes on its own key ("finished": true)
-        self._ticks.put(b"F" + sample.payload.to_bytes())
+        self._local.put(b"F" + sample.payload.to_bytes())
 
     def _finish(self, msg: Finished) -> None:
         """The last tick ran: hand over everything announced (an upload area
@@ -626,14 +626,19 @@ class ClockParticipant:
         return task
 
     def stop(self) -> None:
-        self._stop.set()
+        if not self._stop.is_set():
+            self._stop.set()
+            try:
+                self._local.put(b"S")       # wakes the task thread's recv
+            except Exception as exc:  # noqa: BLE001 - zenoh's own error types; the session is closing
+                _log.debug("stop: no wake-up sent (%s: %s)", type(exc).__name__, exc)
 
     def run(self) -> None:
         """Serve ticks until :meth:`stop`."""
+        recv = self._tick_sub.recv
         while not self._stop.is_set():
-            try:
-                raw = self._ticks.get(timeout=0.1)
-            except queue.Empty:
+            raw = recv().payload.to_bytes()
+            if raw == b"S":
                 continue
             try:
                 if raw[:1] == b"F":
@@ -704,5 +709,6 @@ class ClockParticipant:
                                         "data": [(k, msgspec.Raw(p)) for k, p in data]}))
 
     def close(self) -> None:
-        for e in (self._tick_sub, self._fin_sub, self._done_pub):
+        self.stop()
+        for e in (self._fin_sub, self._done_pub, self._local, self._tick_sub):
             undeclare(e)

@@ -467,7 +467,15 @@ class Cpu2Process:
                     "to": self._switch_req["law"].name, "stage": self._switch_req["stage"],
                     "at_ms": self._switch_req["at_ms"]},
                 "switches": self.switches, "devices_opened": sorted(self._opened),
-                "force_samples": self.force_area.samples, "force_refused": self.force_refused}
+                "force_samples": self.force_area.samples, "force_refused": self.force_refused,
+                "register_exchanges": self._exchange_stats()}
+
+    def _exchange_stats(self) -> dict:
+        """The register protocol's round trips (not the process image's accesses)."""
+        t = self.client.transport
+        st = getattr(getattr(t, "inner", t), "stats", None)
+        return {} if st is None else {"exchanges": st.exchanges,
+                                      "exchange_s": round(st.exchange_s, 4)}
 
     def close(self) -> None:
         try:

@@ -40,6 +40,8 @@ class CanTransportStats:
     timeouts: int = 0
     stale: int = 0       # responses to no pending transaction (late, or duplicated)
     malformed: int = 0   # responses this transport could not decode
+    exchanges: int = 0   # exchanges made (each one round trip)
+    exchange_s: float = 0.0   # wall seconds spent in them, sending to the last response
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -84,6 +86,15 @@ class CanTransport:
         return data
 
     def exchange(self, ops: Sequence[RegisterOp]) -> list[RegisterResult]:
+        t0 = time.perf_counter()
+        try:
+            return self._exchange(ops)
+        finally:
+            st = self.stats
+            st.exchanges += 1
+            st.exchange_s += time.perf_counter() - t0
+
+    def _exchange(self, ops: Sequence[RegisterOp]) -> list[RegisterResult]:
         results: list = [None] * len(ops)
         pending: dict[int, tuple[int, int]] = {}     # tag -> (index, address)
         frames = []
