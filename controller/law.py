@@ -31,8 +31,6 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any, Callable
 
-from controller.impedance.law import ImpedanceLaw
-from controller.impedance.parameters import ImpedanceParameters, parameters_with
 from controller.law_protocol import ControllerLaw
 from controller.pi_law import PiGains, PiLaw
 from v15base.errors import UserError
@@ -113,6 +111,10 @@ def _pi_parameters(period_s: float, settings: dict, base=None):
 
 
 def _impedance_parameters(period_s: float, settings: dict, base=None):
+    # deferred: start-up cost (the impedance model imports scipy.linalg: 0.2 s; a run of the PI
+    # law never checks impedance parameters; docs/runtime.md, Start-up)
+    from controller.impedance.parameters import ImpedanceParameters, parameters_with
+
     p = base if base is not None else ImpedanceParameters()
     return parameters_with(replace(p, period=period_s), settings)
 
@@ -122,6 +124,11 @@ def _pi_factory(robot, parameters=None) -> ControllerLaw:
 
 
 def _impedance_factory(robot, parameters=None) -> ControllerLaw:
+    # deferred: start-up cost (the impedance law's pinocchio model and scipy.linalg: 0.3 s; built
+    # only when a run starts with it or switches to it; real time builds it before the start:
+    # controller/processes/cpu2.py, _warm_up; docs/runtime.md, Start-up)
+    from controller.impedance.law import ImpedanceLaw
+
     return ImpedanceLaw(robot, parameters)
 
 

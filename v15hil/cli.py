@@ -14,22 +14,42 @@ from v15base.errors import UserError
 
 __all__ = ["main"]
 
-# modules that register subcommands, in the order they appear in --help
-COMMAND_MODULES = (
-    "plant_fmu.cli",
-    "io_emulator.cli",
-    "station.control_cli",
-    "v15hil.run_cli",
-    "planner.cli",
-    "planner.validation.cli",
-    "planner.identify.cli",
-    "experiments.fault_scenarios.cli",
-    "v15hil.demo",
-    "v15hil.ui.cli",
-)
+# the modules that register subcommands, in the order they appear in --help, with the
+# commands each registers: ``v15 COMMAND ...`` imports only COMMAND's module (each module
+# imports what its commands need: up to a second for them all; docs/runtime.md, Start-up),
+# ``v15 --help`` and an unknown command all of them (tests/test_cli.py keeps the table equal
+# to what the modules register)
+COMMAND_MODULES = {
+    "plant_fmu.cli": ("fmu", "urdf"),
+    "io_emulator.cli": ("io",),
+    "station.control_cli": ("control",),
+    "v15hil.run_cli": ("run", "process", "export"),
+    "planner.cli": ("evaluate", "plan", "study"),
+    "planner.validation.cli": ("validate", "report"),
+    "planner.identify.cli": ("identify",),
+    "experiments.fault_scenarios.cli": ("faults",),
+    "v15hil.demo": ("demo",),
+    "v15hil.ui.cli": ("ui",),
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_word(argv: list[str]) -> str | None:
+    """The command ``argv`` names (its first word that is not an option or the
+    value of ``--log-level``); None when it names none."""
+    words = iter(argv)
+    for word in words:
+        if word == "--log-level":
+            next(words, None)
+        elif word == "--":
+            return next(words, None)
+        elif not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or of ``command`` alone when it is known
+    (the same parser for it: only the other commands' modules are not imported)."""
     parser = argparse.ArgumentParser(
         prog="v15",
         description="Reis V15 hardware-in-the-loop emulator and minimum-energy planner",
@@ -40,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "ERROR, CRITICAL (docs/runtime.md, Logging)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    modules = [m for m, commands in COMMAND_MODULES.items() if command in commands]
+    for name in modules or COMMAND_MODULES:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -52,7 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(command_word(argv))
     args = parser.parse_args(argv)
     before = os.environ.get(log.LEVEL_ENV)
     if args.log_level is not None:
