@@ -11,8 +11,8 @@ stopped in order.
 3. record until the duration is over (lockstep: the clock master's last
    tick), Ctrl-C or SIGTERM, or the hardware process dies;
 4. stop: servo power off first (cpu2 opens the relays; the hardware confirms
-   no power), collect every process's statistics, stop cpu1, cpu0, cpu2,
-   hardware in that order (SIGTERM, then SIGKILL by pid), close the
+   no power), collect every process's statistics, stop cpu1, cpu0 and cpu2
+   together, then the hardware (SIGTERM, then SIGKILL by pid), close the
    recording with its summary.
 
 The summary (``--json``): ``{"duration_s", "cycles", "missed_cycles",
@@ -50,12 +50,18 @@ from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_sessio
 from v15base import log
 from v15base.errors import UserError
 
-__all__ = ["Run", "START_ORDER", "STOP_ORDER", "default_recording_path", "prepare"]
+__all__ = ["Run", "START_ORDER", "STOP_ORDER", "STOP_STAGES", "default_recording_path",
+           "prepare"]
 
 _log = log.logger("station")
 
 START_ORDER = ("hardware", "cpu0", "cpu2", "cpu1")
 STOP_ORDER = ("cpu1", "cpu0", "cpu2", "hardware")
+# the stop: the CPUs together (the servo power is off, their cycles stand and none
+# needs another to stop), then the hardware, which they may still talk to as they stop
+STOP_STAGES = (("cpu1", "cpu0", "cpu2"), "hardware")
+# the longest wait, after the processes have exited, for the last messages they sent
+LAST_MESSAGES_S = 0.05
 # events that the summary lists as faults (with the watchdog's power cut)
 FAULT_EVENTS = ("fault", "lost", "planner_lost", "refused", "error")
 
@@ -121,7 +127,8 @@ class Run:
         self.spawned_at: float | None = None          # monotonic, just before the first spawn
         self.ready_s: dict[str, float] = {}           # process -> seconds from then to its token
         self.lost: list[tuple[str, int]] = []        # (process, t_ms) died before the stop
-        self.stats: dict[str, dict] = {}
+        self.stats: dict[str, dict] = {}                  # last published, per process
+        self.final_stats: dict[str, dict] = {}            # read at the stop (else the last)
         self.start_message: dict | None = None
         self.state: dict | None = None
         self.plant_first: dict | None = None
@@ -131,6 +138,7 @@ class Run:
         self.t_ms = 0
         self._stopping = False
         self._lock = threading.Lock()
+        self._changed = threading.Condition()      # a token came or went, the start arrived
         self.wall_start = None
         self.wall_end = None
         self.end_t_ms: int | None = None
@@ -160,6 +168,7 @@ class Run:
         proc = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.DELETE:
             self.alive.discard(proc)
+            self._notify()
             if not self._stopping and proc in PROCESSES:
                 self.lost.append((proc, self.t_ms))
                 if self.recorder is not None:
@@ -170,6 +179,11 @@ class Run:
             self.alive.add(proc)
             if self.spawned_at is not None and proc not in self.ready_s:
                 self.ready_s[proc] = round(time.monotonic() - self.spawned_at, 4)
+            self._notify()
+
+    def _notify(self) -> None:
+        with self._changed:
+            self._changed.notify_all()
 
     def _on_stats(self, sample) -> None:
         try:
@@ -191,6 +205,7 @@ class Run:
         self.start_message = decode(sample.payload)
         if self.writer is not None and not self.config.lockstep:
             self.writer.set_start(wall_start_ns(self.start_message))
+        self._notify()
 
     def _supervisor_event(self, kind: str, text: str, **fields) -> None:
         """An event of the supervisor, written to the recording directly."""
@@ -253,7 +268,9 @@ class Run:
                     missing = sorted(set(PROCESSES) - self.alive)
                     raise UserError(f"the run did not start within {timeout_s:g} s"
                                     + (f" (not ready: {', '.join(missing)})" if missing else ""))
-                time.sleep(0.02)
+                with self._changed:     # a token or the start wakes it; 20 ms for an exit
+                    if not (set(PROCESSES) <= self.alive and self.start_message is not None):
+                        self._changed.wait(0.02)
         except BaseException:
             self.close()
             raise
@@ -299,7 +316,10 @@ class Run:
             if progress is not None and time.monotonic() >= next_progress:
                 progress(self)
                 next_progress += interval_s
-            time.sleep(0.01)
+            if self.config.lockstep and self.recorder is not None:
+                self.recorder.finished.wait(0.01)     # the last tick wakes it at once
+            else:
+                time.sleep(0.01)
         if progress is not None:
             progress(self)
 
@@ -360,9 +380,10 @@ class Run:
                     _log.warning("%s stats: %s", name, exc)
         for name, st in self.stats.items():
             final_stats.setdefault(name, st)
-        codes = self.supervisor.stop(STOP_ORDER)
+        self.final_stats = final_stats
+        codes = self.supervisor.stop(STOP_STAGES)
         if self.recorder is not None:
-            time.sleep(0.05)      # the last events of the stopping processes
+            self._last_messages()
             self.recorder.close()
         for name in STOP_ORDER:
             if name in cfg.external:
@@ -375,6 +396,17 @@ class Run:
             self.writer.close(self.summary_for_recording())
         self.close()
         return self.summary
+
+    def _last_messages(self) -> None:
+        """Until the liveliness tokens of the processes that have exited are
+        gone here (at most ``LAST_MESSAGES_S``): a process withdraws its token
+        after its teardown's last messages (the hardware's safe stop), so they
+        have arrived by then."""
+        exited = {n for n in self.supervisor.procs if not self.supervisor.is_alive(n)}
+        deadline = time.monotonic() + LAST_MESSAGES_S
+        with self._changed:
+            while exited & self.alive and time.monotonic() < deadline:
+                self._changed.wait(max(0.0, deadline - time.monotonic()))
 
     def _end_time(self) -> int:
         if self.config.lockstep:

@@ -3,12 +3,17 @@
 - children are started with multiprocessing's "spawn" method (Zenoh does
   not survive fork; every child opens its own sessions), their stdout
   redirected to stderr (the supervisor's stdout carries ``--json``);
+- a child's environment has ``CHILD_ENVIRONMENT`` where the supervisor's
+  leaves it unset, applied in the child before it imports numpy (so the
+  supervisor's own environment, which what it starts later inherits, stays
+  as it is);
 - a child ignores SIGINT (the terminal's Ctrl-C reaches the whole process
   group; the supervisor orders the shutdown), stops cleanly on SIGTERM and
   on its parent's death (PR_SET_PDEATHSIG, a parent-pid watch and the
   supervisor's liveliness token);
-- :meth:`Supervisor.stop` stops the children one by one in the given order:
-  SIGTERM, a grace period, then SIGKILL, each by its pid; :meth:`kill_all`
+- :meth:`Supervisor.stop` stops the children in stages, in the given order
+  (a stage: one child, or several stopped together): SIGTERM, a grace
+  period, then SIGKILL, each by its pid; :meth:`kill_all`
   (and the ``with`` block's exit, and ``atexit``) kills whatever is left.
 """
 
@@ -21,22 +26,54 @@ import os
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from station.processes import process_main
 from runtime import startup
-from runtime.run_config import RunConfig
 from v15base import log
 from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 
-__all__ = ["Supervisor", "child_main"]
+if TYPE_CHECKING:       # a child unpickles the configuration after its environment is set
+    from runtime.run_config import RunConfig
+
+__all__ = ["CHILD_ENVIRONMENT", "Supervisor", "child_main"]
 
 _log = log.logger("station")
 
+# OpenBLAS starts a worker thread per core when numpy loads, and they spin for a while:
+# about 80 ms of CPU time per process, on the two cores that the four processes share while
+# they start (docs/runtime.md, Start-up); no process of a run multiplies matrices large
+# enough for a second thread (its matrices are 3 x 3)
+CHILD_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
 
-def child_main(name: str, config: RunConfig, spawned_at: float | None = None) -> None:
+
+def apply_environment(env: dict[str, str]) -> dict[str, str]:
+    """In the child: the variables of ``env`` that its inherited environment
+    leaves unset, set (a user's own setting stays); ``env``."""
+    for key, value in env.items():
+        os.environ.setdefault(key, value)
+    return env
+
+
+class ChildEnvironment:
+    """Variables that a child sets first: it is the first argument of the
+    child's entry point, so the child unpickles it - which applies it - before
+    the run configuration, whose module imports numpy (this module imports
+    nothing that does)."""
+
+    def __init__(self, env: dict[str, str]) -> None:
+        self.env = dict(env)
+
+    def __reduce__(self):
+        return apply_environment, (self.env,)
+
+
+def child_main(name: str, environment: dict[str, str], config: RunConfig,
+               spawned_at: float | None = None) -> None:
     """Entry point of a spawned child: the process ``name`` of the run
-    (``spawned_at``: the supervisor's monotonic time of the spawn)."""
+    (``environment``: what :class:`ChildEnvironment` applied; ``spawned_at``:
+    the supervisor's monotonic time of the spawn)."""
     startup.set_spawned(spawned_at)
     startup.mark("interpreter")     # Python started, this module and its imports loaded
     log.configure(name)          # the level and the run's log file come through the environment
@@ -78,8 +115,10 @@ class Supervisor:
 
     def spawn(self, name: str) -> int:
         """Start process ``name``; its pid."""
-        p = self._ctx.Process(target=child_main, args=(name, self.config, time.monotonic()),
-                                name=f"v15-{name}")
+        p = self._ctx.Process(target=child_main,
+                              args=(name, ChildEnvironment(CHILD_ENVIRONMENT), self.config,
+                                    time.monotonic()),
+                              name=f"v15-{name}")
         p.start()
         self.procs[name] = p
         _log.info("%s started (pid %d)", name, p.pid)
@@ -104,21 +143,29 @@ class Supervisor:
             os.kill(p.pid, sig)
 
     def stop(self, order, grace_s: float = 5.0) -> dict[str, int | None]:
-        """Stop the children in ``order`` (SIGTERM, wait, SIGKILL); exit codes."""
-        for name in order:
-            p = self.procs.get(name)
-            if p is None:
-                continue
-            if p.is_alive():
-                with contextlib.suppress(ProcessLookupError):    # it exited meanwhile
-                    os.kill(p.pid, signal.SIGTERM)
-                p.join(grace_s)
-            if p.is_alive():
-                with contextlib.suppress(ProcessLookupError):    # it exited meanwhile
-                    os.kill(p.pid, signal.SIGKILL)
-                p.join(5.0)
-            self.exit_codes[name] = p.exitcode
-            _log.info("%s stopped (exit code %s)", name, p.exitcode)
+        """Stop the children stage by stage; exit codes. ``order`` lists the
+        stages: a name, or a tuple of names stopped together. Each process of a
+        stage gets SIGTERM, then the stage waits for all of them (SIGKILL to any
+        still running after ``grace_s``); the next stage starts when they have
+        exited."""
+        for stage in order:
+            names = (stage,) if isinstance(stage, str) else tuple(stage)
+            procs = {n: self.procs[n] for n in names if n in self.procs}
+            for p in procs.values():
+                if p.is_alive():
+                    with contextlib.suppress(ProcessLookupError):    # it exited meanwhile
+                        os.kill(p.pid, signal.SIGTERM)
+            deadline = time.monotonic() + grace_s
+            for p in procs.values():
+                p.join(max(0.0, deadline - time.monotonic()))
+            for p in procs.values():
+                if p.is_alive():
+                    with contextlib.suppress(ProcessLookupError):    # it exited meanwhile
+                        os.kill(p.pid, signal.SIGKILL)
+                    p.join(5.0)
+            for name, p in procs.items():
+                self.exit_codes[name] = p.exitcode
+                _log.info("%s stopped (exit code %s)", name, p.exitcode)
         return dict(self.exit_codes)
 
     def kill_all(self) -> None:
