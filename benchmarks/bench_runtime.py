@@ -25,14 +25,18 @@
 
 3. Start-up: ``Run.start()`` of a lockstep run (spawn of the four
    processes until all four liveliness tokens and the start are seen), per
-   process the seconds from the spawn to its token and its phases
+   process the seconds from the spawn to its token, its phases
    (interpreter, imports, session, plant or emulator answering, ready: the
-   processes' own marks, runtime/startup.py), and ``v15 run --lockstep
-   --duration 10`` whole, as a user runs it (wall seconds, start-up and
-   stop included); medians over ``--runs``. Baselines in the same run: the
-   spawn of an idle child (multiprocessing "spawn", until it has exited)
-   and a bare ``python -c "import zenoh"``. Targets: the four ready in
-   <= 1 s, the 10 s run in <= 2.5 s.
+   processes' own marks, runtime/startup.py) and the CPU time it used until
+   then (/proc; the supervisor's own too: two cores share it all), the stop
+   (``Run.stop()``: servo off, statistics, the processes stopped, the
+   recording closed), and ``v15 run --lockstep --duration 10`` whole, as a
+   user runs it (wall seconds, start-up and stop included, and what of it
+   is not the run itself: the summary's ``wall_s``); medians over
+   ``--runs``. Baselines in the same run: the spawn of an idle child
+   (multiprocessing "spawn", until it has exited) and a bare ``python -c
+   "import zenoh"``. Targets: the four ready in <= 1 s, the 10 s run in
+   <= 2.5 s.
 
     .venv/bin/python benchmarks/bench_runtime.py [--realtime-s 60] [--lockstep-s 20] [--runs 3] [--json]
     .venv/bin/python benchmarks/bench_runtime.py --skip-realtime --skip-lockstep --startup
@@ -246,25 +250,35 @@ def bare_zenoh_s() -> float:
     return time.perf_counter() - t0
 
 
-def run10_s(folder: Path) -> float:
-    """Wall seconds of ``v15 run --lockstep --duration 10`` (the CLI, whole)."""
+def run10_s(folder: Path) -> tuple[float, float]:
+    """Wall seconds of ``v15 run --lockstep --duration 10`` (the CLI, whole)
+    and of the run itself in it (the summary's ``wall_s``: start to end)."""
+    import json
     import subprocess
 
     from runtime.run_config import Ports
 
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "v15hil.cli", "run", "--lockstep", "--duration", "10",
-                    "--record", str(folder / "run10.mcap"), "--overwrite", "--quiet",
-                    "--base-port", str(Ports.free().hardware)], check=True,
-                   stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    out = subprocess.run([sys.executable, "-m", "v15hil.cli", "run", "--lockstep", "--duration", "10",
+                          "--record", str(folder / "run10.mcap"), "--overwrite", "--quiet",
+                          "--json", "--details", "--base-port", str(Ports.free().hardware)],
+                         check=True, stdout=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - t0
+    return wall, float(json.loads(out.stdout)["wall_s"])
 
 
 def startup(runs: int, folder: Path) -> dict:
+    import resource
+
     from station.run import Run
     from runtime.run_config import Ports, RunConfig
 
-    ready, per_proc, phases, idle, zen, run10 = [], {}, {}, [], [], []
+    def own_cpu() -> float:
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        return ru.ru_utime + ru.ru_stime
+
+    ready, idle, zen, run10, run10_run, stop = [], [], [], [], [], []
+    per_proc, phases, cpu = {}, {}, {}
     for k in range(runs):
         idle.append(idle_spawn_s())
         zen.append(bare_zenoh_s())
@@ -272,28 +286,42 @@ def startup(runs: int, folder: Path) -> dict:
                         planner_params=SINE)
         run = Run(cfg, record=folder / f"startup{k}.mcap")
         try:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), own_cpu()
             run.start()
             ready.append(time.perf_counter() - t0)
+            at_ready = dict(cpu_times(run), supervisor=own_cpu() - c0)
+            at_ready.pop("recorder")
             run.wait()
+            t1 = time.perf_counter()
             run.stop()
+            stop.append(time.perf_counter() - t1)
         finally:
             run.close()
         for proc, t in run.ready_s.items():
             per_proc.setdefault(proc, []).append(t)
-        for proc, st in run.stats.items():
+        for proc, st in run.final_stats.items():
             for phase, t in (st.get("startup_s") or {}).items():
                 phases.setdefault(proc, {}).setdefault(phase, []).append(t)
-        run10.append(run10_s(folder))
+        for proc, c in at_ready.items():
+            if c is not None:
+                cpu.setdefault(proc, []).append(c)
+        whole, itself = run10_s(folder)
+        run10.append(whole)
+        run10_run.append(itself)
     med = statistics.median
     ready_m, idle_m = med(ready), med(idle)
     return {"runs": runs, "ready_s_median": round(ready_m, 3), "ready_s": [round(x, 3) for x in ready],
             "process_ready_s_median": {p: round(med(v), 3) for p, v in sorted(per_proc.items())},
             "phases_s_median": {p: {ph: round(med(v), 3) for ph, v in d.items()}
                                 for p, d in sorted(phases.items())},
+            "cpu_s_at_ready_median": {p: round(med(v), 3) for p, v in sorted(cpu.items())},
+            "cpu_s_at_ready_sum": round(sum(med(v) for v in cpu.values()), 3),
+            "stop_s_median": round(med(stop), 3), "stop_s": [round(x, 3) for x in stop],
             "baseline_idle_spawn_s": round(idle_m, 3), "baseline_import_zenoh_s": round(med(zen), 3),
             "ratio_ready_to_idle_spawn": round(ready_m / idle_m, 2),
             "run10_s_median": round(med(run10), 3), "run10_s": [round(x, 3) for x in run10],
+            "run10_run_itself_s_median": round(med(run10_run), 3),
+            "run10_outside_run_s_median": round(med(a - b for a, b in zip(run10, run10_run)), 3),
             "ratio_run10_to_idle_spawn": round(med(run10) / idle_m, 2),
             "target_ready_met": ready_m <= TARGET_READY_S,
             "target_run10_met": med(run10) <= TARGET_RUN10_S}
@@ -356,13 +384,21 @@ def main(argv=None) -> int:
         print(f"  baseline, same run: idle child spawned and exited {st['baseline_idle_spawn_s']:.3f} s, "
               f"python -c 'import zenoh' {st['baseline_import_zenoh_s']:.3f} s; ratio "
               f"{st['ratio_ready_to_idle_spawn']}")
+        cpu = st["cpu_s_at_ready_median"]
         for proc, ready_s in st["process_ready_s_median"].items():
             phases = st["phases_s_median"].get(proc, {})
-            print(f"  {proc:<9} ready {ready_s:.3f} s: "
-                  + ", ".join(f"{ph} {t:.3f}" for ph, t in phases.items()) + " (s since the spawn)")
+            print(f"  {proc:<10} ready {ready_s:.3f} s: "
+                  + ", ".join(f"{ph} {t:.3f}" for ph, t in phases.items())
+                  + f" (s since the spawn); CPU {cpu.get(proc, float('nan')):.3f} s until ready")
+        print(f"  {'supervisor':<10} CPU {cpu.get('supervisor', float('nan')):.3f} s during the "
+              f"start; CPU of all five until ready {st['cpu_s_at_ready_sum']:.3f} s (2 cores)")
+        print(f"  stop (Run.stop: servo off, statistics, the processes stopped, the recording "
+              f"closed): {st['stop_s_median']:.3f} s (median; runs {st['stop_s']})")
         print(f"  v15 run --lockstep --duration 10: {st['run10_s_median']:.3f} s wall (median; runs "
               f"{st['run10_s']}; ratio to the idle spawn {st['ratio_run10_to_idle_spawn']}), target <= "
-              f"{TARGET_RUN10_S:g} s: {'met' if st['target_run10_met'] else 'not met'}")
+              f"{TARGET_RUN10_S:g} s: {'met' if st['target_run10_met'] else 'not met'}; the run "
+              f"itself {st['run10_run_itself_s_median']:.3f} s, the rest (start-up, stop, the "
+              f"command's own start and exit) {st['run10_outside_run_s_median']:.3f} s")
     lk = results.get("lockstep")
     if lk is None:
         return 0
