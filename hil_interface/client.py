@@ -33,8 +33,9 @@ __all__ = ["READY_PROBE_TIMEOUT_S", "ClientStats", "RegisterClient", "Transport"
 
 
 # how long one readiness probe of a process that starts waits for the emulator
-# (docs/runtime.md, Start-up)
-READY_PROBE_TIMEOUT_S = 0.1
+# (docs/runtime.md, Start-up): a probe sent before the emulator listened is lost, the
+# next one goes out this much later
+READY_PROBE_TIMEOUT_S = 0.025
 
 class Transport(Protocol):
     def exchange(self, ops: Sequence[RegisterOp]) -> list[RegisterResult]: ...
@@ -94,17 +95,23 @@ class RegisterClient:
         probe sent before the emulator listened is lost, so a short one
         retries soon where the transport's own timeout (5 s in lockstep)
         would hold the start-up; a late answer to an earlier probe is
-        discarded as stale."""
+        discarded as stale, but it shows that the emulator listens: the
+        probes after it wait the transport's own timeout (a loaded machine
+        may answer later than a short probe waits)."""
         t0 = time.monotonic()
         own = getattr(self.transport, "timeout_s", None)
         short = probe_timeout_s is not None and own is not None and probe_timeout_s < own
         if short:
             self.transport.timeout_s = probe_timeout_s
+        stats = getattr(self.transport, "stats", None)
+        stale = getattr(stats, "stale", None)
         try:
             while True:
                 error = self.transport.exchange([probe])[0].error
                 if error is None or not error.timed_out:
                     return time.monotonic() - t0
+                if short and stale is not None and stats.stale > stale:
+                    self.transport.timeout_s = own        # it answers, late
                 if time.monotonic() - t0 > timeout_s:
                     raise BusError.no_response(probe.addr,
                                                f"emulator did not answer within {timeout_s} s")

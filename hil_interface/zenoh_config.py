@@ -37,7 +37,11 @@ __all__ = ["ROUTER_ENV", "check_endpoint", "check_router_endpoint", "client_conf
 _ENDPOINT = re.compile(r"^tcp/(?:127\.0\.0\.1|localhost):(\d{1,5})$")
 _ANY_ENDPOINT = re.compile(r"^tcp/([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
 
-_RETRY = {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}
+# a session retries its connect endpoints that are not up yet every 25 ms at first, then
+# at most 100 ms apart: the processes of a run start in parallel and connect to those that
+# listen, and the retry's lag after a listener comes up is on the start-up's path (a failed
+# connect on loopback costs microseconds; docs/runtime.md, Start-up)
+_RETRY = {"period_init_ms": 25, "period_max_ms": 100, "period_increase_factor": 1.5}
 
 # the opt-in for several hosts: the router every session of this process uses
 ROUTER_ENV = "V15_ZENOH_ROUTER"
