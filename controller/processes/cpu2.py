@@ -160,10 +160,12 @@ class Cpu2Process:
 
     def _warm_up(self, but: str) -> None:
         """Real time: build every registered law but the configured one (built
-        next) once before the start: its imports (the impedance law's pinocchio model: about 0.35 s) would
-        otherwise come with the first switch request, and a thread importing
-        holds the interpreter long enough to starve the control cycle (the
-        watchdog cuts after 20 ms). In lockstep virtual time waits for them."""
+        next) once before the start: a law's modules load when it is first built
+        (controller/law.py: the impedance law's pinocchio model and scipy.linalg,
+        about 0.3 s), which would otherwise come with the first switch request,
+        and a thread importing holds the interpreter long enough to starve the
+        control cycle (the watchdog cuts after 20 ms). In lockstep virtual time
+        waits for them, and a run that never switches never loads them."""
         for name in law_names():
             if name != but:
                 make_law(name, self.config.robot, law_parameters(name, self.period_s))

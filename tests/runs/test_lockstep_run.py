@@ -42,6 +42,12 @@ def test_two_lockstep_runs_give_the_same_recording(config, start_run, tmp_path):
         run.wait()
         s = run.stop()
         assert s["cycles"] == 150 and s["faults"] == []
+        # each process's start-up timeline, read at the stop (runtime/startup.py)
+        assert sorted(run.final_stats) == ["cpu0", "cpu1", "cpu2", "hardware"]
+        for st in run.final_stats.values():
+            phases = list(st["startup_s"])
+            assert phases[0] == "interpreter" and phases[-1] == "ready"
+            assert list(st["startup_s"].values()) == sorted(st["startup_s"].values())
         recs.append(run.record_path)
     a, b = read(recs[0]), read(recs[1])
     assert a.complete and b.complete
