@@ -4,17 +4,20 @@ The supervisor passes the monotonic time at which it spawned the process
 (CLOCK_MONOTONIC is system-wide on one host); the process marks its phases
 (``imported``, ``session``, ``built``, ``ready``) and, when it declares its
 liveliness token, logs the timeline at INFO in the run's log - never in the
-recording, which stays byte-identical whatever the start-up took.
+recording, which stays byte-identical whatever the start-up took. Each mark
+also keeps the CPU time the process has used by then (its threads included):
+on a loaded machine the seconds since the spawn say more about the others than
+about the process, its CPU time does not.
 """
 
 from __future__ import annotations
 
 import time
 
-__all__ = ["mark", "marks", "set_spawned", "timeline"]
+__all__ = ["cpu_marks", "mark", "marks", "set_spawned", "timeline"]
 
 _spawned: float | None = None
-_marks: list[tuple[str, float]] = []
+_marks: list[tuple[str, float, float]] = []
 
 
 def set_spawned(t_monotonic: float | None) -> None:
@@ -25,7 +28,7 @@ def set_spawned(t_monotonic: float | None) -> None:
 
 def mark(phase: str) -> None:
     """The end of the phase ``phase``, now."""
-    _marks.append((phase, time.monotonic()))
+    _marks.append((phase, time.monotonic(), time.process_time()))
 
 
 def marks() -> dict[str, float]:
@@ -33,9 +36,19 @@ def marks() -> dict[str, float]:
     if not _marks:
         return {}
     t0 = _spawned if _spawned is not None else _marks[0][1]
-    return {phase: round(t - t0, 4) for phase, t in _marks}
+    return {phase: round(t - t0, 4) for phase, t, _ in _marks}
+
+
+def cpu_marks() -> dict[str, float]:
+    """CPU seconds of this process (user and system, all its threads) at each
+    phase's end."""
+    return {phase: round(cpu, 4) for phase, _, cpu in _marks}
 
 
 def timeline() -> str:
-    """``imported 0.41 s, session 0.45 s, ...`` (seconds since the spawn)."""
-    return ", ".join(f"{phase} {t:.3f} s" for phase, t in marks().items())
+    """``interpreter 0.410 s, imported 0.930 s, ...; CPU 0.120, 0.450, ... s``
+    (seconds since the spawn at each phase's end; the CPU time by then)."""
+    if not _marks:
+        return ""
+    return (", ".join(f"{phase} {t:.3f} s" for phase, t in marks().items())
+            + "; CPU " + ", ".join(f"{c:.3f}" for c in cpu_marks().values()) + " s")
