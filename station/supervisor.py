@@ -37,12 +37,13 @@ from v15base.errors import UserError
 if TYPE_CHECKING:       # a child unpickles the configuration after its environment is set
     from runtime.run_config import RunConfig
 
-__all__ = ["CHILD_ENVIRONMENT", "Supervisor", "child_main"]
+__all__ = ["CHILD_ENVIRONMENT", "ChildEnvironment", "Supervisor", "apply_environment",
+           "child_main"]
 
 _log = log.logger("station")
 
 # OpenBLAS starts a worker thread per core when numpy loads, and they spin for a while:
-# about 80 ms of CPU time per process, on the two cores that the four processes share while
+# 60-80 ms of CPU time per process, on the two cores that the four processes share while
 # they start (docs/runtime.md, Start-up); no process of a run multiplies matrices large
 # enough for a second thread (its matrices are 3 x 3)
 CHILD_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
