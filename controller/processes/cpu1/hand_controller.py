@@ -33,12 +33,18 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from controller.impedance.inverse_kinematics import PositionIK
 from controller.processes.cpu1.path_planner import Planner, PlannerLimits, Setpoint
-from robot_model.pinocchio_model import PinocchioArm
 from v15base.errors import UserError
 
-__all__ = ["HandControllerPlanner"]
+__all__ = ["HandControllerPlanner", "warm_up"]
+
+
+def warm_up() -> None:
+    """Import the hand planner's kinematics now: a real-time cpu1 does it before
+    the start, so that a switch to the hand planner does not import pinocchio
+    while the planner task runs."""
+    import controller.impedance.inverse_kinematics  # noqa: F401 - imported for its cost now
+    import robot_model.pinocchio_model  # noqa: F401 - imported for its cost now
 
 
 class HandControllerPlanner(Planner):
@@ -55,6 +61,10 @@ class HandControllerPlanner(Planner):
     def __init__(self, limits: PlannerLimits, source: Callable[[], Sequence[float] | None],
                  params: dict | None = None, arm=None) -> None:
         super().__init__(limits)
+        # deferred: start-up cost (pinocchio and the IK for a planner cpu1 may never build)
+        from controller.impedance.inverse_kinematics import PositionIK
+        from robot_model.pinocchio_model import PinocchioArm
+
         if arm is None:
             arm = PinocchioArm(limits.robot)
         self.arm = arm

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.processes.cpu1.file_planner import FilePlanner
-from controller.processes.cpu1.hand_controller import HandControllerPlanner
+from controller.processes.cpu1.hand_controller import HandControllerPlanner, warm_up
 from controller.processes.cpu1.hold import HoldPlanner
 from controller.processes.cpu1.path_planner import PlannerLimits
 from controller.processes.cpu1.sinewave import SinewavePlanner
@@ -38,6 +38,8 @@ class Cpu1Process:
         lay = node.layout
         self.limits = PlannerLimits(cfg.robot, cfg.planner_period_ms, cfg.controller_period_ms)
         self.hold = HoldPlanner(self.limits, cfg.q_start)
+        if not cfg.lockstep:       # lockstep: virtual time waits for a switch's imports
+            warm_up()
         self.hand_axes = None
         self.upload = UploadArea()
         self.devices = DeviceControl(node.session, lay, cfg.planner_period_ms)
