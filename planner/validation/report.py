@@ -23,8 +23,10 @@ admissibility).
 
 from __future__ import annotations
 
+import multiprocessing
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -36,7 +38,7 @@ from planner.validation.plan_rows import PROFILES, PlannedRow, plan_rows
 from planner.validation.plots import report_plots
 from planner.validation.prediction import predicted_energy
 from planner.validation.truth import load_truth
-from planner.validation.validate import validate
+from planner.validation.validate import ValidationResult, validate
 from v15base.errors import UserError
 from v15base.json_text import json_text
 from v15base.out_folder import default_out
@@ -166,13 +168,15 @@ def _fresh(path: Path) -> Path:
 def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
                  engine: str = "processes", workers: int = 2, reuse: bool = False,
                  plots: bool = True, progress: Callable[[str], None] | None = None,
-                 robot=None, identify: bool = False, identify_options: dict | None = None) -> Report:
+                 robot=None, identify: bool = False, identify_options: dict | None = None,
+                 executions: int = 2) -> Report:
     """Plan, execute, measure, tabulate and plot into ``out_dir``. ``robot``:
     plan on this robot's model (a name or a robot file). ``identify``: then
     identify the robot on the same truth (``OUT/identify/``), predict every
     row on the identified model, plan the phase-space row (and the
     three-stage row it starts from) on it and execute it: the row "phase
-    space, identified model"."""
+    space, identified model". ``executions``: rows executed at a time on the
+    processes engine, each in a worker process."""
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -197,8 +201,24 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
         say(f"  measured {v.measured_energy_J:.1f} J (model {row.model_energy_J:.1f} J)")
         validations.append(v)
 
-    for k, row in enumerate(planned):
-        execute_row(k, row, len(planned) + (1 if identify else 0))
+    total = len(planned) + (1 if identify else 0)
+    if engine == "processes" and executions > 1 and len(planned) > 1:
+        # each row a lockstep run of its own (its ports, its recording): what
+        # it measures does not depend on how many run at once
+        records = [_fresh(out / "recordings" / f"{row.key}.mcap") for row in planned]
+        with ProcessPoolExecutor(min(executions, len(planned)),
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_execute, row.setpoints, truth_obj, engine, record)
+                       for row, record in zip(planned, records)]
+            for k, (row, future) in enumerate(zip(planned, futures)):
+                say(f"executing {row.label} on the emulated robot ({engine}, truth "
+                    f"{truth_obj.name}) [{k + 1}/{total}], {executions} at a time")
+                v = future.result()
+                say(f"  measured {v.measured_energy_J:.1f} J (model {row.model_energy_J:.1f} J)")
+                validations.append(v)
+    else:
+        for k, row in enumerate(planned):
+            execute_row(k, row, total)
     report = Report(planned, validations, truth_obj.name, engine,
                     "reused setpoint files" if reuse and all(p.note == "reused" for p in planned)
                     else profile, str(out), robot=None if robot is None else str(robot))
@@ -213,6 +233,11 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     _fresh(out / "report.md").write_text(report.markdown() + "\n")
     _fresh(out / "report.json").write_text(json_text(report.as_dict(), indent=1))
     return report
+
+
+def _execute(setpoints, truth_obj, engine: str, record) -> ValidationResult:
+    """One row's execution in a worker process (no progress lines)."""
+    return validate(setpoints, truth_obj, engine=engine, record=record)
 
 
 def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, workers: int,

@@ -51,7 +51,8 @@ def test_a_hub_gives_every_bus_of_the_star_every_frame():
         b.send(can.Message(arbitration_id=0x0A010002, data=bytes(8)))
         got = {name: [m.arbitration_id for m in drain(bus)] for name, bus in
                (("hub", hub), ("a", a), ("b", b))}
-        assert got["hub"] == [0x0A010001, 0x0A010002]
+        # from two buses on two links: no order between them
+        assert sorted(got["hub"]) == [0x0A010001, 0x0A010002]
         assert got["a"] == [0x0A810001, 0x0A010002]          # b's frame through the hub, once
         assert sorted(got["b"]) == [0x0A010001, 0x0A810001]  # a's request too, not only responses
 
