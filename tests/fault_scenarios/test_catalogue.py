@@ -140,3 +140,43 @@ safe_state = "servo_off"
     assert v15(["faults", str(f), "--out", str(out)]) == 2
     assert "already holds the recordings of mine" in capsys.readouterr().err
     assert (out / "mine.mcap").read_bytes() == before
+
+
+def test_faults_jobs_run_scenarios_side_by_side_with_the_same_measures(tmp_path, capsys):
+    """--jobs 2: two scenarios at a time, each a run of its own; the table keeps
+    their order and their measures are those of one at a time (lockstep)."""
+    import json
+
+    from v15hil.cli import main as v15
+
+    files = []
+    for name, at in (("stop-a", 302), ("stop-b", 205)):
+        f = tmp_path / f"{name}.toml"
+        f.write_text(f"""
+[scenario]
+name = "{name}"
+description = "emergency stop while holding"
+[run]
+duration_s = 0.5
+planner = "hold"
+[[inject]]
+at_ms = {at}
+action = "input"
+name = "emergency_stop"
+[expect]
+detected_by = "controller"
+fault = "emergency stop"
+detection_ms = [0, 10]
+safe_state = "servo_off"
+""")
+        files.append(str(f))
+    got = {}
+    for jobs in (2, 1):
+        assert v15(["faults", *files, "--json", "--jobs", str(jobs),
+                    "--out", str(tmp_path / f"out{jobs}")]) == 0
+        got[jobs] = [(s["name"], s["passed"], s["detection_ms"], s["safe_state_ms"])
+                     for s in json.loads(capsys.readouterr().out)["scenarios"]]
+    assert [g[0] for g in got[2]] == ["stop-a", "stop-b"]
+    assert got[2] == got[1] and all(g[1] for g in got[2])
+    assert v15(["faults", files[0], "--jobs", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert "--jobs 0" in capsys.readouterr().err
