@@ -469,7 +469,6 @@ class ClockMaster:
         seq = self.seq
         with self._lock:
             lost = sorted(self.declared_lost)
-        with self._lock:
             mail = {proc: self.mail.pop(proc) for proc in due if proc in self.mail}
         for proc, names in due.items():
             pub = self._tick_publisher(proc)
