@@ -8,8 +8,8 @@ of the environment excluded: the venv and the FMU exist).
 
 Each command runs ``--runs`` times; the figure is the median. The baseline,
 measured in the same rounds and taking turns with the commands, is a fixed
-amount of CPU work in a fresh interpreter (``python -c`` summing a range:
-about 1 s on an idle core), so that a ratio holds when the shared machine's
+amount of CPU work in a fresh interpreter (``python -c`` adding up 25
+million integers, one core), so that a ratio holds when the shared machine's
 speed drifts: ratio = command / baseline.
 
     .venv/bin/python benchmarks/bench_commands.py [--runs 3] [--only faults,demo,run10] [--json]
