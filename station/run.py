@@ -40,7 +40,7 @@ from controller.processes.cpu1.file_planner import load_setpoint_file
 from controller.processes.cpu1.process import check_planner
 from hil_interface.zenoh_config import loopback_config
 from runtime.messages import MessageRefused, Start, Stats, check, parse
-from runtime.run_config import RunConfig
+from runtime.run_config import Ports, RunConfig
 from station.external import ExternalWatch, endpoints
 from station.recording.mcap_writer import RecordingWriter
 from station.recording.run_recorder import RunRecorder
@@ -50,8 +50,8 @@ from runtime.zenoh_layout import (PROCESSES, Layout, RequestFailed, close_sessio
 from v15base import log
 from v15base.errors import UserError
 
-__all__ = ["Run", "START_ORDER", "STOP_ORDER", "STOP_STAGES", "default_recording_path",
-           "prepare"]
+__all__ = ["Run", "START_ORDER", "STOP_ORDER", "STOP_STAGES", "StartupFailed",
+           "default_recording_path", "prepare", "start_on_free_ports"]
 
 _log = log.logger("station")
 
@@ -104,6 +104,30 @@ def wall_start_ns(start: dict) -> int:
     if start.get("host") == socket.gethostname() and "epoch_monotonic" in start:
         return now_ns + int(round((float(start["epoch_monotonic"]) - now_mono) * 1e9))
     return now_ns + int(round(float(start.get("lead_s", 0.0)) * 1e9))
+
+
+class StartupFailed(UserError):
+    """A process of the run exited before the run started."""
+
+
+def start_on_free_ports(config: RunConfig, record, attempts: int = 2, overwrite: bool = False,
+                        **run_options) -> "Run":
+    """A started Run of ``config`` on free loopback ports. A start-up in which
+    a process exits is tried again on other free ports (the ports are chosen
+    free but taken only as the processes listen, so runs started side by side
+    - ``v15 faults --jobs``, a report's executions - may choose the same one);
+    the last attempt's error is raised; a later attempt writes the recording anew."""
+    for attempt in range(1, attempts + 1):
+        run = Run(config.replace(ports=Ports.free()), record=record,
+                  overwrite=overwrite or attempt > 1, **run_options)
+        try:
+            return run.start()
+        except StartupFailed as exc:
+            run.close()
+            if attempt == attempts:
+                raise
+            _log.warning("%s; starting again on other free ports", exc)
+    raise AssertionError("unreachable")
 
 
 class Run:
@@ -253,7 +277,7 @@ class Run:
             while not (set(PROCESSES) <= self.alive and self.start_message is not None):
                 dead = self.supervisor.exited()
                 if dead:
-                    raise UserError("process(es) exited during start-up: " + ", ".join(
+                    raise StartupFailed("process(es) exited during start-up: " + ", ".join(
                         f"{n} (exit code {c})" for n, c in sorted(dead.items()))
                         + "; see the messages above")
                 waiting = set(cfg.external) - self.alive        # outside programs not seen yet

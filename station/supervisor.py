@@ -100,6 +100,10 @@ def child_main(name: str, environment: dict[str, str], config: RunConfig,
     except UserError as exc:    # one line on stderr, the supervisor reports it
         log.logger(name).error("error: %s", exc, extra=log.SHOWN)
         code = 2
+    except Exception:  # noqa: BLE001 - with its traceback on stderr; the exit is the same
+        # (a normal interpreter exit would wait about 10 s for Zenoh's runtime)
+        log.logger(name).exception("failed", extra=log.SHOWN)
+        code = 1
     sys.stderr.flush()
     os._exit(code)
 

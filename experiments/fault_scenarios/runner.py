@@ -38,7 +38,7 @@ from robot_model.parameters import load_robot
 from runtime.run_config import Ports, RunConfig
 from runtime.zenoh_layout import encode
 from station.recording.mcap_reader import read_recording
-from station.run import Run
+from station.run import start_on_free_ports
 from v15base import log
 from v15base.errors import UserError
 from v15base.json_text import plain
@@ -207,14 +207,13 @@ def run_scenario(scenario: Scenario, out_dir, progress: Callable[[str], None] | 
     record = out / f"{scenario.name}.mcap"
     t0 = time.perf_counter()
     cfg = run_config(scenario, out)
-    run = Run(cfg, record=record, overwrite=overwrite)
     log: list[dict] = []
     stopped: list[str] = []
     stats: dict = {}
     actions = sorted((i for i in scenario.injections if i.action in ("kill", "stop", "planner")),
                      key=lambda i: i.at_ms)
+    run = start_on_free_ports(cfg, record, overwrite=overwrite)
     try:
-        run.start()
         events = _Recorder(run)
         for i in scenario.injections:
             if i.action in ("fault", "input", "delay"):

@@ -42,7 +42,7 @@ from runtime.zenoh_layout import encode
 from station.in_process import InProcessRunner
 from station.recording.mcap_reader import read_recording
 from station.recording.mcap_writer import RecordingWriter
-from station.run import Run
+from station.run import start_on_free_ports
 from v15base.errors import UserError
 from v15base.toml_fields import is_whole
 
@@ -158,15 +158,14 @@ def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed
                     controller_phase_ms=period_ms // 2, loopread=("motor",),
                     loop_period_ms=int(sample_ms), faults=list(faults or []),
                     plant_overrides=dict(truth.overrides))
-    run = Run(cfg, record=record, overwrite=True)
-    duration = run.config.duration_s
+    duration = cfg.duration_s
 
     def show(r) -> None:
         if progress is not None:
             progress(f"t = {r.t_ms / 1000.0:6.2f} / {duration:g} s")
 
+    run = start_on_free_ports(cfg, record, overwrite=True)
     try:
-        run.start()
         run.wait(progress=show if progress is not None else None, interval_s=1.0)
         summary = run.stop()
     finally:
