@@ -139,9 +139,9 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="folder of the recordings and results "
                                                "(default out/faults-<time>/)")
     p.add_argument("--list", action="store_true", help="list the catalogue and exit")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
-                   help="scenarios run at a time, each in a process of its own (default: 2, "
-                        "or 1 on a one-core machine)")
+    p.add_argument("--jobs", type=int, default=3 if (os.cpu_count() or 1) > 1 else 1,
+                   metavar="N", help="scenarios run at a time, each in a process of its own "
+                                     "(default: 3, or 1 on a one-core machine)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true",
                    help='print {"scenarios": [...]} (one object per scenario)')
