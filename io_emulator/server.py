@@ -45,6 +45,8 @@ __all__ = ["CanRegisterServer", "ServerStats", "main", "serve"]
 
 _log = log.logger("hardware.can")
 
+STOP_JOIN_S = 1.0       # how long a stop waits for the serving thread
+
 
 @dataclass
 class ServerStats:
@@ -366,7 +368,12 @@ class CanRegisterServer:
                 self.direct = False
             self._stop.set()
             self._holding.set()
-            self._thread.join(timeout=5.0)
+            self._thread.join(timeout=STOP_JOIN_S)
+            if self._thread.is_alive():
+                # a daemon thread: it ends with the process; the teardown goes on
+                # (the process's own teardown bound is 4 s, runtime/node.py)
+                _log.warning("node %d: the register server's thread did not end within "
+                             "%g s of its stop", self.node, STOP_JOIN_S)
             self._thread = None
 
     close = stop
