@@ -135,11 +135,17 @@ class HardwareProcess:
         state = self.emu.safe_stop(settle_ms=5 if was or not braked else 0)
         state["cut_by_hardware"] = bool(was)
         self.final_state = state
-        if was:
+        # real time: also when only the brakes had to settle (the controller cut the
+        # power just before the stop), so that the recording ends showing them on;
+        # lockstep keeps its recording as it was (its clock has stopped: nothing
+        # moved since the last sample)
+        settled = not braked and not self.config.lockstep
+        if was or settled:
             try:
-                self._powered = False
-                self.node.event("power", f"servo power off (safe stop of the hardware: {why})",
-                                servo_powered=False, safe_stop=True)
+                if was:
+                    self._powered = False
+                    self.node.event("power", f"servo power off (safe stop of the hardware: "
+                                             f"{why})", servo_powered=False, safe_stop=True)
                 self.publish_plant(state["t_ms"])
             except Exception as exc:  # noqa: BLE001 - the session may be gone; the stop is not
                 _log.warning("safe stop not published (%s)", exc)
