@@ -104,22 +104,18 @@ def test_corrupt_file_is_refused_before_motion(catalogue_results):
     assert d["detection_ms"] == 0
 
 
-def test_faults_command_json(catalogue_results, tmp_path, capsys):
-    """A user's own scenario file through the command line."""
-    import json
-
-    from v15hil.cli import main as v15
-
-    f = tmp_path / "mine.toml"
-    f.write_text("""
+def emergency_stop_file(folder, name: str, at_ms: int, duration_s: float):
+    """A user's own scenario file: the emergency stop pressed while holding."""
+    f = folder / f"{name}.toml"
+    f.write_text(f"""
 [scenario]
-name = "mine"
+name = "{name}"
 description = "emergency stop while holding"
 [run]
-duration_s = 0.6
+duration_s = {duration_s}
 planner = "hold"
 [[inject]]
-at_ms = 302
+at_ms = {at_ms}
 action = "input"
 name = "emergency_stop"
 [expect]
@@ -128,6 +124,16 @@ fault = "emergency stop"
 detection_ms = [0, 10]
 safe_state = "servo_off"
 """)
+    return f
+
+
+def test_faults_command_json(catalogue_results, tmp_path, capsys):
+    """A user's own scenario file through the command line."""
+    import json
+
+    from v15hil.cli import main as v15
+
+    f = emergency_stop_file(tmp_path, "mine", at_ms=302, duration_s=0.6)
     out = tmp_path / "out"
     assert v15(["faults", str(f), "--json", "--out", str(out)]) == 0
     d = json.loads(capsys.readouterr().out)
@@ -149,27 +155,8 @@ def test_faults_jobs_run_scenarios_side_by_side_with_the_same_measures(tmp_path,
 
     from v15hil.cli import main as v15
 
-    files = []
-    for name, at in (("stop-a", 302), ("stop-b", 205)):
-        f = tmp_path / f"{name}.toml"
-        f.write_text(f"""
-[scenario]
-name = "{name}"
-description = "emergency stop while holding"
-[run]
-duration_s = 0.5
-planner = "hold"
-[[inject]]
-at_ms = {at}
-action = "input"
-name = "emergency_stop"
-[expect]
-detected_by = "controller"
-fault = "emergency stop"
-detection_ms = [0, 10]
-safe_state = "servo_off"
-""")
-        files.append(str(f))
+    files = [str(emergency_stop_file(tmp_path, name, at_ms=at, duration_s=0.5))
+             for name, at in (("stop-a", 302), ("stop-b", 205))]
     got = {}
     for jobs in (2, 1):
         assert v15(["faults", *files, "--json", "--jobs", str(jobs),
