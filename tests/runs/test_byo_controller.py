@@ -150,6 +150,12 @@ def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
         if proc == "cpu1":                                 # CPU_2 follows the outside planner
             wait_until(lambda: abs(run.state["setpoint"][0] - (cfg.q_start[0] + 0.02)) < 1e-3,
                        30, "CPU_2 to apply the outside planner's ramp")
+            if run.state["mode"] != "running":
+                # soft real time on a shared machine: a cycle not scheduled within the
+                # watchdog time faults the controller, as on the robot
+                why = overloaded(run.stop())
+                if why is not None:
+                    pytest.skip(f"{why}: the controller faulted ({run.state['mode']})")
             assert run.state["mode"] == "running"
         prog.send_signal(signal.SIGKILL)
         prog.wait(10)
