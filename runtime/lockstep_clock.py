@@ -570,11 +570,15 @@ class ClockParticipant:
             return      # its last inbox comes on its own key ("finished": true)
         self._local.put(b"F" + sample.payload.to_bytes())
 
-    def _finish(self, msg: Finished) -> None:
-        """The last tick ran: hand over everything announced (an upload area
-        gets the state of the last cycles too)."""
+    def _finish(self, msg: Finished | Tick) -> None:
+        """The last tick ran: hand over everything announced - the last
+        relayed inbox (a ``finished`` tick) and the awaited streams (an upload
+        area gets the state of the last cycles too)."""
         self.t_ms = msg.t_ms
         self.on_time(self.t_ms)
+        inbox = getattr(msg, "inbox", None)
+        if self.relay is not None and inbox:
+            self.relay.take_relayed(inbox)
         announced = msg.seq
         self.tracker.wait(announced, min(self.input_timeout_s, 5.0))
         if self.deliver is not None:
@@ -694,14 +698,7 @@ class ClockParticipant:
     def _finish_relayed(self, msg: Tick) -> None:
         """The run finished: the last inbox, then what the finish hands over;
         anything relayed published since goes in a final done."""
-        self.t_ms = msg.t_ms
-        self.on_time(self.t_ms)
-        if self.relay is not None and msg.inbox:
-            self.relay.take_relayed(msg.inbox)
-        self.tracker.wait(msg.seq, min(self.input_timeout_s, 5.0))
-        if self.deliver is not None:
-            self.deliver(msg.seq)
-        self.finished.set()
+        self._finish(msg)
         data = [] if self.relay is None else self.relay.drain_outbox()
         if data:
             self._done_pub.put(_encode({"t_ms": msg.t_ms, "process": self.process, "final": True,

@@ -117,17 +117,18 @@ def start_on_free_ports(config: RunConfig, record, attempts: int = 2, overwrite:
     free but taken only as the processes listen, so runs started side by side
     - ``v15 faults --jobs``, a report's executions - may choose the same one);
     the last attempt's error is raised; a later attempt writes the recording anew."""
-    for attempt in range(1, attempts + 1):
+    attempt = 1
+    while True:
         run = Run(config.replace(ports=Ports.free()), record=record,
                   overwrite=overwrite or attempt > 1, **run_options)
         try:
             return run.start()
         except StartupFailed as exc:
             run.close()
-            if attempt == attempts:
+            if attempt >= attempts:
                 raise
             _log.warning("%s; starting again on other free ports", exc)
-    raise AssertionError("unreachable")
+        attempt += 1
 
 
 class Run:

@@ -192,12 +192,16 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
     planned = plan_rows(out / "setpoints", profile, workers, say, reuse, robot=robot)
     validations = []
 
-    def execute_row(k: int, row, total: int) -> None:
+    def execute_row(k: int, row, total: int, running=None, note: str = "") -> None:
+        """Execute ``row`` (or take the result of ``running``, a future)."""
         say(f"executing {row.label} on the emulated robot ({engine}, truth {truth_obj.name}) "
-            f"[{k + 1}/{total}]")
-        v = validate(row.setpoints, truth_obj, engine=engine,
-                     record=_fresh(out / "recordings" / f"{row.key}.mcap"),
-                     progress=lambda text: say("  " + text))
+            f"[{k + 1}/{total}]{note}")
+        if running is not None:
+            v = running.result()
+        else:
+            v = validate(row.setpoints, truth_obj, engine=engine,
+                         record=_fresh(out / "recordings" / f"{row.key}.mcap"),
+                         progress=lambda text: say("  " + text))
         say(f"  measured {v.measured_energy_J:.1f} J (model {row.model_energy_J:.1f} J)")
         validations.append(v)
 
@@ -211,11 +215,7 @@ def build_report(out_dir, profile: str = "quick", truth: str = "nominal",
             futures = [pool.submit(_execute, row.setpoints, truth_obj, engine, record)
                        for row, record in zip(planned, records)]
             for k, (row, future) in enumerate(zip(planned, futures)):
-                say(f"executing {row.label} on the emulated robot ({engine}, truth "
-                    f"{truth_obj.name}) [{k + 1}/{total}], {executions} at a time")
-                v = future.result()
-                say(f"  measured {v.measured_energy_J:.1f} J (model {row.model_energy_J:.1f} J)")
-                validations.append(v)
+                execute_row(k, row, total, future, f", {executions} at a time")
     else:
         for k, row in enumerate(planned):
             execute_row(k, row, total)
