@@ -42,7 +42,7 @@ from io_emulator.register_map import Register, RegisterMap, Window
 from io_emulator.reis_io_card import CardWiring, ReisIoCard
 from io_emulator.rti600 import Rti600
 from robot_model.parameters import Robot, load_robot
-from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N, Plant
+from plant_fmu.plant import FORCE_EXT_MAX_N as MAX_TOOL_FORCE_N, SampledPlant
 from v15base.errors import UserError
 
 __all__ = ["HardwareEmulator"]
@@ -93,7 +93,9 @@ class HardwareEmulator:
         self.lock = threading.RLock()
         self._own_plant = plant is None
         if plant is None:
-            plant = Plant(self.robot, q_start=q_start, overrides=plant_overrides)
+            # its outputs read once per state: the A/D channels, the encoders and
+            # the process's plant truth share one sample at each time
+            plant = SampledPlant(self.robot, q_start=q_start, overrides=plant_overrides)
         elif plant_overrides:
             raise UserError("plant_overrides: give them to the Plant you pass in")
         self._plant = plant

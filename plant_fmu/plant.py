@@ -30,7 +30,7 @@ from plant_fmu.build import fmu_path
 from robot_model.parameters import Robot, load_robot
 from plant_fmu.variables import parameter_values, real_variables
 
-__all__ = ["Plant", "PlantError", "PlantOutputs", "Probe", "RawFmi2"]
+__all__ = ["Plant", "PlantError", "PlantOutputs", "Probe", "RawFmi2", "SampledPlant"]
 
 _REAL_OUTPUTS = [v.name for v in real_variables() if v.causality == "output"]
 _BOOL_OUTPUTS = ["overcurrent", "brake_engaged"]
@@ -368,3 +368,40 @@ class Probe:
     def read(self) -> np.ndarray:
         self._fmu.fmi2GetReal(self._fmu.component, self._vr, self._n, self._buf)
         return self.values
+
+
+class SampledPlant(Plant):
+    """A Plant whose outputs are fetched from the FMU once per state (until
+    the next input, step, reset or restored state): the emulator's encoders
+    and A/D channels, the hardware's plant truth and the in-process runner's
+    truth record read the same sample at t_k instead of asking the FMU again.
+    The arrays of the outputs are shared between those readers: read them,
+    do not write them."""
+
+    _sample = None
+
+    def outputs(self):
+        o = self._sample
+        if o is None:
+            o = self._sample = super().outputs()
+        return o
+
+    def set_inputs(self, *args, **kwargs):
+        self._sample = None
+        super().set_inputs(*args, **kwargs)
+
+    def step(self, dt):
+        self._sample = None
+        super().step(dt)
+
+    def reset(self, *args, **kwargs):
+        self._sample = None
+        super().reset(*args, **kwargs)
+
+    def set_state(self, snapshot):
+        self._sample = None
+        super().set_state(snapshot)
+
+    def raw_fmi2_advanced(self, t: float, servo_enable: bool) -> None:
+        self._sample = None
+        super().raw_fmi2_advanced(t, servo_enable)

@@ -35,7 +35,7 @@ from controller.master import Message, Mode
 from hil_interface.client import RegisterClient
 from hil_interface.transports.inprocess import InProcessTransport
 from io_emulator.hardware import HardwareEmulator
-from plant_fmu.plant import Plant
+from plant_fmu.plant import SampledPlant
 from robot_model.parameters import load_robot
 from station.recorder import Recorder
 from station.virtual_link import VirtualCanLink
@@ -108,36 +108,6 @@ class CycleRecord:
             "stale_cycles": int(self.stale_count[-1] - self.stale_before) if len(self.t) else 0,
             "faults": [f"{r.t_ms} ms: {r.fault.label} ({r.detail})" for r in self.fault_history],
         }
-
-
-class SampledPlant(Plant):
-    """A Plant whose outputs are fetched from the FMU once per state: the
-    emulator (encoders, A/D) and the runner's truth record read the same
-    sample at t_k instead of asking the FMU twice."""
-
-    _sample = None
-
-    def outputs(self):
-        o = self._sample
-        if o is None:
-            o = self._sample = super().outputs()
-        return o
-
-    def set_inputs(self, *args, **kwargs):
-        self._sample = None
-        super().set_inputs(*args, **kwargs)
-
-    def step(self, dt):
-        self._sample = None
-        super().step(dt)
-
-    def reset(self, *args, **kwargs):
-        self._sample = None
-        super().reset(*args, **kwargs)
-
-    def set_state(self, snapshot):
-        self._sample = None
-        super().set_state(snapshot)
 
 
 def _check_setpoints(setpoints, n_cycles: int | None) -> np.ndarray:

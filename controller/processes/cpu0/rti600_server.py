@@ -13,6 +13,8 @@ calibration, controller.calibration).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from controller.processes.cpu0.device import DeviceServer
 from hil_interface import addresses as A
 from hil_interface.registers import BusError, RegisterRead, RegisterWrite
@@ -24,14 +26,21 @@ CHANNELS = A.RTI600_CHANNELS
 MAX_BUSY_POLLS = 8
 
 
-def channel_ops(channels) -> list:
+def channel_ops(channels) -> tuple:
     """The pipelined exchange of one reading of ``channels``: per channel its
-    select, then two reads of the base."""
+    select, then two reads of the base (the same tuple of the same ops for the
+    same channels: a LOOPREAD makes it every cycle, and the process image
+    compares it with the one it declared)."""
+    return _channel_ops(tuple(int(ch) for ch in channels))
+
+
+@lru_cache(maxsize=64)
+def _channel_ops(channels: tuple[int, ...]) -> tuple:
     base = A.RTI600_BASE
-    ops = []
+    ops: list = []
     for ch in channels:
-        ops += [RegisterWrite(base, 16, int(ch)), RegisterRead(base, 16), RegisterRead(base, 16)]
-    return ops
+        ops += [RegisterWrite(base, 16, ch), RegisterRead(base, 16), RegisterRead(base, 16)]
+    return tuple(ops)
 
 
 def read_channels(client, channels) -> list[int]:
