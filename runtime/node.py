@@ -492,10 +492,18 @@ class Node:
         if threading.current_thread() is not threading.main_thread():
             return
 
+        # the handler wakes the watch through a pipe: no lock may be taken in
+        # it (it runs in the main thread, possibly in the middle of a wait on
+        # the very lock stop() needs), and a write to a pipe takes none
+        self._signal_r, self._signal_w = os.pipe()
+        os.set_blocking(self._signal_w, False)
+
         def on_signal(signum, frame) -> None:
-            # no lock may be taken here: the handler runs in the main thread,
-            # possibly in the middle of a wait on the very lock stop() needs
             self._signalled = True
+            try:
+                os.write(self._signal_w, b"s")
+            except BlockingIOError:     # the pipe is full: a wake-up already waits in it
+                return
 
         signal.signal(signal.SIGTERM, on_signal)
         if self.config.supervised:
@@ -508,11 +516,11 @@ class Node:
                          daemon=True).start()
 
     def _watch_signals(self) -> None:
-        """Acts on a signal outside the handler."""
-        while not self._stop.wait(0.05):
-            if self._signalled:
-                self.stop()
-                return
+        """Acts on a signal outside the handler, as soon as it comes (the
+        close wakes it too)."""
+        os.read(self._signal_r, 1)
+        if self._signalled:
+            self.stop()
 
     def _watch_parent(self) -> None:
         parent = os.getppid()
@@ -630,6 +638,12 @@ class Node:
     def close(self) -> None:
         self._stop.set()
         self._exit_if_stuck()
+        w = getattr(self, "_signal_w", None)
+        if w is not None:       # ends the signal watch (the pipe lives as long as the process)
+            try:
+                os.write(w, b"c")
+            except OSError as exc:
+                self.log.debug("signal watch not woken (%s)", exc)
         for fn in list(self._teardown):
             try:
                 fn()

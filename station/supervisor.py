@@ -82,7 +82,7 @@ def child_main(name: str, environment: dict[str, str], config: RunConfig,
     parent = spawner.pid if spawner is not None else os.getppid()
     if config.supervised:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        die_with_parent()           # from the first moment: start-up can take a while
+        die_with_parent(parent)     # from the first moment: start-up can take a while
         if os.getppid() != parent:  # the parent died before that
             os._exit(1)
     try:
