@@ -36,7 +36,7 @@ from runtime.run_config import RunConfig
 from runtime.zenoh_layout import (CountedPublisher, Layout, RequestFailed, close_session, decode,
                                   decode_time, encode, qos, reply, request)
 from v15base import log
-from v15base.child_process import die_with_parent
+from v15base.child_process import die_with_parent, watched_parent
 from v15base.errors import UserError
 
 __all__ = ["Node", "TimeStamp"]
@@ -523,7 +523,7 @@ class Node:
             self.stop()
 
     def _watch_parent(self) -> None:
-        parent = os.getppid()
+        parent = watched_parent() or os.getppid()
 
         def watch() -> None:
             while not self._stop.wait(0.25):

@@ -36,7 +36,10 @@ PARENT = textwrap.dedent("""
     started = []
     def spawn():
         started.append(subprocess.Popen([sys.executable, "-c", child, marks]))
+        deadline = time.monotonic() + 30
         while "ready" not in open(marks).read().split():   # its death signal is set
+            if started[0].poll() is not None or time.monotonic() > deadline:
+                return       # the test says what went wrong
             time.sleep(0.02)
     open(marks, "a").close()
     t = threading.Thread(target=spawn)

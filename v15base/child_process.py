@@ -25,23 +25,39 @@ import threading
 
 from v15base.log import logger
 
-__all__ = ["PARENT_DEATH_SIGNAL", "die_with_parent"]
+__all__ = ["PARENT_DEATH_SIGNAL", "die_with_parent", "watched_parent"]
 
 PR_SET_PDEATHSIG = 1
 PARENT_DEATH_SIGNAL = signal.SIGUSR1
+
+_parent: int | None = None      # the parent process watched, once set up
+
+
+def watched_parent() -> int | None:
+    """The pid of the parent process :func:`die_with_parent` watches (None:
+    not set up)."""
+    return _parent
 
 
 def die_with_parent(parent: int | None = None) -> None:
     """Linux: SIGTERM this process when its parent process (``parent``, by
     default the current one) dies; elsewhere, or outside the main thread
     (no signal handler can be set there): nothing, the parent-pid watches
-    remain."""
-    if not sys.platform.startswith("linux"):
+    remain. The first call decides the parent: a later one (a process's own
+    start after its entry point's) keeps it, so that a parent that died in
+    between is not taken for the new one.
+
+    The SIGTERM is sent by a Python handler, so it takes effect when the main
+    thread next runs Python code (a C call that never returns would hold it
+    back; none of the project's processes makes one)."""
+    global _parent
+    if not sys.platform.startswith("linux") or _parent is not None:
         return
     if threading.current_thread() is not threading.main_thread():
         logger("runtime").info("no death signal from the parent: not the main thread")
         return
     parent = os.getppid() if parent is None else int(parent)
+    _parent = parent
 
     def on_parent_death(signum, frame) -> None:
         if os.getppid() != parent:        # handed over: the parent process is gone

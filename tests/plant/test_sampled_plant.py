@@ -45,6 +45,11 @@ def test_one_read_per_state_and_a_fresh_one_after_every_change():
         sampled.free_state(snap_s)
         plain.free_state(snap_p)
 
+        # a compiled loop steps the FMU through its raw entry points, then says so
+        held = sampled.outputs()
+        sampled.raw_fmi2_advanced(sampled.time, True)
+        assert sampled.outputs() is not held
+
         both(lambda p: p.reset(q_start=(0.1, -0.2, 0.3)))
         assert sampled.outputs().t == 0.0
         np.testing.assert_allclose(sampled.outputs().q, (0.1, -0.2, 0.3))
