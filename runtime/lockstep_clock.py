@@ -72,7 +72,7 @@ import zenoh
 from runtime.messages import (Done, Finished, MessageRefused, Register, RegisterReply, Tick,
                               convert, parse)
 from runtime.pacing import Task
-from runtime.zenoh_layout import Layout, RequestFailed, encode, qos, reply, request, undeclare
+from runtime.zenoh_layout import Layout, RequestFailed, qos, reply, request, undeclare
 from v15base import log
 
 __all__ = ["ClockMaster", "ClockParticipant", "SeqTracker", "tick_key"]
@@ -81,6 +81,11 @@ _log = log.logger("runtime.lockstep")
 
 
 _encode = msgspec.json.encode    # the clock's messages (relayed messages stay their own bytes)
+
+
+def _raw(data) -> list:
+    """Relayed ``(key, payload)`` pairs as they go into a message: each payload its own bytes."""
+    return [(key, msgspec.Raw(payload)) for key, payload in data]
 
 
 def tick_key(layout: Layout, process: str) -> str:
@@ -303,8 +308,8 @@ class ClockMaster:
         with self._lock:
             messages, self.record_mail = self.record_mail, []
         if messages:
-            self._tick_pub.put(msgspec.json.encode({"t_ms": t, "due": {}, "seq": dict(self.seq),
-                                                    "messages": messages}))
+            self._tick_pub.put(_encode({"t_ms": t, "due": {}, "seq": dict(self.seq),
+                                        "messages": messages}))
 
     # ---- the loop ----
 
@@ -458,10 +463,9 @@ class ClockMaster:
             mail = {p: self.mail.pop(p, []) for p in procs}
             messages, self.record_mail = self.record_mail, []
         for proc in procs:      # each process's last inbox
-            self._tick_publisher(proc).put(msgspec.json.encode(
+            self._tick_publisher(proc).put(_encode(
                 {"t_ms": t, "due": {}, "seq": self.seq, "inbox": mail[proc], "finished": True}))
-        self._finished_pub.put(msgspec.json.encode({"t_ms": t, "seq": self.seq,
-                                                    "messages": messages}))
+        self._finished_pub.put(_encode({"t_ms": t, "seq": self.seq, "messages": messages}))
         self.finished.set()
         self._wake.set()
 
@@ -692,7 +696,7 @@ class ClockParticipant:
             if relay is not None:
                 data = relay.drain_outbox()
                 if data:
-                    done["data"] = [(k, msgspec.Raw(p)) for k, p in data]
+                    done["data"] = _raw(data)
             self._done_pub.put(_encode(done))
 
     def _finish_relayed(self, msg: Tick) -> None:
@@ -702,7 +706,7 @@ class ClockParticipant:
         data = [] if self.relay is None else self.relay.drain_outbox()
         if data:
             self._done_pub.put(_encode({"t_ms": msg.t_ms, "process": self.process, "final": True,
-                                        "data": [(k, msgspec.Raw(p)) for k, p in data]}))
+                                        "data": _raw(data)}))
 
     def close(self) -> None:
         self.stop()

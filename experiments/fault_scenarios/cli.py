@@ -99,24 +99,27 @@ def _run(args) -> int:
         pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
         futures = [pool.submit(_one, s, out) for s in scenarios]
     results = []
-    for k, s in enumerate(scenarios):
-        if show:
-            print(f"[{k + 1}/{len(scenarios)}] {s.name}: {s.description}", file=sys.stderr,
-                  flush=True)
-        d = _one(s, out) if pool is None else futures[k].result()
-        results.append(d)
-        if show:
-            verdict = "passed" if d["passed"] else "FAILED"
-            print(f"    {verdict}: detection {d['detection_ms']} ms, safe state "
-                  f"{d['safe_state_ms']} ms, motion after {d['motion_after_rad']} rad "
-                  f"({d['wall_s']:.1f} s)", file=sys.stderr, flush=True)
-            for c in d["checks"]:
-                if not c["passed"]:
-                    print(f"      failed {c['name']}: {c['detail']}", file=sys.stderr)
-            if d["error"]:
-                print(f"      error: {d['error']}", file=sys.stderr)
-    if pool is not None:
-        pool.shutdown()
+    try:
+        for k, s in enumerate(scenarios):
+            if show:
+                print(f"[{k + 1}/{len(scenarios)}] {s.name}: {s.description}", file=sys.stderr,
+                      flush=True)
+            d = _one(s, out) if pool is None else futures[k].result()
+            results.append(d)
+            if show:
+                verdict = "passed" if d["passed"] else "FAILED"
+                print(f"    {verdict}: detection {d['detection_ms']} ms, safe state "
+                      f"{d['safe_state_ms']} ms, motion after {d['motion_after_rad']} rad "
+                      f"({d['wall_s']:.1f} s)", file=sys.stderr, flush=True)
+                for c in d["checks"]:
+                    if not c["passed"]:
+                        print(f"      failed {c['name']}: {c['detail']}", file=sys.stderr)
+                if d["error"]:
+                    print(f"      error: {d['error']}", file=sys.stderr)
+    finally:
+        if pool is not None:
+            # on an error too: no scenario is left waiting, the running ones end
+            pool.shutdown(cancel_futures=True)
     (out / "faults.json").write_text(json_text({"scenarios": results}, indent=1))
     table = faults_table(results)
     (out / "faults.md").write_text(table + "\n")
