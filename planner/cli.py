@@ -18,7 +18,6 @@ PROBLEM is a built-in problem name (see ``v15 plan --help``) or a TOML file.
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import shlex
 import sys
 import time
@@ -126,9 +125,6 @@ def _run_with(args, problem, method, parallel, label, representation=None):
 
 
 def _plan(args) -> int:
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from controller.setpoint_file import write_setpoints
-
     if args.representation is not None and args.method != "powell":
         raise UserError(f"--representation applies to --method powell only; {args.method} "
                         "chooses its own (mdp-time, mdp+powell and the baselines: c2; "
@@ -161,25 +157,13 @@ def _plan(args) -> int:
     finally:
         problem.close()
     if args.out:
-        period = problem.energy.period
-        sp = result.trajectory.setpoints(period)
-        header = {
-            "robot": problem.robot_name,
-            "period_s": period,
-            "energy_estimate_J": result.best.result.energy_J,
-            "cost": result.best.cost,
-            "duration_s": result.trajectory.duration,
-            "admissible": result.best.admissible,
-            "energy_model": problem.energy.model,
-            "representation": result.representation,
-            "method": args.method,
-            "evaluations": result.evaluations,
-            "created_by": "v15 " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-            if sys.argv and sys.argv[0].endswith("v15") else "v15 plan " + args.problem,
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "problem": problem.header(),
-        }
-        write_setpoints(args.out, sp.t, sp.q, sp.qd, header)
+        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+        from planner.setpoint_output import write_planned
+
+        created_by = ("v15 " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+                      if sys.argv and sys.argv[0].endswith("v15") else "v15 plan " + args.problem)
+        write_planned(args.out, problem, result.trajectory, result.best, args.method,
+                      result.representation, result.evaluations, created_by)
         out["setpoints"] = str(args.out)
     if args.json:
         print(json_text(out))

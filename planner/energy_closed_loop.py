@@ -12,8 +12,16 @@ times counts per radian, through the controller's joint-angle conversion,
 homed at the start posture), applies setpoint row k (the trajectory at t_k),
 writes the D/A at t_k with no computation delay, and holds it while the plant
 integrates [t_k, t_k+1). The servos are on from t_0; the PI integral starts
-at zero. The run covers [0, T] (setpoint rows t_0 .. t_N-1, N = T / period),
-plus ``settle_s`` holding the final setpoint.
+at zero.
+
+The energy window (planner/move_end.py): the run covers [0, T] (setpoint rows
+t_0 .. t_N-1, N = T / period) plus the settling allowance ``settle_s`` (the
+robot's ``move_end.settle_s`` unless given) holding the final setpoint, the
+same window for every trajectory of a problem; the energy is counted over
+all of it. A trajectory whose arm has not ended its move within the window
+(every joint within the robot's tolerances of its goal, for the dwell, as
+the encoders measure it) is inadmissible, with the joint, how far and how
+fast in its reason: lagging the loop earns nothing.
 
 >>> model = ClosedLoopModel("v15")                      # doctest: +SKIP
 >>> model.evaluate(trajectory).energy_J                 # doctest: +SKIP
@@ -26,6 +34,7 @@ import numpy as np
 from controller.calibration import calibration
 from controller.pi_law import PiGains, PiLaw
 from planner.energy import EnergyResult
+from planner.move_end import judge, rule_of
 from plant_fmu.plant import Plant
 from robot_model.parameters import ParameterError, Robot, load_robot
 from station.direct_loop import direct_closed_loop
@@ -38,7 +47,8 @@ class ClosedLoopModel:
 
     :param robot: robot name or Robot (needs ``io`` and ``amplifier`` tables).
     :param gains: PI gains and period (default PiGains(): 10 ms).
-    :param settle_s: extra time holding the final setpoint, counted.
+    :param settle_s: the settling allowance: time holding the final setpoint
+        after the motion, counted (None: the robot's ``move_end.settle_s``).
     :param plant_overrides: FMU parameter overrides (e.g. {"step_size": 2e-3}).
     :param quantise: measure through the encoder model (default True).
     """
@@ -47,7 +57,7 @@ class ClosedLoopModel:
     quantity = "current"
 
     def __init__(self, robot: str | Robot = "v15", gains: PiGains | None = None,
-                 settle_s: float = 0.0, plant_overrides: dict | None = None,
+                 settle_s: float | None = None, plant_overrides: dict | None = None,
                  quantise: bool = True) -> None:
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         if not isinstance(self.robot, Robot) or self.robot.amplifier is None:
@@ -64,7 +74,8 @@ class ClosedLoopModel:
         if abs(self.period_ms - self.period * 1000) > 1e-9:
             raise ParameterError(f"controller period {self.period} s is not whole milliseconds")
         self.law = PiLaw.for_robot(self.robot, self.gains)
-        self.settle_s = float(settle_s)
+        self.move_end = rule_of(self.robot)
+        self.settle_s = float(self.move_end.settle_s if settle_s is None else settle_s)
         self.plant_overrides = dict(plant_overrides or {})
         self.quantise = quantise
         self.limit = float(self.robot.drives.i_max)
@@ -85,9 +96,12 @@ class ClosedLoopModel:
     def cycle_setpoints(self, trajectory) -> np.ndarray:
         """Setpoint rows, one per cycle: the trajectory at t_0 .. t_N-1, then
         the final setpoint for ``settle_s``."""
-        return self._rows(trajectory.setpoints(self.period).q)
+        return self.window_rows(trajectory.setpoints(self.period).q)
 
-    def _rows(self, sp: np.ndarray) -> np.ndarray:
+    def window_rows(self, sp: np.ndarray) -> np.ndarray:
+        """The setpoint rows of the energy window for the lines ``sp`` (a
+        trajectory's or a file's): lines 0 .. N-2, then the last line for
+        the settling allowance."""
         n_settle = int(round(self.settle_s / self.period))
         return np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
 
@@ -103,7 +117,7 @@ class ClosedLoopModel:
 
     def evaluate(self, trajectory) -> EnergyResult:
         sp = trajectory.setpoints(self.period).q
-        rows = self._rows(sp)
+        rows = self.window_rows(sp)
         run = self.run_setpoints(rows)
         o = self.plant.outputs()
         current = np.vstack([run.current, o.current])
@@ -111,19 +125,28 @@ class ClosedLoopModel:
         setpoint = np.vstack([rows, sp[-1:]])
         peak = float(np.abs(current).max())
         over = bool(run.overcurrent or o.overcurrent)
-        admissible = not over and peak < self.limit
+        end = judge(self.move_end, run.q_measured, sp[-1], self.period)
         figures = {
             "energy_dissipated_J": o.energy_dissipated,
             "energy_net_J": o.energy_net,
             "quiescent_J": o.energy_quiescent,
             "energy_per_joint_J": o.energy.tolist(),
             "max_tracking_error_rad": float(np.abs(setpoint - q).max()),
-            "final_error_rad": float(np.abs(setpoint[-1] - q[-1]).max()),
+            "final_error_rad": float(np.abs(end.final_error_rad).max()),
+            "move_end": end.as_dict(),
             "clipped_cycles": int(np.count_nonzero(
                 np.any(np.abs(run.servo_counts) >= self.gains.limit, axis=1))),
             "peak_current_A": peak,
+            "window_s": end.window_s,
+            "settle_s": self.settle_s,
         }
-        reason = None if admissible else f"armature current reached the {self.limit:g} A limit"
+        if over or peak >= self.limit:
+            reason = f"armature current reached the {self.limit:g} A limit"
+        elif not end.ended:
+            reason = f"the move did not end: {end.reason}"
+            figures["end_excess"] = end.excess
+        else:
+            reason = None
         energy = float(run.energy_total[-1] - run.energy_total[0])
-        return EnergyResult(energy, admissible, float(trajectory.duration), "current", peak,
+        return EnergyResult(energy, reason is None, float(trajectory.duration), "current", peak,
                             self.limit, figures, reason)

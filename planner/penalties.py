@@ -8,8 +8,10 @@
 
 A trajectory outside a barrier (peak at or over the limit, omega <= 0) or
 otherwise inadmissible gets the finite cost ``inadmissible_cost * (1 +
-excess)``, growing with the relative excess, so that a line search is led
-back rather than stopped by an infinity.
+excess)``, growing with the relative excess (of the peak over its limit, of a
+negative time, and the model's own: how far outside its band a move that
+did not end stands, in tolerances), so that a line search is led back
+rather than stopped by an infinity.
 
 >>> p = Penalties(late_arrival=True, t_p=10.0, K3=5.0)
 >>> round(p.terms(peak=4.0, limit=5.0, omega=12.0, free_time=True)["E3"], 6)
@@ -49,14 +51,17 @@ class Penalties:
         return out
 
     def cost(self, objective: float | None, peak: float, limit: float, omega: float,
-             free_time: bool, admissible: bool = True) -> tuple[float, dict]:
+             free_time: bool, admissible: bool = True,
+             excess: float = 0.0) -> tuple[float, dict]:
         """(objective + terms, terms); the inadmissible cost where a barrier
         is crossed, the model found the trajectory inadmissible, or the
-        objective is missing."""
+        objective is missing; ``excess``: the model's measure of how far the
+        trajectory is from admissible (0 if it has none)."""
         terms = self.terms(peak, limit, omega, free_time)
         finite = all(v != float("inf") for v in terms.values())
         if admissible and finite and objective is not None and objective == objective:
             return float(objective) + sum(terms.values()), terms
-        excess = max(0.0, (peak - limit) / limit) if limit > 0 else 0.0
+        excess = max(0.0, float(excess))
+        excess += max(0.0, (peak - limit) / limit) if limit > 0 else 0.0
         excess += max(0.0, -omega)
         return self.inadmissible_cost * (1.0 + excess), terms

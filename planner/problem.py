@@ -99,7 +99,7 @@ class EnergySpec:
     include_quiescent: bool = False
     actuator: str = "B2"
     period: float = 0.01
-    settle_s: float = 0.0
+    settle_s: float | None = None     # closed loop: None = the robot's move_end.settle_s
     plant_step: float | None = None
 
 
@@ -264,7 +264,8 @@ class Problem:
             return Evaluation(cost, None, result, terms, False, reason)
         objective = omega if self.objective == "time" else result.energy_J
         cost, terms = self.penalties.cost(objective, result.peak, self.limit, omega,
-                                          self.free_time, result.admissible)
+                                          self.free_time, result.admissible,
+                                          result.figures.get("end_excess", 0.0))
         admissible = result.admissible and cost < self.penalties.inadmissible_cost
         reason = result.reason
         if reason is None and not admissible:
@@ -409,7 +410,7 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
         include_quiescent=et.boolean("include_quiescent", False),
         actuator=et.string("actuator", "B2", choices=ACTUATORS),
         period=et.number("period", 0.01, minimum=0.001, maximum=1.0),
-        settle_s=et.number("settle_s", 0.0, minimum=0.0, maximum=BOUNDS["time"][1]),
+        settle_s=et.number("settle_s", None, minimum=0.0, maximum=BOUNDS["time"][1]),
         plant_step=et.number("plant_step", None, minimum=1.0e-5, maximum=0.1),
     )
     et.done()

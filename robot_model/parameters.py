@@ -30,6 +30,7 @@ __all__ = [
     "Friction",
     "Kinematics",
     "Links",
+    "MoveEndRule",
     "ParameterError",
     "ROBOTS_TOML",
     "Robot",
@@ -146,6 +147,19 @@ class Friction:
 
 
 @dataclass(frozen=True)
+class MoveEndRule:
+    """When a move has ended (robots.toml ``[robots.NAME.move_end]``,
+    docs/validation.md): every joint within ``position_tol_rad`` of its goal
+    and below ``speed_tol_rad_s``, for ``dwell_s`` before the energy window
+    ends; the window is the nominal motion time plus ``settle_s``."""
+
+    position_tol_rad: float
+    speed_tol_rad_s: float
+    dwell_s: float
+    settle_s: float
+
+
+@dataclass(frozen=True)
 class Robot:
     """A three-joint arm of the V15's structure with its drives."""
 
@@ -160,6 +174,7 @@ class Robot:
     step_size: float = 1.0e-3
     postures: dict[str, np.ndarray] = field(default_factory=dict)
     io_robot: str = ""          # a derived robot: the robots.toml robot of its I/O hardware
+    move_end: MoveEndRule | None = None
 
     n_joints = 3
 
@@ -320,6 +335,18 @@ def _build_robot(name: str, t: dict) -> Robot:
         at = top.table("amplifier")
         amplifier = Amplifier(**{k: at.number(k, minimum=0.0)
                                  for k in ("K_P", "K_tach", "K_SF", "v_in_max")})
+    move_end = None
+    if "move_end" in t:
+        mt = top.table("move_end")
+        move_end = MoveEndRule(
+            position_tol_rad=mt.number("position_tol_rad", positive=True, maximum=1.0),
+            speed_tol_rad_s=mt.number("speed_tol_rad_s", positive=True, maximum=10.0),
+            dwell_s=mt.number("dwell_s", minimum=0.0, maximum=60.0),
+            settle_s=mt.number("settle_s", minimum=0.0, maximum=60.0))
+        if move_end.dwell_s > move_end.settle_s:
+            mt.fail("dwell_s", f"{move_end.dwell_s:g} s is longer than the settling allowance "
+                               f"settle_s = {move_end.settle_s:g} s")
+        mt.done()
     step = RobotFields(t.get("simulation", {"step_size": 1e-3}), f"{where}.simulation").number(
         "step_size", minimum=1e-6)
     postures = {
@@ -336,6 +363,7 @@ def _build_robot(name: str, t: dict) -> Robot:
         amplifier=amplifier,
         step_size=step,
         postures=postures,
+        move_end=move_end,
     )
 
 

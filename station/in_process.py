@@ -236,13 +236,21 @@ class InProcessRunner:
 
     def run(self, setpoints: np.ndarray | Callable[[float], Sequence[float]] | None = None,
             duration_s: float | None = None, *,
-            on_cycle: Callable[["InProcessRunner", int], None] | None = None) -> "CycleRecord":
+            on_cycle: Callable[["InProcessRunner", int], None] | None = None,
+            on_sample: Callable[["InProcessRunner", int], None] | None = None,
+            sample_offset_ms: int | None = None) -> "CycleRecord":
         """Run cycles: ``setpoints`` is an (n, 3) array at the controller period
         (row k for cycle k; a row of NaN: no new setpoint that cycle), a
         callable t -> q (t from the start of this run), or None (hold).
         ``duration_s`` defaults to the array's length. ``on_cycle(runner, k)``
-        is called before cycle k (tests use it to act on the hardware)."""
+        is called before cycle k (tests use it to act on the hardware);
+        ``on_sample(runner, k)`` ``sample_offset_ms`` after cycle k's D/A
+        write (default half a period: where CPU_0 samples in the four
+        processes), the hardware advanced to that instant."""
         period = self.cycle.period_ms
+        offset = period // 2 if sample_offset_ms is None else int(sample_offset_ms)
+        if on_sample is not None and not 0 <= offset < period:
+            raise UserError(f"sample_offset_ms = {sample_offset_ms}: expected 0..{period - 1}")
         n = None if duration_s is None else int(round(duration_s * 1000 / period))
         if n is not None and n < 0:
             raise UserError(f"duration_s = {duration_s} is negative")
@@ -268,7 +276,7 @@ class InProcessRunner:
                 sp = setpoints((self.time_ms - t0) / 1000.0)
             else:
                 sp = None
-            self._one(sp, rec)
+            self._one(sp, rec, None if on_sample is None else (on_sample, k, offset))
         return self._finish(rec)
 
     def stall(self, ms: int) -> None:
@@ -280,7 +288,7 @@ class InProcessRunner:
         self._stale_before = self.cycle.buffer.stale_count
         return Recorder(_COLUMNS)
 
-    def _one(self, setpoint, rec: Recorder) -> None:
+    def _one(self, setpoint, rec: Recorder, sample=None) -> None:
         cycle = self.cycle
         if setpoint is not None:
             cycle.buffer.put(setpoint)
@@ -290,7 +298,13 @@ class InProcessRunner:
                    servo_counts=r.servo_counts, servo_on=r.servo_on,
                    stale_count=cycle.buffer.stale_count, faults=r.faults, mode=r.mode.code,
                    q_true=o.q, current=o.current, energy_total=o.energy_total)
-        self.emulator.advance(cycle.period_ms)
+        if sample is None:
+            self.emulator.advance(cycle.period_ms)
+            return
+        fn, k, offset = sample
+        self.emulator.advance(offset)
+        fn(self, k)
+        self.emulator.advance(cycle.period_ms - offset)
 
     def _finish(self, rec: Recorder) -> CycleRecord:
         a = rec.arrays()

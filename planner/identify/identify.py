@@ -3,7 +3,7 @@ take recordings that exist), fit, write the robot file.
 
 The excitations are setpoint files executed like any other
 (:func:`planner.validation.execute.execute`, the single-process lockstep
-runner: it reads the RTI-600 just before each cycle writes the D/A, at the
+runner, asked to read the RTI-600 just before each cycle writes the D/A, at the
 end of a held period, which the fit's model of a period needs; CPU_0's
 server in the four processes samples half a period after the write), each
 recorded; the fit reads the recordings' controller-side channels only
@@ -97,7 +97,7 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
             rec = recs / f"{ex.name}.mcap"
             say(f"excitation {ex.name} [{k + 1}/{len(chosen)}] on truth {truth_name} ({engine})")
             result = execute(sp, truth_obj, engine=engine, record=rec, seed=seed + k,
-                             faults=faults)
+                             faults=faults, sample_offset_ms=0)
             if result.summary.get("faults"):
                 raise UserError(f"excitation {ex.name}: the run faulted "
                                 f"({result.summary['faults'][0]}); recording kept: {rec}")

@@ -29,24 +29,42 @@ def _mrad(values) -> str:
     return "[" + ", ".join(f"{1000.0 * v:.3f}" for v in values) + "] mrad"
 
 
+def _joints(values, scale: float = 1.0, fmt: str = "{:.2f}") -> str:
+    return "[" + ", ".join(fmt.format(scale * v) for v in values) + "]"
+
+
 def print_validation(d: dict, out=None) -> None:
     out = out or sys.stdout
     model = d["model_energy_J"]
     diff = d["difference_pct"]
     p = lambda *a: print(*a, file=out)  # noqa: E731
     p(f"validate {d['setpoints']}: {d['engine']} engine, {d['mode']}, truth {d['truth']}")
+    w0, w1 = d["window_ms"]
+    p(f"  window            {(w1 - w0) / 1000.0:.2f} s: the file's span and a settling "
+      f"allowance of {d['settle_s']:g} s (from the {d['settle_from']})")
     src = f"robot {d['model_robot']}" if d.get("model_robot") else "the file's header"
     p(f"  model energy      {'-' if model is None else f'{model:10.2f} J'}   ({src})")
     p(f"  measured energy   {d['measured_energy_J']:10.2f} J   "
       + ("" if diff is None else f"({diff:+.2f} % of the model) ")
-      + f"RTI-600: {d['samples']} samples every {d['sample_period_ms']:g} ms, quantisation "
-        f"within {d['quantisation_bound_J']:.2f} J")
+      + f"RTI-600: {d['samples']} samples every {d['sample_period_ms']:g} ms")
     if d.get("plant_energy_J") is not None:
-        p(f"  plant energy      {d['plant_energy_J']:10.2f} J   (the FMU's supply energy, truth)")
+        p(f"  plant energy      {d['plant_energy_J']:10.2f} J   (the FMU's continuous supply "
+          "energy, truth)")
+    parts = [(k, d.get(k)) for k in ("model_error_J", "sampling_J", "quantisation_J")]
+    if all(v is not None for _, v in parts):
+        p(f"  measured - model  model error {parts[0][1]:+.2f} J, sampling {parts[1][1]:+.2f} J, "
+          f"quantisation {parts[2][1]:+.2f} J (bound {d['quantisation_bound_J']:.2f} J)")
     p(f"  tracking error    rms {_mrad(d['tracking_rms_rad'])}, max {_mrad(d['tracking_max_rad'])}")
+    end = d["move_end"]
+    p(f"  end of the move   final error {_joints(end['final_error_rad'], 1000.0)} mrad, speed "
+      f"{_joints(end['final_speed_rad_s'], 1.0, '{:.4f}')} rad/s; "
+      + (f"settled at {end['settling_time_s']:.2f} s" if end["ended"] else "NOT ENDED")
+      + f" (tolerances {1000.0 * end['position_tol_rad']:g} mrad, {end['speed_tol_rad_s']:g} "
+        f"rad/s, dwell {end['dwell_s']:g} s)")
     peaks = ", ".join(f"{x:.2f}" for x in d["peak_current_A"])
-    p(f"  peak current      [{peaks}] A   "
-      + ("OVERCURRENT: inadmissible" if d["overcurrent"] else "admissible"))
+    p(f"  peak current      [{peaks}] A" + ("   OVERCURRENT" if d["overcurrent"] else ""))
+    p("  verdict           " + ("admissible" if d["admissible"]
+                                else f"INADMISSIBLE: {d['reason']}"))
     bad = [c for c in d["channels"] if not c["plausible"]]
     if bad:
         for c in bad:
@@ -75,7 +93,7 @@ def _validate(args) -> int:
         print(json_text(d))
     else:
         print_validation(d)
-    return 1 if d["faults"] else 0
+    return 1 if d["faults"] else (0 if d["admissible"] else 3)
 
 
 def _report(args) -> int:

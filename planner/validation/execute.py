@@ -14,7 +14,13 @@ Two engines, one recording format (the runtime's MCAP topics, read back by
 - ``inprocess``: the in-process runner (controller and emulated
   hardware in one process, the planner's own start: servo power and the law
   from the first cycle), the RTI-600 sampled through the same registers
-  before every cycle. Fast and deterministic; the tests use it.
+  half a period after every D/A write, where CPU_0 samples in the four
+  processes. Fast and deterministic; the tests use it.
+
+The energy window (:mod:`planner.move_end`): the file's span, (lines - 1)
+periods, then the settling allowance holding its last line - the header's
+``settle_s`` (what the planner counted), or the robot's
+``move_end.settle_s`` for a file without one. Both engines run to its end.
 
 The truth plant (:mod:`planner.validation.truth`) replaces the plant FMU's
 parameters; the controller is always the nominal one.
@@ -33,10 +39,12 @@ import numpy as np
 from controller.control_cycle import period_bounds_ms
 from controller.master import Mode
 from controller.processes.cpu1.file_planner import load_setpoint_file
+from planner.move_end import rule_of, window_cycles
 from planner.validation.measurement import Scaling, read_motor_channels
 from planner.validation.run_data import RunData, from_recording
 from planner.validation.truth import Truth, load_truth
 from plant_fmu.plant import Plant
+from robot_model.parameters import load_robot
 from runtime.run_config import Ports, RunConfig
 from runtime.zenoh_layout import encode
 from station.in_process import InProcessRunner
@@ -64,9 +72,11 @@ class Execution:
     mode: str
     data: RunData
     t_from_ms: int                  # the cycle that applied line 1
-    t_to_ms: int                    # t_from + (lines - 1) * period: the file's time span
+    t_to_ms: int                    # t_from + the window: (lines - 1) periods and the settling
     summary: dict
     wall_s: float
+    settle_s: float = 0.0           # the settling allowance after the file's span
+    settle_from: str = "header"     # where it came from: "header" or "robot"
 
     @property
     def period_ms(self) -> int:
@@ -75,6 +85,15 @@ class Execution:
     @property
     def recording(self) -> str:
         return self.data.recording
+
+
+def settling_allowance(sp, robot: str = "v15") -> tuple[float, str]:
+    """(seconds, source): the file header's ``settle_s`` (what its energy
+    estimate counted), else the robot's ``move_end.settle_s``."""
+    v = sp.header.get("settle_s")
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 60:
+        return float(v), "header"
+    return float(rule_of(load_robot(robot)).settle_s), "robot"
 
 
 def load_setpoints(path, robot: str = "v15"):
@@ -107,9 +126,14 @@ def default_record_path(path, engine: str) -> Path:
 def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
             realtime: bool = False, record=None, overwrite: bool = False,
             sample_period_ms: int = 10, seed: int = 0, faults=None,
+            sample_offset_ms: int | None = None,
             progress: Callable[[str], None] | None = None) -> Execution:
     """Run the setpoint file ``path`` on the emulated robot (see the module
-    text); the file and the truth are checked before anything moves."""
+    text); the file and the truth are checked before anything moves.
+    ``sample_offset_ms`` (in-process engine): the RTI-600 sample's instant
+    after each D/A write - None for half a period (CPU_0's phase in the four
+    processes), 0 for the instant of the write, before it (the end of the
+    previous held period: identification's samples)."""
     if engine not in ENGINES:
         raise UserError(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
     if not is_whole(sample_period_ms, 1, 1000):
@@ -120,10 +144,15 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
     if record.exists() and not overwrite:
         raise UserError(f"{record}: a recording of that name exists (nothing recorded is "
                         "overwritten; choose another name)")
+    settle_s, settle_from = settling_allowance(sp)
+    cycles = window_cycles(len(sp.t), settle_s, sp.period)
     t0 = time.perf_counter()
     if engine == "processes":
-        summary = _run_processes(path, sp, period_ms, truth, realtime, record, sample_period_ms,
-                                 seed, faults, progress)
+        if sample_offset_ms not in (None, period_ms // 2):
+            raise UserError(f"the four processes sample half a period after the D/A write "
+                            f"({period_ms // 2} ms), not {sample_offset_ms!r} ms")
+        summary = _run_processes(path, sp, period_ms, cycles, truth, realtime, record,
+                                 sample_period_ms, seed, faults, progress)
         mode = "realtime" if realtime else "lockstep"
     else:
         if realtime:
@@ -132,26 +161,32 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
         if sample_period_ms != period_ms:
             raise UserError(f"the in-process engine samples once per controller cycle "
                             f"({period_ms} ms), not every {sample_period_ms} ms")
-        summary = _run_inprocess(sp, period_ms, truth, record, seed, faults, progress)
+        offset = period_ms // 2 if sample_offset_ms is None else sample_offset_ms
+        if not is_whole(offset, 0, period_ms - 1):
+            raise UserError(f"sample offset {sample_offset_ms!r} ms: whole milliseconds in "
+                            f"0..{period_ms - 1}")
+        summary = _run_inprocess(sp, period_ms, cycles, truth, record, seed, faults, progress,
+                                 int(offset))
         mode = "lockstep"
 
     data = from_recording(read_recording(record))
     if not len(data.cycles.t_ms):
         raise UserError(f"{record}: the run recorded no control cycle")
     # the file spans (lines - 1) periods: its last line is the final state, held
-    # (the planner's closed-loop model runs the same cycles)
+    # for the settling allowance (the planner's closed-loop model runs the same cycles)
     t_from = int(data.cycles.t_ms[0])
     return Execution(str(path), sp, truth, engine, mode, data, t_from,
-                     t_from + (len(sp.t) - 1) * period_ms, summary, time.perf_counter() - t0)
+                     t_from + cycles * period_ms, summary, time.perf_counter() - t0,
+                     settle_s, settle_from)
 
 
 # ---------------------------------------------------------------- the four processes
 
 
-def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed, faults,
-                   progress) -> dict:
-    # to the end of the file's span and two cycles more (its last samples)
-    duration_s = round(((len(sp.t) + 2) * period_ms + period_ms // 2) / 1000.0, 3)
+def _run_processes(path, sp, period_ms, cycles, truth, realtime, record, sample_ms, seed,
+                   faults, progress) -> dict:
+    # to the end of the window and three cycles more (its last samples)
+    duration_s = round(((cycles + 3) * period_ms + period_ms // 2) / 1000.0, 3)
     cfg = RunConfig(ports=Ports.free(), mode="realtime" if realtime else "lockstep",
                     prefix=PREFIX, robot="v15", seed=int(seed), planner="file",
                     setpoints=str(path), duration_s=duration_s, controller_period_ms=period_ms,
@@ -181,10 +216,13 @@ def _run_processes(path, sp, period_ms, truth, realtime, record, sample_ms, seed
 # ---------------------------------------------------------------- in one process
 
 
-def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict:
+def _run_inprocess(sp, period_ms, cycles, truth, record, seed, faults, progress,
+                   offset_ms: int) -> dict:
     scaling = Scaling.for_robot("v15")
     modes = list(Mode)
-    q = np.asarray(sp.q, float)
+    lines = np.asarray(sp.q, float)
+    # the file's lines, then its last one held to the window's end (and one cycle more)
+    q = np.vstack([lines] + [lines[-1:]] * max(0, cycles + 1 - len(lines)))
     plant = Plant(truth.robot, q_start=q[0])
     topics = {k: f"{PREFIX}/{k}" for k in ("cpu2/state", "cpu0/motor/data", "hardware/plant",
                                            "cpu1/setpoint")}
@@ -207,14 +245,22 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
                                "servo_powered": run.emulator.servo_powered,
                                "brake_engaged": o.brake_engaged, "overcurrent": o.overcurrent})
 
-    def on_cycle(run, k: int) -> None:
+    def sample(run, k: int) -> None:
         t = run.time_ms
         cur, tach = read_motor_channels(run.client, scaling)
         put("cpu0/motor/data", {"t_ms": t,
                                 "current_A": np.round(scaling.current(cur), 6),
                                 "motor_speed_rad_s": np.round(scaling.speed(tach), 6)})
+        if offset_ms:
+            plant_record(run, t)        # the plant's truth at the sample's instant too
+
+    def on_cycle(run, k: int) -> None:
+        t = run.time_ms
+        if not offset_ms:
+            sample(run, k)              # at the write's instant, before it
         plant_record(run, t)
-        put("cpu1/setpoint", {"t_ms": t, "q": q[k], "row": k + 1, "planner": "file"})
+        put("cpu1/setpoint", {"t_ms": t, "q": q[k], "row": min(k + 1, len(lines)),
+                              "planner": "file"})
         if progress is not None and k % 500 == 0:
             progress(f"t = {t / 1000.0:6.2f} / {len(q) * period_ms / 1000.0:g} s")
 
@@ -222,7 +268,8 @@ def _run_inprocess(sp, period_ms, truth, record, seed, faults, progress) -> dict
     try:
         with InProcessRunner(robot="v15", q_start=q[0], period_ms=period_ms, plant=plant,
                              seed=seed, faults=faults) as run:
-            rec = run.run(q, on_cycle=on_cycle)
+            rec = run.run(q, on_cycle=on_cycle, on_sample=sample if offset_ms else None,
+                          sample_offset_ms=offset_ms or None)
             plant_record(run, run.time_ms)
             for k in range(len(rec.t)):
                 put("cpu2/state", {"t_ms": int(round(rec.t[k] * 1000)), "cycle": k + 1,

@@ -2,23 +2,31 @@
 from the RTI-600's sampled current-monitor and divided-tachometer channels
 (12 bits, offset binary over +-10 V), with per-channel plausibility checks.
 
-Per sample and joint (plant.md, "energy consumed")::
+The one energy (docs/validation.md, "One energy"): what a drive draws from
+its supply, per drive the positive part of ``v_a i`` with ``v_a = (R_a +
+R_Tr) i + K_m omega`` (the bridge cannot store what the mechanism returns),
+summed over the drives - the quantity the plant FMU integrates as
+``energy_total`` and the planner's model optimises. Per sample and joint::
 
     i = 4 A/V * monitor volts                      (current monitor)
     omega = volts / (10 V per 1000 rpm * 0.25)     (motor speed, divided tachometer)
-    p = max(0, K_m i omega) + i^2 (R_a + R_Tr)
+    p = max(0, (R_a + R_Tr) i^2 + K_m i omega)     (supply power of the drive)
 
-integrated at the sampling rate: each sample holds until the next (the last
-one for one sample period), summed over joints 1-3. The measurement is the
-software's: codes become volts, amperes and rad/s through the control
-software's calibration (controller/calibration.toml, not the emulated
-hardware's figures), on the channels of the wiring (hil_interface.addresses).
-The voltage of a code is the middle of its interval, so a reading is within half a step (LSB/2 =
-2.44 mV) of the true voltage: 9.77 mA of current, 0.102 rad/s of motor
-speed. :func:`quantisation_bound` turns that into a worst-case bound on the
-energy: per sample, ``K_m (|i| d_omega + |omega| d_i + d_i d_omega) +
-(R_a + R_Tr) (2 |i| d_i + d_i^2)`` (the positive part does not increase a
-difference).
+Each sample stands for the time nearer to it than to any other sample (the
+first and the last for half a sample period on their outer side), clipped to
+the energy window: with the samples half-way between two D/A writes (CPU_0's
+phase) that is the midpoint rule over the controller's periods. The seed's
+own formula, ``max(0, K_m i omega) + i^2 (R_a + R_Tr)``, which also charges
+the copper loss while a drive regenerates, is kept as a named second figure
+(``seed_formula_J``). The measurement is the software's: codes become volts,
+amperes and rad/s through the control software's calibration
+(controller/calibration.toml, not the emulated hardware's figures), on the
+channels of the wiring (hil_interface.addresses). The voltage of a code is
+the middle of its interval, so a reading is within half a step (LSB/2 = 2.44
+mV) of the true voltage: 9.77 mA of current, 0.102 rad/s of motor speed.
+:func:`quantisation_bound` turns that into a worst-case bound on the energy:
+per sample, ``K_m (|i| d_omega + |omega| d_i + d_i d_omega) + (R_a + R_Tr) (2
+|i| d_i + d_i^2)`` (the positive part does not increase a difference).
 
 Plausibility (docs/validation.md):
 
@@ -64,7 +72,10 @@ __all__ = [
     "measure",
     "quantisation_bound",
     "read_motor_channels",
-    "sampled_power",
+    "sample_weights",
+    "sampled_energy",
+    "seed_power",
+    "supply_power",
 ]
 
 
@@ -201,12 +212,25 @@ def read_motor_channels(client, scaling: Scaling) -> tuple[list[int], list[int]]
 # ---------------------------------------------------------------- energy
 
 
-def sampled_power(current, omega, K_m, R) -> np.ndarray:
-    """max(0, K_m i omega) + i^2 R per sample and joint (the real robot's formula).
+def supply_power(current, omega, K_m, R) -> np.ndarray:
+    """max(0, R i^2 + K_m i omega) per sample and joint: the drive's supply
+    power (the one energy's integrand).
 
-    >>> float(sampled_power([[2.0]], [[100.0]], [0.29], [3.0])[0, 0])
+    >>> float(supply_power([[2.0]], [[100.0]], [0.29], [3.0])[0, 0])
     70.0
-    >>> float(sampled_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])   # returned: not stored
+    >>> float(supply_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])   # returned: not stored
+    0.0
+    """
+    i = np.asarray(current, float)
+    w = np.asarray(omega, float)
+    return np.maximum(0.0, i * i * np.asarray(R) + np.asarray(K_m) * i * w)
+
+
+def seed_power(current, omega, K_m, R) -> np.ndarray:
+    """max(0, K_m i omega) + i^2 R per sample and joint: the seed's formula,
+    which charges the copper loss also while the drive regenerates.
+
+    >>> float(seed_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])
     12.0
     """
     i = np.asarray(current, float)
@@ -214,16 +238,37 @@ def sampled_power(current, omega, K_m, R) -> np.ndarray:
     return np.maximum(0.0, np.asarray(K_m) * i * w) + i * i * np.asarray(R)
 
 
-def hold_intervals(t_ms) -> np.ndarray:
-    """Seconds each sample holds: until the next one; the last for the
-    previous spacing (a missing sample is covered by the one before)."""
+def sample_weights(t_ms, t_from_ms=None, t_to_ms=None) -> np.ndarray:
+    """Seconds each sample stands for: the time nearer to it than to its
+    neighbours (the first and the last half the median spacing on their outer
+    side), clipped to [t_from_ms, t_to_ms).
+
+    >>> sample_weights([10, 20, 30], 5, 35).tolist()
+    [0.01, 0.01, 0.01]
+    >>> sample_weights([10, 20, 40], 5, 35).tolist()     # a missing sample: shared by its neighbours
+    [0.01, 0.015, 0.005]
+    """
     t = np.asarray(t_ms, float)
     if len(t) == 0:
         return np.zeros(0)
-    if len(t) == 1:
-        return np.array([0.0])
-    dt = np.diff(t) / 1000.0
-    return np.append(dt, dt[-1])
+    half = float(np.median(np.diff(t))) / 2.0 if len(t) > 1 else 0.0
+    mid = (t[1:] + t[:-1]) / 2.0
+    lo = np.concatenate([[t[0] - half], mid])
+    hi = np.concatenate([mid, [t[-1] + half]])
+    if t_from_ms is not None:
+        lo = np.maximum(lo, float(t_from_ms))
+    if t_to_ms is not None:
+        hi = np.minimum(hi, float(t_to_ms))
+    return np.maximum(0.0, hi - lo) / 1000.0
+
+
+def sampled_energy(current, omega, weights, K_m, R) -> np.ndarray:
+    """Per joint: the supply energy (J) of samples of current and motor speed
+    with their weights (s); the measurement's rule applied to any signals
+    (the plant's own at the sample instants gives the sampling's share)."""
+    p = supply_power(np.asarray(current, float).reshape(-1, len(K_m)),
+                     np.asarray(omega, float).reshape(-1, len(K_m)), K_m, R)
+    return (p * np.asarray(weights, float).reshape(-1, 1)).sum(axis=0)
 
 
 def quantisation_bound(current, omega, dt, scaling: Scaling) -> np.ndarray:
@@ -363,6 +408,7 @@ class EnergyMeasurement:
 
     energy_J: float
     per_joint_J: list[float]
+    seed_formula_J: float             # the seed's formula on the same samples (named, not the energy)
     quantisation_bound_J: float
     quantisation_bound_per_joint_J: list[float]
     samples: int
@@ -387,25 +433,26 @@ class EnergyMeasurement:
 def measure(samples: MotorSamples, cycles: ControllerCycles | None = None,
             scaling: Scaling | None = None, t_from_ms: int | None = None,
             t_to_ms: int | None = None, **check_options) -> EnergyMeasurement:
-    """The measured energy of the samples in [t_from_ms, t_to_ms) and the
+    """The measured energy of the window [t_from_ms, t_to_ms) (each sample
+    weighted by its share of time in it, :func:`sample_weights`) and the
     channel checks (over all samples given: a channel gone wrong before the
     window is as implausible)."""
     scaling = scaling or Scaling.for_robot("v15")
-    win = samples.window(t_from_ms, t_to_ms)
+    # every sample whose share of time falls in the window, with that share
+    weights = sample_weights(samples.t_ms, t_from_ms, t_to_ms)
+    keep = weights > 0
+    win = MotorSamples(samples.t_ms[keep], samples.current_code[keep], samples.tach_code[keep])
     i = scaling.current(win.current_code)
     w = scaling.speed(win.tach_code)
-    dt = hold_intervals(win.t_ms)
-    if t_to_ms is not None and len(dt):
-        # the last sample holds to the window's end at most
-        dt[-1] = min(dt[-1], max(0.0, (t_to_ms - win.t_ms[-1]) / 1000.0))
-    p = sampled_power(i, w, scaling.K_m, scaling.R)
-    per_joint = (p * dt[:, None]).sum(axis=0) if len(dt) else np.zeros(3)
+    dt = weights[keep]
+    per_joint = sampled_energy(i, w, dt, scaling.K_m, scaling.R) if len(dt) else np.zeros(3)
+    seed = float((seed_power(i, w, scaling.K_m, scaling.R) * dt[:, None]).sum()) if len(dt) else 0.0
     peak = np.abs(i).max(axis=0) if len(i) else np.zeros(3)
     period = float(np.median(np.diff(win.t_ms))) if len(win.t_ms) > 1 else None
     bound = quantisation_bound(i, w, dt, scaling)
     return EnergyMeasurement(
         energy_J=float(per_joint.sum()), per_joint_J=[float(x) for x in per_joint],
-        quantisation_bound_J=float(bound.sum()),
+        seed_formula_J=seed, quantisation_bound_J=float(bound.sum()),
         quantisation_bound_per_joint_J=[float(x) for x in bound], samples=int(len(win)),
         sample_period_ms=period, t_from_ms=t_from_ms, t_to_ms=t_to_ms,
         peak_current_A=[float(x) for x in peak],

@@ -25,19 +25,19 @@ its setpoint file's header and the report.
 
 from __future__ import annotations
 
-import datetime as _dt
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from controller.setpoint_file import read_setpoints, write_setpoints
+from controller.setpoint_file import read_setpoints
 from planner.evaluation import Evaluator
 from planner.mdp_phase import MdpPhase
 from planner.mdp_time import MdpTime, insert_stages
 from planner.optimizer import Powell
 from planner.parallel import open_executor
 from planner.problem import load_problem
+from planner.setpoint_output import write_planned
 from v15base.errors import UserError
 
 __all__ = ["PROFILES", "PlannedRow", "ROWS", "RowPlan", "plan_rows"]
@@ -123,19 +123,8 @@ def _start(plan: RowPlan, done: dict):
 def write_row(path: Path, problem, trajectory, evaluation, method: str, representation: str,
               evaluations: int, label: str) -> None:
     """The row's setpoint file, its header as ``v15 plan --out`` writes it."""
-    period = problem.energy.period
-    sp = trajectory.setpoints(period)
-    header = {
-        "robot": problem.robot_name, "period_s": period,
-        "energy_estimate_J": evaluation.result.energy_J, "cost": evaluation.cost,
-        "duration_s": trajectory.duration, "admissible": evaluation.admissible,
-        "energy_model": problem.energy.model, "representation": representation,
-        "method": method, "evaluations": int(evaluations), "trajectory": label,
-        "created_by": "v15 report (" + label + ")",
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "problem": problem.header(),
-    }
-    write_setpoints(path, sp.t, sp.q, sp.qd, header)
+    write_planned(path, problem, trajectory, evaluation, method, representation, evaluations,
+                  "v15 report (" + label + ")", {"trajectory": label})
 
 
 def _reused(path: Path, key: str, label: str) -> PlannedRow | None:

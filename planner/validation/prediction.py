@@ -1,6 +1,7 @@
 """The energy a model predicts for a setpoint file: its lines replayed through
 the planner's closed-loop model (PI controller and plant FMU, the timing of
-:mod:`station.direct_loop`) built on a chosen robot - ``v15 validate --robot``
+:mod:`station.direct_loop`, over the energy window of :mod:`planner.move_end`)
+built on a chosen robot - ``v15 validate --robot``
 and the report's identified-model column. On the robot the file was planned
 for it is the file's own ``energy_estimate_J``.
 """
@@ -16,13 +17,18 @@ from planner.robot_choice import resolve_robot
 __all__ = ["predicted_energy"]
 
 
-def predicted_energy(setpoints, robot) -> float:
-    """Energy (J) of the file's span, (lines - 1) periods from rest at its
-    first line, on ``robot`` (a name of robots.toml, a robot file or a Robot)."""
+def predicted_energy(setpoints, robot, settle_s: float | None = None) -> float:
+    """Energy (J) over the file's window - its span, (lines - 1) periods from
+    rest at its first line, then ``settle_s`` holding its last line (default:
+    the header's ``settle_s``, else the robot's allowance) - on ``robot`` (a
+    name of robots.toml, a robot file or a Robot)."""
     r = robot if not isinstance(robot, str) else resolve_robot(robot)
-    model = ClosedLoopModel(r, PiGains(period=float(setpoints.period)))
+    if settle_s is None:
+        v = setpoints.header.get("settle_s")
+        settle_s = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    model = ClosedLoopModel(r, PiGains(period=float(setpoints.period)), settle_s)
     try:
-        run = model.run_setpoints(np.asarray(setpoints.q, float)[:-1])
+        run = model.run_setpoints(model.window_rows(np.asarray(setpoints.q, float)))
         return float(run.energy_total[-1] - run.energy_total[0])
     finally:
         model.close()

@@ -87,6 +87,12 @@ class Report:
                 "difference_pct": d.get("difference_pct"),
                 "method": p.method,
                 "admissible": d.get("admissible", p.admissible),
+                "reason": d.get("reason"),
+                "final_error_rad": d.get("final_error_rad"),
+                "settling_time_s": d.get("settling_time_s"),
+                "move_ended": (d.get("move_end") or {}).get("ended"),
+                "sampling_J": d.get("sampling_J"),
+                "quantisation_J": d.get("quantisation_J"),
                 "peak_current_A": d.get("peak_current_A"),
                 "tracking_max_rad": d.get("tracking_max_rad"),
                 "implausible_channels": d.get("implausible_channels"),
@@ -133,6 +139,18 @@ class Report:
                          f"{f(r['difference_pct'], '{:+.1f}')} |"
                          + (f" {f(r['identified_model_energy_J'])} | "
                             f"{f(r['identified_difference_pct'], '{:+.1f}')} |" if ident else ""))
+        lines += ["", "| trajectory | final error (mrad) | settled at (s) | sampling (J) | "
+                      "quantisation (J, bound) | verdict |",
+                  "| --- | --- | ---: | ---: | ---: | --- |"]
+        for r in self.rows():
+            fe = r["final_error_rad"]
+            verdict = "admissible" if r["admissible"] else f"**inadmissible**: {r['reason']}"
+            q, qb = r["quantisation_J"], r["quantisation_bound_J"]
+            lines.append(f"| {r['trajectory']} | "
+                         + ("-" if fe is None else ", ".join(f"{1000.0 * x:+.2f}" for x in fe))
+                         + f" | {f(r['settling_time_s'], '{:.2f}')} | "
+                         f"{f(r['sampling_J'], '{:+.1f}')} | "
+                         f"{f(q, '{:+.2f}')} ({f(qb, '{:.1f}')}) | {verdict} |")
         for r in self.rows():
             if r["faults"]:
                 lines.append(f"| (!) {r['trajectory']}: the run faulted ({r['faults'][0]}); "

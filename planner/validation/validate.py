@@ -6,16 +6,23 @@ The result (``--json``)::
 
     {"model_energy_J", "measured_energy_J", "difference_pct",
      "tracking_rms_rad": [3], "tracking_max_rad": [3], "peak_current_A": [3],
-     "overcurrent", ...}
+     "overcurrent", "move_end", "admissible", ...}
 
 ``difference_pct`` = 100 (measured - model) / model (None without a model
-estimate). Tracking error: the setpoint each cycle applied minus the joint
-angles it measured, over the cycles that applied the file's lines. Beyond the
-required keys: ``admissible``, ``faults`` (fatal errors during the run: then
-the figures do not measure the trajectory, and the command exits with 1),
-``plant_energy_J`` (the FMU's supply energy over the same window, truth),
-``quantisation_bound_J``, per-joint energies, the channel checks, the truth,
-the engine and the recording.
+estimate). Both count the one energy (the drives' supply energy, no credit
+for regeneration) over one window: the file's span and the settling
+allowance. What separates them is split into its parts, each from the
+execution's own plant truth: the model's error (the plant's continuous
+supply energy minus the model), the sampling (the measurement's rule on the
+plant's exact current and speed at the sample instants, minus the continuous
+energy) and the quantisation (the measurement minus that; within
+``quantisation_bound_J`` by construction). Tracking error: the setpoint each
+cycle applied minus the joint angles it measured, over the window's cycles.
+The move's end (:mod:`planner.move_end`): judged on the encoders' joint
+angles of the window's cycles; a move that did not end, or a current that
+reached the amplifier's limit, makes the run inadmissible, with its reason.
+``faults``: fatal errors during the run (then the figures do not measure the
+trajectory, and the command exits with 1).
 """
 
 from __future__ import annotations
@@ -24,9 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.move_end import MoveEnd, judge, rule_of
 from planner.robot_choice import resolve_robot
 from planner.validation.execute import Execution, execute
-from planner.validation.measurement import EnergyMeasurement, measure
+from planner.validation.measurement import (EnergyMeasurement, Scaling, measure,
+                                            sample_weights, sampled_energy)
+from robot_model.parameters import load_robot
 from planner.validation.prediction import predicted_energy
 
 __all__ = ["ValidationResult", "validate", "validation_of"]
@@ -41,6 +51,8 @@ class ValidationResult:
     tracking_max_rad: list[float]
     plant_energy_J: float | None
     plant_overcurrent: bool
+    move_end: MoveEnd
+    plant_sampled_J: float | None = None    # the measurement's rule on the plant's exact signals
     model_robot: str | None = None      # the model energy is this robot's prediction (--robot)
 
     @property
@@ -64,6 +76,31 @@ class ValidationResult:
     def overcurrent(self) -> bool:
         return bool(self.measurement.overcurrent or self.plant_overcurrent)
 
+    @property
+    def admissible(self) -> bool:
+        return not self.overcurrent and self.move_end.ended
+
+    @property
+    def reason(self) -> str | None:
+        """Why the run is inadmissible (None if it is admissible)."""
+        if self.overcurrent:
+            return "the armature current reached the amplifier's limit"
+        if not self.move_end.ended:
+            return f"the move did not end: {self.move_end.reason}"
+        return None
+
+    @property
+    def energy_parts(self) -> dict:
+        """measured - model, in its parts (J): the model's error, the
+        sampling, the quantisation (None where a figure is missing)."""
+        m, plant, sampled = self.model_energy_J, self.plant_energy_J, self.plant_sampled_J
+        return {
+            "model_error_J": None if m is None or plant is None else plant - m,
+            "sampling_J": None if plant is None or sampled is None else sampled - plant,
+            "quantisation_J": None if sampled is None else self.measured_energy_J - sampled,
+            "quantisation_bound_J": self.measurement.quantisation_bound_J,
+        }
+
     def as_dict(self) -> dict:
         ex = self.execution
         m = self.measurement
@@ -75,11 +112,20 @@ class ValidationResult:
             "tracking_max_rad": self.tracking_max_rad,
             "peak_current_A": m.peak_current_A,
             "overcurrent": self.overcurrent,
-            "admissible": not self.overcurrent,
+            "move_end": self.move_end.as_dict(),
+            "final_error_rad": self.move_end.final_error_rad,
+            "settling_time_s": self.move_end.settling_time_s,
+            "admissible": self.admissible,
+            "reason": self.reason,
             "faults": self.faults,
             "measured_per_joint_J": m.per_joint_J,
+            "seed_formula_J": m.seed_formula_J,
             "quantisation_bound_J": m.quantisation_bound_J,
             "plant_energy_J": self.plant_energy_J,
+            "plant_sampled_J": self.plant_sampled_J,
+            **{k: v for k, v in self.energy_parts.items() if k != "quantisation_bound_J"},
+            "settle_s": ex.settle_s,
+            "settle_from": ex.settle_from,
             "samples": m.samples,
             "sample_period_ms": m.sample_period_ms,
             "window_ms": [ex.t_from_ms, ex.t_to_ms],
@@ -103,19 +149,51 @@ def _model_energy(header: dict) -> float | None:
     return float(v)
 
 
+def plant_sampled_energy(ex: Execution, scaling: Scaling) -> float | None:
+    """The measurement's rule on the plant's exact current and motor speed
+    at the instants of the RTI-600 samples (the plant's truth is recorded at
+    them), over the window: what the measurement would read with perfect
+    converters. None when the recording lacks the plant at a sample."""
+    d = ex.data
+    t_plant = d.plant.get("t_ms")
+    t_s = d.samples.t_ms
+    weights = sample_weights(t_s, ex.t_from_ms, ex.t_to_ms)
+    keep = weights > 0
+    if t_plant is None or not keep.any():
+        return None
+    idx = np.searchsorted(t_plant, t_s[keep])
+    if np.any(idx >= len(t_plant)) or np.any(t_plant[np.minimum(idx, len(t_plant) - 1)]
+                                             != t_s[keep]):
+        return None
+    e = sampled_energy(d.plant["current"][idx], d.plant["motor_speed"][idx], weights[keep],
+                       scaling.K_m, scaling.R)
+    return float(e.sum())
+
+
 def validation_of(ex: Execution, **check_options) -> ValidationResult:
     """Measure and compare an execution."""
     d = ex.data
-    m = measure(d.samples, d.cycles, t_from_ms=ex.t_from_ms, t_to_ms=ex.t_to_ms, **check_options)
+    scaling = Scaling.for_robot("v15")
+    m = measure(d.samples, d.cycles, scaling, t_from_ms=ex.t_from_ms, t_to_ms=ex.t_to_ms,
+                **check_options)
     t = d.cycles.t_ms
     inside = (t >= ex.t_from_ms) & (t < ex.t_to_ms)
     err = d.setpoint[inside] - d.cycles.q[inside]
     rms = np.sqrt(np.mean(err ** 2, axis=0)) if len(err) else np.zeros(3)
     mx = np.abs(err).max(axis=0) if len(err) else np.zeros(3)
     plant_over = bool(np.any(d.plant.get("overcurrent", np.zeros(0, bool))))
+    goal = np.asarray(ex.setpoints.q, float)[-1]
+    end = judge(rule_of(load_robot("v15")), d.cycles.q[inside], goal, ex.setpoints.period)
+    if int(np.count_nonzero(inside)) < (ex.t_to_ms - ex.t_from_ms) // ex.period_ms:
+        end = MoveEnd(False, None, end.final_error_rad, end.final_speed_rad_s, end.window_s,
+                      end.position_tol_rad, end.speed_tol_rad_s, end.dwell_s,
+                      f"the run recorded {int(np.count_nonzero(inside))} of the window's "
+                      f"{(ex.t_to_ms - ex.t_from_ms) // ex.period_ms} control cycles",
+                      float("inf"))
     return ValidationResult(ex, m, _model_energy(ex.setpoints.header),
                             [float(x) for x in rms], [float(x) for x in mx],
-                            d.plant_energy(ex.t_from_ms, ex.t_to_ms), plant_over)
+                            d.plant_energy(ex.t_from_ms, ex.t_to_ms), plant_over, end,
+                            plant_sampled_energy(ex, scaling))
 
 
 def validate(path, truth="nominal", robot=None, **execute_options) -> ValidationResult:
@@ -126,7 +204,12 @@ def validate(path, truth="nominal", robot=None, **execute_options) -> Validation
     if robot is not None:
         resolve_robot(robot)                        # checked before anything moves
     result = validation_of(execute(path, truth, **execute_options))
+    ex = result.execution
     if robot is not None:
-        result.model_energy_J = predicted_energy(result.execution.setpoints, robot)
+        result.model_energy_J = predicted_energy(ex.setpoints, robot, ex.settle_s)
         result.model_robot = str(robot)
+    elif ex.settle_from != "header" and result.model_energy_J is not None:
+        # the header's estimate counts the file's span only: predicted over the window
+        result.model_energy_J = predicted_energy(ex.setpoints, "v15", ex.settle_s)
+        result.model_robot = "v15"
     return result

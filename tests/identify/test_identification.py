@@ -205,9 +205,11 @@ def test_validate_predicts_on_the_identified_robot(mismatch_file, tmp_path, caps
     its energy predicted on the identified robot is the truth plant's."""
     ident, truth, d = mismatch_file
     sp = d / "run" / "excitations" / "joint3-upright.sp"
-    assert v15(["validate", str(sp), "--truth", str(truth), "--robot", ident.robot_file,
-                "--engine", "inprocess", "--record", str(tmp_path / "v.mcap"), "--json"]) == 0
+    rc = v15(["validate", str(sp), "--truth", str(truth), "--robot", ident.robot_file,
+              "--engine", "inprocess", "--record", str(tmp_path / "v.mcap"), "--json"])
     r = json.loads(capsys.readouterr().out)
+    # an excitation drives the arm hard and need not end within the window: 3 says so
+    assert rc == (0 if r["admissible"] else 3) and not r["faults"]
     assert r["model_robot"] == ident.robot_file
     assert r["model_energy_J"] == pytest.approx(r["plant_energy_J"], rel=0.01)
     assert v15(["report", "--out", str(tmp_path / "r"), "--robot", "nowhere.toml"]) == 2

@@ -24,11 +24,19 @@ def move(q0, q1, T):
     return TimeDomainTrajectory(c2_cubic([0, 1], [q0, q1]), T)
 
 
-def test_agrees_with_inverse_dynamics_for_a_slow_well_tracked_motion(model):
+@pytest.fixture(scope="module")
+def motion_only():
+    """The model without a settling allowance: the motion's own time."""
+    m = ClosedLoopModel("v15", settle_s=0.0)
+    yield m
+    m.close()
+
+
+def test_agrees_with_inverse_dynamics_for_a_slow_well_tracked_motion(motion_only):
     # every joint slides all the way (friction then has one value in both
     # models), 20 s for a 1 rad move: tracking error stays small
     traj = move([0.0, -1.2, -0.3], [1.0, -1.0, -0.6], 20.0)
-    closed = model.evaluate(traj)
+    closed = motion_only.evaluate(traj)
     inverse = InverseDynamicsModel("v15", samples=2001).evaluate(traj)
     assert closed.admissible and inverse.admissible
     assert closed.figures["max_tracking_error_rad"] < 5e-3
@@ -49,12 +57,22 @@ def test_reaching_the_current_limit_is_inadmissible(model):
     assert r.peak == pytest.approx(18.2) and "18.2 A" in r.reason
 
 
-def test_run_covers_the_motion_time(model):
+def test_run_covers_the_motion_time_and_the_settling_allowance(model, motion_only):
     traj = move([0.7853, -0.7853, -0.524], [0.6, -0.8, -0.5], 1.0)
-    rows = model.cycle_setpoints(traj)
+    rows = motion_only.cycle_setpoints(traj)
     assert rows.shape == (100, 3)                 # cycles at t_0 .. t_99, plant runs to 1 s
     np.testing.assert_allclose(rows[0], traj.sample([0.0]).q[0])
     np.testing.assert_allclose(rows[-1], traj.sample([0.99]).q[0])
+    # the robot's allowance (1 s on the V15): the final setpoint held 100 cycles more
+    assert model.settle_s == 1.0
+    full = model.cycle_setpoints(traj)
+    assert full.shape == (200, 3)
+    np.testing.assert_array_equal(full[:100], rows)
+    np.testing.assert_allclose(full[100:], np.tile(traj.sample([1.0]).q[0], (100, 1)))
+    r = model.evaluate(traj)
+    assert r.figures["window_s"] == pytest.approx(2.0)
+    # the energy counts the whole window: more than the motion alone (joint 2 holds)
+    assert r.energy_J > motion_only.evaluate(traj).energy_J + 100.0
 
 
 @pytest.mark.skipif(importlib.util.find_spec("station.in_process") is None,

@@ -10,8 +10,8 @@ import pytest
 
 from io_emulator.rti600 import code as adc_code
 from planner.validation.execute import execute
-from planner.validation.measurement import (MotorSamples, Scaling, hold_intervals, measure,
-                                            sampled_power)
+from planner.validation.measurement import (MotorSamples, Scaling, measure, sample_weights,
+                                            sampled_energy, supply_power)
 
 from .conftest import PERIOD, Q_START, ROBOT, cosine_move
 
@@ -35,27 +35,35 @@ def test_half_step_errors_follow_from_the_scalings():
 
 def test_constant_power_gives_its_energy_within_the_bound():
     # joint 1: 2 A at 100 rad/s for 1 s: 0.29 * 2 * 100 + 2^2 * 3 = 70 W -> 70 J;
-    # joint 2: 3 A against -50 rad/s (returned power is not stored): 3^2 * 3 = 27 J;
+    # joint 2: 3 A against -50 rad/s: v_a i = 3^2 * 3 - 0.29 * 3 * 50 = -16.5 W, the
+    # drive returns power, which its supply cannot store: 0 J (the seed's formula
+    # charges the copper loss anyway: 27 J);
     # joint 3: at rest, no current: 0 J
     n = 100
     cur, tach = codes_for([2.0, 3.0, 0.0], [100.0, -50.0, 0.0])
     s = MotorSamples(np.arange(n) * 10, [cur] * n, [tach] * n)
     m = measure(s)
-    expected = [70.0, 27.0, 0.0]
+    expected = [70.0, 0.0, 0.0]
     for j in range(3):
         assert abs(m.per_joint_J[j] - expected[j]) <= m.quantisation_bound_per_joint_J[j]
+    assert m.seed_formula_J == pytest.approx(70.0 + 27.0, abs=m.quantisation_bound_J)
     assert m.quantisation_bound_per_joint_J[0] < 0.02 * 70.0       # 12 bits are fine here
     assert m.samples == n and m.sample_period_ms == 10.0
     assert m.peak_current_A[0] == pytest.approx(2.0, abs=S.delta_i)
     assert not m.overcurrent
 
 
-def test_window_and_hold_intervals():
+def test_each_sample_stands_for_its_share_of_the_window():
     s = MotorSamples([0, 10, 20, 30], [[2048] * 3] * 4, [[2048] * 3] * 4)
-    assert hold_intervals(s.t_ms).tolist() == [0.01] * 4
-    assert len(s.window(10, 30)) == 2
-    p = sampled_power([[1.0, -1.0, 0.0]], [[10.0, 10.0, 0.0]], S.K_m, S.R)
-    assert p[0].tolist() == pytest.approx([0.29 * 10 + 3.0, 3.0, 0.0])
+    assert sample_weights(s.t_ms).tolist() == pytest.approx([0.01] * 4)
+    # samples half-way between the D/A writes at 5, 15, 25: each covers one period
+    assert sample_weights(s.t_ms, 5, 25).tolist() == pytest.approx([0.0, 0.01, 0.01, 0.0])
+    # every millisecond of the window is counted exactly once, whatever the sample grid
+    for period in (1, 3, 7, 10, 20):
+        t = np.arange(0, 2000, period)
+        assert sample_weights(t, 105, 1495).sum() == pytest.approx(1.39)
+    p = supply_power([[1.0, -1.0, 0.0]], [[10.0, 10.0, 0.0]], S.K_m, S.R)
+    assert p[0].tolist() == pytest.approx([0.29 * 10 + 3.0, 3.0 - 0.29 * 10, 0.0])
 
 
 def test_overcurrent_is_reaching_the_amplifier_limit():
@@ -87,11 +95,11 @@ def test_measured_energy_equals_the_plants_own_within_quantisation(constant_spee
     ex, _ = constant_speed
     d = ex.data
     m = measure(d.samples, d.cycles, t_from_ms=ex.t_from_ms, t_to_ms=ex.t_to_ms)
-    t = d.plant["t_ms"]
-    sel = (t >= ex.t_from_ms) & (t < ex.t_to_ms)
-    assert sel.sum() == m.samples                    # one plant sample per A/D sample
-    p = sampled_power(d.plant["current"][sel], d.plant["motor_speed"][sel], S.K_m, S.R)
-    truth = (p * hold_intervals(t[sel])[:, None]).sum(axis=0)
+    w = sample_weights(d.samples.t_ms, ex.t_from_ms, ex.t_to_ms)
+    at = np.isin(d.plant["t_ms"], d.samples.t_ms[w > 0])
+    assert at.sum() == m.samples                     # one plant sample per A/D sample
+    truth = sampled_energy(d.plant["current"][at], d.plant["motor_speed"][at], w[w > 0],
+                           S.K_m, S.R)
     for j in range(3):
         assert abs(m.per_joint_J[j] - truth[j]) <= m.quantisation_bound_per_joint_J[j]
     assert m.energy_J > 100.0                         # joint 2 holds the arm: real energy
@@ -111,7 +119,10 @@ def test_constant_speed_power_is_friction_physics(constant_speed):
     expected = p * (b - a) / 1000.0                   # 16.1 J
     # quantisation, plus 1 % for the servo counts dithering by one around the speed
     assert abs(m.per_joint_J[0] - expected) <= m.quantisation_bound_per_joint_J[0] + 0.01 * expected
-    assert m.peak_current_A[0] == pytest.approx(i, abs=0.05)
+    # the current of a sliding motor: samples half a period after a write see
+    # the velocity servo's transient of a count's dither, their median does not
+    s = ex.data.samples.window(a, b)
+    assert float(np.median(S.current(s.current_code)[:, 0])) == pytest.approx(i, abs=0.05)
 
 
 def test_healthy_run_has_all_channels_plausible(constant_speed):

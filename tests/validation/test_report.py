@@ -39,10 +39,16 @@ def test_rows_in_order_with_the_issue_keys(report):
             100 * (first["model_energy_J"] - x["model_energy_J"]) / first["model_energy_J"])
         assert x["measured_reduction_pct"] == pytest.approx(
             100 * (first["measured_energy_J"] - x["measured_energy_J"]) / first["measured_energy_J"])
-    # the initial pick and place, executed as planned: 3587 J in the model, and
-    # its measurement within 1 % of it (regeneration plays no part: joint 2 holds)
-    assert first["model_energy_J"] == pytest.approx(3587.45, abs=0.1)
+    # the initial pick and place, executed as planned: 3736.6 J in the model over
+    # its window (20 s and the 1 s settling allowance), and its measurement
+    # within 1 % of it (regeneration plays no part: joint 2 holds)
+    assert first["model_energy_J"] == pytest.approx(3736.61, abs=0.1)
     assert first["measured_energy_J"] == pytest.approx(first["model_energy_J"], rel=0.01)
+    # every row's verdict, its end and its energy's parts are in the table
+    for x in rows:
+        assert x["admissible"] == x["move_ended"] and len(x["final_error_rad"]) == 3
+        assert abs(x["quantisation_J"]) <= x["quantisation_bound_J"]
+    assert first["admissible"] and 20.0 < first["settling_time_s"] < 21.0
 
 
 def test_files_of_the_report(report):

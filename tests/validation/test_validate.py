@@ -80,19 +80,26 @@ def test_four_processes_validate_json(setpoint_file, tmp_path, capsys):
     the issue; the recording is kept and readable."""
     from station.recording.mcap_reader import read_recording
 
-    t, q = cosine_move([0.3, -0.1, 0.1], 1.0, 0.3)
-    path = setpoint_file(t, q, "p.sp", energy_estimate_J=150.0)
+    t, q = cosine_move([0.3, -0.1, 0.1], 1.0, 1.0)
+    path = setpoint_file(t, q, "p.sp", energy_estimate_J=150.0, settle_s=0.5)
     record = tmp_path / "p.mcap"
     assert v15(["validate", str(path), "--json", "--record", str(record)]) == 0
     d = json.loads(capsys.readouterr().out)
     for key in ("model_energy_J", "measured_energy_J", "difference_pct", "tracking_rms_rad",
-                "tracking_max_rad", "peak_current_A", "overcurrent"):
+                "tracking_max_rad", "peak_current_A", "overcurrent", "move_end",
+                "final_error_rad", "settling_time_s", "admissible"):
         assert key in d
     assert d["engine"] == "processes" and d["mode"] == "lockstep"
-    assert d["model_energy_J"] == 150.0
-    assert d["samples"] == len(t) - 1                # one per period of the file's span
-    # the same formula as the plant's supply energy, up to regeneration and quantisation
-    assert d["measured_energy_J"] == pytest.approx(d["plant_energy_J"], rel=0.05)
+    assert d["model_energy_J"] == 150.0 and d["settle_from"] == "header"
+    assert d["samples"] == len(t) - 1 + 50          # one per period of the window
+    assert d["window_ms"][1] - d["window_ms"][0] == (len(t) - 1 + 50) * 10
+    assert d["move_end"]["ended"] and d["admissible"]
+    # the one energy: the plant's supply energy, up to sampling and quantisation,
+    # each of its parts measured: the quantisation within its bound
+    assert abs(d["quantisation_J"]) <= d["quantisation_bound_J"]
+    assert d["measured_energy_J"] == pytest.approx(
+        d["plant_energy_J"] + d["sampling_J"] + d["quantisation_J"], abs=1e-6)
+    assert abs(d["sampling_J"]) < 0.03 * d["plant_energy_J"]
     assert read_recording(record).complete
 
 
