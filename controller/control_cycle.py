@@ -37,7 +37,8 @@ from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles
 from controller.law import make_law
 from controller.law_protocol import ControllerLaw, HoldState
-from controller.master import MasterInput, MasterSequence, Mode, OperatorMessages
+from controller.master import (ENABLE_SETTLE_CYCLES, MasterInput, MasterSequence, Mode,
+                               OperatorMessages)
 from controller.pi_law import PiGains
 from controller.setpoint_buffer import SetpointBuffer
 from controller.software_encoder import SoftwareEncoder, max_counts_per_cycle
@@ -104,7 +105,7 @@ class ControlCycle:
     def __init__(self, client, robot="v15", law: ControllerLaw | None = None, period_ms: int = 10,
                  *, known_posture=None, homing_speeds: HomingSpeeds | None = None,
                  homing_order=(0, 1, 2), wait_for_start: bool = False,
-                 enable_settle_cycles: int = 2, jump_margin: float = 1.5,
+                 enable_settle_cycles: int = ENABLE_SETTLE_CYCLES, jump_margin: float = 1.5,
                  switch_hold_cycles: int = 2, messages: OperatorMessages | None = None,
                  can_retries: int = 5, step_guard: bool = True) -> None:
         self.client = client

@@ -35,7 +35,12 @@ import numpy as np
 
 from controller.homing import HomingSpeeds, JointHoming, Phase
 
-__all__ = ["MasterInput", "MasterOutput", "MasterSequence", "Mode", "OperatorMessages"]
+__all__ = ["ENABLE_SETTLE_CYCLES", "MasterInput", "MasterOutput", "MasterSequence", "Mode",
+           "OperatorMessages"]
+
+# periods the controller holds the posture after closing the relays (ENABLING):
+# the relays pull in and the brakes of joints 2 and 3 lift
+ENABLE_SETTLE_CYCLES = 2
 
 
 class Mode(enum.Enum):
@@ -113,7 +118,7 @@ class MasterSequence:
 
     def __init__(self, messages: OperatorMessages, homing_speeds: HomingSpeeds | None,
                  period_s: float, *, wait_for_start: bool = False,
-                 enable_settle_cycles: int = 2, homing_order: Sequence[int] = (0, 1, 2)) -> None:
+                 enable_settle_cycles: int = ENABLE_SETTLE_CYCLES, homing_order: Sequence[int] = (0, 1, 2)) -> None:
         self.messages = messages
         self.homing_speeds = (homing_speeds or HomingSpeeds()).validated()
         self.period_s = period_s

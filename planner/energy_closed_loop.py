@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.calibration import calibration
+from controller.master import ENABLE_SETTLE_CYCLES
 from controller.pi_law import PiGains, PiLaw
 from planner.energy import EnergyResult
 from planner.move_end import judge, rule_of
@@ -101,9 +102,14 @@ class ClosedLoopModel:
     def window_rows(self, sp: np.ndarray) -> np.ndarray:
         """The setpoint rows of the energy window for the lines ``sp`` (a
         trajectory's or a file's): lines 0 .. N-2, then the last line for
-        the settling allowance."""
+        the settling allowance. The first ``ENABLE_SETTLE_CYCLES`` rows are
+        the first line: the station's controller holds the posture it stands
+        in while its relays pull in (controller.master), whatever the lines
+        of those cycles say, and the model starts as the station does."""
         n_settle = int(round(self.settle_s / self.period))
-        return np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
+        rows = np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
+        rows[1:ENABLE_SETTLE_CYCLES] = rows[0]
+        return rows
 
     def run_setpoints(self, rows: np.ndarray, compiled: bool | None = None):
         """The loop over setpoint rows from rest at rows[0]:

@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 
 from controller.control_cycle import period_bounds_ms
-from controller.master import Mode
+from controller.master import ENABLE_SETTLE_CYCLES, Mode
 from controller.processes.cpu1.file_planner import load_setpoint_file
 from planner.move_end import rule_of, window_cycles
 from planner.validation.measurement import Scaling, read_motor_channels
@@ -266,8 +266,11 @@ def _run_inprocess(sp, period_ms, cycles, truth, record, seed, faults, progress,
 
     summary = {}
     try:
+        # the station's start: the enable cycles hold the posture, as the
+        # four processes' controller does (and the planner's model)
         with InProcessRunner(robot="v15", q_start=q[0], period_ms=period_ms, plant=plant,
-                             seed=seed, faults=faults) as run:
+                             seed=seed, faults=faults,
+                             enable_settle_cycles=ENABLE_SETTLE_CYCLES) as run:
             rec = run.run(q, on_cycle=on_cycle, on_sample=sample if offset_ms else None,
                           sample_offset_ms=offset_ms or None)
             plant_record(run, run.time_ms)

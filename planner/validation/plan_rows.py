@@ -18,7 +18,8 @@ whole demo runs in a few minutes on two cores: the three-stage MDP for three
 passes (it reaches its optimum in the third; further passes at the tightened
 spacing only confirm it), the five-stage row by Powell's method from the
 inserted stages with 120 evaluations (one five-stage MDP pass alone is 1431
-closed-loop runs), the phase-space MDP with 200 evaluations. ``smoke`` runs the pipeline in seconds for the tests
+closed-loop runs), the phase-space MDP to its own stopping rule (417
+evaluations on the pick and place; a budget of 600). ``smoke`` runs the pipeline in seconds for the tests
 (every method stops at a budget of 2). Every row's method and budget is in
 its setpoint file's header and the report.
 """
@@ -69,7 +70,7 @@ PROFILES: dict[str, dict[str, RowPlan]] = {
         "time3": RowPlan("mdp-time", {"stages": 3, "points": 5, "spacing": 0.2,
                                       "max_passes": 3, "max_evaluations": 600}, "initial"),
         "time5": RowPlan("powell", {"stages": 5, "max_evaluations": 120}, "time3"),
-        "phase": RowPlan("mdp-phase", {"points": 3, "spacing": 0.1, "max_evaluations": 200},
+        "phase": RowPlan("mdp-phase", {"points": 3, "spacing": 0.1, "max_evaluations": 600},
                          "time3"),
     },
     # the pipeline end to end in seconds (tests): each method stops at its budget
