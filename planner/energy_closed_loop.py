@@ -12,7 +12,9 @@ times counts per radian, through the controller's joint-angle conversion,
 homed at the start posture), applies setpoint row k (the trajectory at t_k),
 writes the D/A at t_k with no computation delay, and holds it while the plant
 integrates [t_k, t_k+1). The servos are on from t_0; the PI integral starts
-at zero.
+at zero; the first ``ENABLE_SETTLE_CYCLES`` cycles hold the first line, as
+the station's controller holds its posture while the relays pull in
+(:meth:`ClosedLoopModel.window_rows`).
 
 The energy window (planner/move_end.py): the run covers [0, T] (setpoint rows
 t_0 .. t_N-1, N = T / period) plus the settling allowance ``settle_s`` (the
@@ -35,7 +37,7 @@ from controller.calibration import calibration
 from controller.master import ENABLE_SETTLE_CYCLES
 from controller.pi_law import PiGains, PiLaw
 from planner.energy import EnergyResult
-from planner.move_end import judge, rule_of
+from planner.move_end import judge, rule_of, settle_cycles, window_cycles
 from plant_fmu.plant import Plant
 from robot_model.parameters import ParameterError, Robot, load_robot
 from station.direct_loop import direct_closed_loop
@@ -77,6 +79,7 @@ class ClosedLoopModel:
         self.law = PiLaw.for_robot(self.robot, self.gains)
         self.move_end = rule_of(self.robot)
         self.settle_s = float(self.move_end.settle_s if settle_s is None else settle_s)
+        self.settle_cycles = settle_cycles(self.settle_s, self.period, "[energy].settle_s")
         self.plant_overrides = dict(plant_overrides or {})
         self.quantise = quantise
         self.limit = float(self.robot.drives.i_max)
@@ -106,8 +109,9 @@ class ClosedLoopModel:
         the first line: the station's controller holds the posture it stands
         in while its relays pull in (controller.master), whatever the lines
         of those cycles say, and the model starts as the station does."""
-        n_settle = int(round(self.settle_s / self.period))
-        rows = np.vstack([sp[:-1]] + [sp[-1:]] * n_settle)
+        sp = np.asarray(sp, float)
+        n = window_cycles(len(sp), self.settle_s, self.period, "[energy].settle_s")
+        rows = np.vstack([sp[:-1]] + [sp[-1:]] * self.settle_cycles)[:n]
         rows[1:ENABLE_SETTLE_CYCLES] = rows[0]
         return rows
 

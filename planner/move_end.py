@@ -10,9 +10,10 @@ consecutive cycles divided by the period. The planner's closed-loop model
 and an execution on the emulated robot hand the same signals to
 :func:`judge`, so both reach the same verdict for the same motion.
 
-The window is the same for every trajectory of a problem: from the first
-cycle to the nominal end time plus the settling allowance ``settle_s``, the
-final setpoint held meanwhile (:func:`window_cycles`). The tolerances are
+The window is the same for every trajectory of a fixed-time problem: from
+the first cycle to the nominal end time plus the settling allowance
+``settle_s``, the final setpoint held meanwhile (:func:`window_cycles`; a
+free-time problem's window follows each trajectory's own motion time). The tolerances are
 the robot's (robots.toml ``[robots.NAME.move_end]``).
 
 >>> from robot_model.parameters import MoveEndRule
@@ -34,7 +35,11 @@ import numpy as np
 
 from robot_model.parameters import MoveEndRule, ParameterError
 
-__all__ = ["MoveEnd", "judge", "rule_of", "window_cycles"]
+__all__ = ["MAX_SETTLE_S", "MoveEnd", "header_allowance", "judge", "rule_of", "settle_cycles",
+           "window_cycles"]
+
+MAX_SETTLE_S = 60.0        # the longest settling allowance a robot, problem or file may ask for
+FAR_OUTSIDE = 1.0e6        # the excess of a window without cycles or with angles not numbers
 
 
 def rule_of(robot) -> MoveEndRule:
@@ -46,11 +51,44 @@ def rule_of(robot) -> MoveEndRule:
     return rule
 
 
-def window_cycles(move_lines: int, settle_s: float, period_s: float) -> int:
+def settle_cycles(settle_s: float, period_s: float, where: str = "settle_s") -> int:
+    """The settling allowance in control cycles; ParameterError naming
+    ``where`` unless it is a whole number of periods in 0..MAX_SETTLE_S."""
+    s, T = float(settle_s), float(period_s)
+    if not (math.isfinite(s) and 0.0 <= s <= MAX_SETTLE_S):
+        raise ParameterError(f"{where} = {settle_s!r}: expected seconds in 0..{MAX_SETTLE_S:g}")
+    n = round(s / T)
+    if abs(n * T - s) > 1e-9:
+        raise ParameterError(f"{where} = {settle_s:g} s: not a whole number of controller "
+                             f"periods ({T:g} s)")
+    return int(n)
+
+
+def window_cycles(move_lines: int, settle_s: float, period_s: float,
+                  where: str = "settle_s") -> int:
     """Control cycles in the energy window of a move of ``move_lines``
     setpoint lines (its time span is ``move_lines - 1`` periods) followed by
-    ``settle_s`` holding the last line."""
-    return int(move_lines) - 1 + int(round(float(settle_s) / float(period_s)))
+    ``settle_s`` holding the last line; ParameterError naming ``where`` if
+    the window would hold no cycle."""
+    n = int(move_lines) - 1 + settle_cycles(settle_s, period_s, where)
+    if n < 1:
+        raise ParameterError(f"{where}: a move of {move_lines} line(s) with a settling allowance "
+                             f"of {settle_s:g} s has no control cycle in its energy window")
+    return n
+
+
+def header_allowance(header: dict, robot, source: str = "setpoint file") -> tuple[float, str]:
+    """(seconds, "header") from a setpoint file's ``settle_s`` (what its
+    energy estimate counted), or (the robot's allowance, "robot") when the
+    header has none; ParameterError naming the file for a bad value."""
+    if "settle_s" not in header:
+        return float(rule_of(robot).settle_s), "robot"
+    v = header["settle_s"]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+            math.isfinite(v) and 0.0 <= v <= MAX_SETTLE_S):
+        raise ParameterError(f"{source}: header: settle_s = {v!r}: expected seconds in "
+                             f"0..{MAX_SETTLE_S:g}")
+    return float(v), "header"
 
 
 @dataclass(frozen=True)
@@ -84,7 +122,7 @@ def judge(rule: MoveEndRule, q, goal, period_s: float) -> MoveEnd:
     window = n * float(period_s)
     if n == 0:
         return MoveEnd(False, None, [], [], 0.0, rule.position_tol_rad, rule.speed_tol_rad_s,
-                       rule.dwell_s, "the window holds no control cycle", math.inf)
+                       rule.dwell_s, "the window holds no control cycle", FAR_OUTSIDE)
     err = q - goal
     speed = np.zeros_like(q)
     speed[1:] = np.diff(q, axis=0) / float(period_s)
@@ -101,6 +139,11 @@ def judge(rule: MoveEndRule, q, goal, period_s: float) -> MoveEnd:
                   dwell_s=rule.dwell_s)
     if first < n and in_band_s >= rule.dwell_s - 1e-9:
         return MoveEnd(True, first * float(period_s), **common)
+    if not np.all(np.isfinite(q[-2:])):
+        j = int(np.argmax(~np.all(np.isfinite(q[-2:]), axis=0)))
+        return MoveEnd(False, None, **common, excess=FAR_OUTSIDE,
+                       reason=f"joint {j + 1}'s angle is not a number at the end of the window "
+                              f"({window:.2f} s)")
     ratio = np.maximum(np.abs(err[-1]) / rule.position_tol_rad,
                        np.abs(speed[-1]) / rule.speed_tol_rad_s)
     j = int(np.argmax(ratio))

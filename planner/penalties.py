@@ -20,6 +20,7 @@ rather than stopped by an infinity.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 __all__ = ["Penalties"]
@@ -61,7 +62,8 @@ class Penalties:
         finite = all(v != float("inf") for v in terms.values())
         if admissible and finite and objective is not None and objective == objective:
             return float(objective) + sum(terms.values()), terms
-        excess = max(0.0, float(excess))
+        excess = float(excess)
+        excess = max(0.0, excess) if math.isfinite(excess) else 1.0e6
         excess += max(0.0, (peak - limit) / limit) if limit > 0 else 0.0
         excess += max(0.0, -omega)
         return self.inadmissible_cost * (1.0 + excess), terms

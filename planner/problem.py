@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.pi_law import PiGains
+from planner.move_end import MAX_SETTLE_S
 from planner.bspline import PhaseCurve, PhaseTrajectory
 from planner.drive_model import MEASURES
 from planner.energy import LIMITED_QUANTITIES, EnergyResult
@@ -63,7 +64,7 @@ class ProblemError(UserError, ValueError):
 MAX_TEXT = 1024 * 1024          # characters of a problem file
 # the bound of every number of a problem file (docs/problem_files.md, "bounds")
 BOUNDS = {
-    "time": (1.0e-3, 1.0e4),     # s: [time].initial, [energy].settle_s, [penalties].t_p
+    "time": (1.0e-3, 1.0e4),     # s: [time].initial, [penalties].t_p
     "samples": 100_000,          # [energy].samples, [phase].points_per_segment
     "limit": 1.0e6,              # [limits].value (N m or A)
     "weight": 1.0e15,            # penalty weights, costs and tolerances
@@ -410,7 +411,7 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
         include_quiescent=et.boolean("include_quiescent", False),
         actuator=et.string("actuator", "B2", choices=ACTUATORS),
         period=et.number("period", 0.01, minimum=0.001, maximum=1.0),
-        settle_s=et.number("settle_s", None, minimum=0.0, maximum=BOUNDS["time"][1]),
+        settle_s=et.number("settle_s", None, minimum=0.0, maximum=MAX_SETTLE_S),
         plant_step=et.number("plant_step", None, minimum=1.0e-5, maximum=0.1),
     )
     et.done()

@@ -342,7 +342,7 @@ def _build_robot(name: str, t: dict) -> Robot:
             position_tol_rad=mt.number("position_tol_rad", positive=True, maximum=1.0),
             speed_tol_rad_s=mt.number("speed_tol_rad_s", positive=True, maximum=10.0),
             dwell_s=mt.number("dwell_s", minimum=0.0, maximum=60.0),
-            settle_s=mt.number("settle_s", minimum=0.0, maximum=60.0))
+            settle_s=mt.number("settle_s", minimum=0.0, maximum=60.0))   # planner.move_end.MAX_SETTLE_S
         if move_end.dwell_s > move_end.settle_s:
             mt.fail("dwell_s", f"{move_end.dwell_s:g} s is longer than the settling allowance "
                                f"settle_s = {move_end.settle_s:g} s")

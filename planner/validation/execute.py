@@ -12,10 +12,11 @@ Two engines, one recording format (the runtime's MCAP topics, read back by
   sent just before it and line k reaches the controller at its cycle k, the
   timing the planner's closed-loop model assumes (docs/validation.md);
 - ``inprocess``: the in-process runner (controller and emulated
-  hardware in one process, the planner's own start: servo power and the law
-  from the first cycle), the RTI-600 sampled through the same registers
-  half a period after every D/A write, where CPU_0 samples in the four
-  processes. Fast and deterministic; the tests use it.
+  hardware in one process, the station's start: the enable cycles hold the
+  first line, as the four processes' controller and the planner's model do),
+  the RTI-600 sampled through the same registers half a period after every
+  D/A write, where CPU_0 samples in the four processes: both engines measure
+  a file alike, bit for bit. Fast and deterministic; the tests use it.
 
 The energy window (:mod:`planner.move_end`): the file's span, (lines - 1)
 periods, then the settling allowance holding its last line - the header's
@@ -39,7 +40,7 @@ import numpy as np
 from controller.control_cycle import period_bounds_ms
 from controller.master import ENABLE_SETTLE_CYCLES, Mode
 from controller.processes.cpu1.file_planner import load_setpoint_file
-from planner.move_end import rule_of, window_cycles
+from planner.move_end import header_allowance, window_cycles
 from planner.validation.measurement import Scaling, read_motor_channels
 from planner.validation.run_data import RunData, from_recording
 from planner.validation.truth import Truth, load_truth
@@ -85,15 +86,6 @@ class Execution:
     @property
     def recording(self) -> str:
         return self.data.recording
-
-
-def settling_allowance(sp, robot: str = "v15") -> tuple[float, str]:
-    """(seconds, source): the file header's ``settle_s`` (what its energy
-    estimate counted), else the robot's ``move_end.settle_s``."""
-    v = sp.header.get("settle_s")
-    if isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 60:
-        return float(v), "header"
-    return float(rule_of(load_robot(robot)).settle_s), "robot"
 
 
 def load_setpoints(path, robot: str = "v15"):
@@ -144,8 +136,8 @@ def execute(path, truth: str | Truth = "nominal", *, engine: str = "processes",
     if record.exists() and not overwrite:
         raise UserError(f"{record}: a recording of that name exists (nothing recorded is "
                         "overwritten; choose another name)")
-    settle_s, settle_from = settling_allowance(sp)
-    cycles = window_cycles(len(sp.t), settle_s, sp.period)
+    settle_s, settle_from = header_allowance(sp.header, load_robot("v15"), str(path))
+    cycles = window_cycles(len(sp.t), settle_s, sp.period, f"{path}: header: settle_s")
     t0 = time.perf_counter()
     if engine == "processes":
         if sample_offset_ms not in (None, period_ms // 2):
@@ -191,7 +183,8 @@ def _run_processes(path, sp, period_ms, cycles, truth, realtime, record, sample_
                     prefix=PREFIX, robot="v15", seed=int(seed), planner="file",
                     setpoints=str(path), duration_s=duration_s, controller_period_ms=period_ms,
                     controller_phase_ms=period_ms // 2, loopread=("motor",),
-                    loop_period_ms=int(sample_ms), faults=list(faults or []),
+                    loop_period_ms=int(sample_ms), plant_publish_ms=int(sample_ms),
+                    faults=list(faults or []),
                     plant_overrides=dict(truth.overrides))
     duration = cfg.duration_s
 

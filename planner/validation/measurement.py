@@ -176,6 +176,14 @@ class MotorSamples:
     def __len__(self) -> int:
         return len(self.t_ms)
 
+    def in_window(self, t_from_ms=None, t_to_ms=None) -> tuple["MotorSamples", np.ndarray]:
+        """The samples whose share of time falls in [t_from_ms, t_to_ms), and
+        those shares in seconds (:func:`sample_weights`)."""
+        w = sample_weights(self.t_ms, t_from_ms, t_to_ms)
+        keep = w > 0
+        return MotorSamples(self.t_ms[keep], self.current_code[keep], self.tach_code[keep]), \
+            w[keep]
+
     def window(self, t_from_ms=None, t_to_ms=None) -> "MotorSamples":
         keep = np.ones(len(self.t_ms), bool)
         if t_from_ms is not None:
@@ -439,12 +447,9 @@ def measure(samples: MotorSamples, cycles: ControllerCycles | None = None,
     window is as implausible)."""
     scaling = scaling or Scaling.for_robot("v15")
     # every sample whose share of time falls in the window, with that share
-    weights = sample_weights(samples.t_ms, t_from_ms, t_to_ms)
-    keep = weights > 0
-    win = MotorSamples(samples.t_ms[keep], samples.current_code[keep], samples.tach_code[keep])
+    win, dt = samples.in_window(t_from_ms, t_to_ms)
     i = scaling.current(win.current_code)
     w = scaling.speed(win.tach_code)
-    dt = weights[keep]
     per_joint = sampled_energy(i, w, dt, scaling.K_m, scaling.R) if len(dt) else np.zeros(3)
     seed = float((seed_power(i, w, scaling.K_m, scaling.R) * dt[:, None]).sum()) if len(dt) else 0.0
     peak = np.abs(i).max(axis=0) if len(i) else np.zeros(3)

@@ -18,7 +18,7 @@ whole demo runs in a few minutes on two cores: the three-stage MDP for three
 passes (it reaches its optimum in the third; further passes at the tightened
 spacing only confirm it), the five-stage row by Powell's method from the
 inserted stages with 120 evaluations (one five-stage MDP pass alone is 1431
-closed-loop runs), the phase-space MDP to its own stopping rule (417
+closed-loop runs), the phase-space MDP to its own stopping rule (470
 evaluations on the pick and place; a budget of 600). ``smoke`` runs the pipeline in seconds for the tests
 (every method stops at a budget of 2). Every row's method and budget is in
 its setpoint file's header and the report.

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import numpy.linalg as la
 
-from planner.validation.measurement import Scaling, sample_weights, supply_power
+from planner.validation.measurement import Scaling, supply_power
 
 __all__ = ["report_plots"]
 
@@ -30,17 +30,15 @@ def _series(v):
     c = d.cycles
     inside = (c.t_ms >= ex.t_from_ms) & (c.t_ms < ex.t_to_ms)
     tc = (c.t_ms[inside] - ex.t_from_ms) / 1000.0
-    weights = sample_weights(d.samples.t_ms, ex.t_from_ms, ex.t_to_ms)
-    keep = weights > 0
-    w = d.samples
-    ts = (w.t_ms[keep] - ex.t_from_ms) / 1000.0
-    i = s.current(w.current_code[keep])
-    om = s.speed(w.tach_code[keep])
+    w, weights = d.samples.in_window(ex.t_from_ms, ex.t_to_ms)
+    ts = (w.t_ms - ex.t_from_ms) / 1000.0
+    i = s.current(w.current_code)
+    om = s.speed(w.tach_code)
 
     T = la.inv(s.joint_to_motor)
     qd = om @ T.T
     p = supply_power(i, om, s.K_m, s.R).sum(axis=1)
-    e = np.cumsum(p * weights[keep])
+    e = np.cumsum(p * weights)
     return tc, c.q[inside], ts, i, qd, e
 
 

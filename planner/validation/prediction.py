@@ -12,6 +12,7 @@ import numpy as np
 
 from controller.pi_law import PiGains
 from planner.energy_closed_loop import ClosedLoopModel
+from planner.move_end import header_allowance
 from planner.robot_choice import resolve_robot
 
 __all__ = ["predicted_energy"]
@@ -24,8 +25,7 @@ def predicted_energy(setpoints, robot, settle_s: float | None = None) -> float:
     name of robots.toml, a robot file or a Robot)."""
     r = robot if not isinstance(robot, str) else resolve_robot(robot)
     if settle_s is None:
-        v = setpoints.header.get("settle_s")
-        settle_s = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+        settle_s, _ = header_allowance(setpoints.header, r)
     model = ClosedLoopModel(r, PiGains(period=float(setpoints.period)), settle_s)
     try:
         run = model.run_setpoints(model.window_rows(np.asarray(setpoints.q, float)))

@@ -66,12 +66,20 @@ class Report:
     identification: object = None          # planner.identify.identify.Identification
     identified_energy_J: list = field(default_factory=list)   # per row, the identified model's
 
+    def model_energies(self) -> list:
+        """Per row, the model energy over the executed window: the
+        validation's (the file's estimate, or its prediction over the window
+        when the file counted another), else the planned one."""
+        return [v.model_energy_J if v is not None and v.model_energy_J is not None
+                else p.model_energy_J for p, v in zip(self.planned, self.validations)]
+
     def rows(self) -> list[dict]:
-        m0 = self.planned[0].model_energy_J if self.planned else None
+        models = self.model_energies()
+        m0 = models[0] if models else None
         v0 = self.validations[0].measured_energy_J if self.validations and self.validations[0] \
             else None
         out = []
-        for k, (p, v) in enumerate(zip(self.planned, self.validations)):
+        for k, (p, v, model) in enumerate(zip(self.planned, self.validations, models)):
             measured = v.measured_energy_J if v is not None else None
             d = v.as_dict() if v is not None else {}
             # a row planned on the identified model: its reduction against that model's initial
@@ -79,8 +87,8 @@ class Report:
                     and self.identified_energy_J else m0)
             out.append({
                 "trajectory": p.label,
-                "model_energy_J": p.model_energy_J,
-                "model_reduction_pct": _reduction(own0, p.model_energy_J),
+                "model_energy_J": model,
+                "model_reduction_pct": _reduction(own0, model),
                 "evaluations": p.evaluations,
                 "measured_energy_J": measured,
                 "measured_reduction_pct": _reduction(v0, measured),

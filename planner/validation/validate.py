@@ -34,10 +34,9 @@ import numpy as np
 from planner.move_end import MoveEnd, judge, rule_of
 from planner.robot_choice import resolve_robot
 from planner.validation.execute import Execution, execute
-from planner.validation.measurement import (EnergyMeasurement, Scaling, measure,
-                                            sample_weights, sampled_energy)
-from robot_model.parameters import load_robot
+from planner.validation.measurement import EnergyMeasurement, Scaling, measure, sampled_energy
 from planner.validation.prediction import predicted_energy
+from robot_model.parameters import load_robot
 
 __all__ = ["ValidationResult", "validate", "validation_of"]
 
@@ -54,6 +53,7 @@ class ValidationResult:
     move_end: MoveEnd
     plant_sampled_J: float | None = None    # the measurement's rule on the plant's exact signals
     model_robot: str | None = None      # the model energy is this robot's prediction (--robot)
+    missing: str | None = None          # the recording does not cover the window: why
 
     @property
     def measured_energy_J(self) -> float:
@@ -70,7 +70,8 @@ class ValidationResult:
     def faults(self) -> list[str]:
         """Fatal errors and lost processes of the run (a run with any is no
         measurement of the trajectory)."""
-        return [str(f) for f in self.execution.summary.get("faults", [])]
+        faults = [str(f) for f in self.execution.summary.get("faults", [])]
+        return faults + ([self.missing] if self.missing else [])
 
     @property
     def overcurrent(self) -> bool:
@@ -156,16 +157,13 @@ def plant_sampled_energy(ex: Execution, scaling: Scaling) -> float | None:
     converters. None when the recording lacks the plant at a sample."""
     d = ex.data
     t_plant = d.plant.get("t_ms")
-    t_s = d.samples.t_ms
-    weights = sample_weights(t_s, ex.t_from_ms, ex.t_to_ms)
-    keep = weights > 0
-    if t_plant is None or not keep.any():
+    win, weights = d.samples.in_window(ex.t_from_ms, ex.t_to_ms)
+    if t_plant is None or not len(win) or not len(t_plant):
         return None
-    idx = np.searchsorted(t_plant, t_s[keep])
-    if np.any(idx >= len(t_plant)) or np.any(t_plant[np.minimum(idx, len(t_plant) - 1)]
-                                             != t_s[keep]):
+    idx = np.minimum(np.searchsorted(t_plant, win.t_ms), len(t_plant) - 1)
+    if np.any(t_plant[idx] != win.t_ms):
         return None
-    e = sampled_energy(d.plant["current"][idx], d.plant["motor_speed"][idx], weights[keep],
+    e = sampled_energy(d.plant["current"][idx], d.plant["motor_speed"][idx], weights,
                        scaling.K_m, scaling.R)
     return float(e.sum())
 
@@ -184,16 +182,16 @@ def validation_of(ex: Execution, **check_options) -> ValidationResult:
     plant_over = bool(np.any(d.plant.get("overcurrent", np.zeros(0, bool))))
     goal = np.asarray(ex.setpoints.q, float)[-1]
     end = judge(rule_of(load_robot("v15")), d.cycles.q[inside], goal, ex.setpoints.period)
-    if int(np.count_nonzero(inside)) < (ex.t_to_ms - ex.t_from_ms) // ex.period_ms:
-        end = MoveEnd(False, None, end.final_error_rad, end.final_speed_rad_s, end.window_s,
-                      end.position_tol_rad, end.speed_tol_rad_s, end.dwell_s,
-                      f"the run recorded {int(np.count_nonzero(inside))} of the window's "
-                      f"{(ex.t_to_ms - ex.t_from_ms) // ex.period_ms} control cycles",
-                      float("inf"))
-    return ValidationResult(ex, m, _model_energy(ex.setpoints.header),
-                            [float(x) for x in rms], [float(x) for x in mx],
-                            d.plant_energy(ex.t_from_ms, ex.t_to_ms), plant_over, end,
-                            plant_sampled_energy(ex, scaling))
+    result = ValidationResult(ex, m, _model_energy(ex.setpoints.header),
+                              [float(x) for x in rms], [float(x) for x in mx],
+                              d.plant_energy(ex.t_from_ms, ex.t_to_ms), plant_over, end,
+                              plant_sampled_energy(ex, scaling))
+    expected = (ex.t_to_ms - ex.t_from_ms) // ex.period_ms
+    if int(np.count_nonzero(inside)) < expected:
+        # a recording that does not cover the window measures nothing: a fault of the run
+        result.missing = (f"the recording holds {int(np.count_nonzero(inside))} of the "
+                          f"window's {expected} control cycles")
+    return result
 
 
 def validate(path, truth="nominal", robot=None, **execute_options) -> ValidationResult:

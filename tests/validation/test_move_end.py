@@ -133,6 +133,9 @@ def test_the_engines_measure_the_same_file_within_the_bound(tmp_path):
     b = validate(path, engine="processes", record=tmp_path / "b.mcap")
     bound = max(a.measurement.quantisation_bound_J, b.measurement.quantisation_bound_J)
     assert abs(a.measured_energy_J - b.measured_energy_J) <= bound
+    # the same start, the same sample instants: the same codes, the same energy
+    assert a.measured_energy_J == pytest.approx(b.measured_energy_J, abs=1e-9)
+    assert a.move_end.final_error_rad == b.move_end.final_error_rad
     for r in (a, b):
         assert abs(r.energy_parts["quantisation_J"]) <= r.measurement.quantisation_bound_J
         assert r.model_energy_J == pytest.approx(ev.result.energy_J)
@@ -164,3 +167,34 @@ def test_every_method_ends_at_its_goal_in_execution(method, tmp_path):
     assert np.abs(d["final_error_rad"]).max() <= RULE.position_tol_rad
     assert np.abs(d["move_end"]["final_speed_rad_s"]).max() <= RULE.speed_tol_rad_s
     assert d["settling_time_s"] == pytest.approx(best.result.figures["move_end"]["settling_time_s"])
+
+
+@pytest.mark.parametrize("value, message", [
+    (-1.0, "expected seconds in 0..60"), (600.0, "expected seconds in 0..60"),
+    ('"long"', "expected seconds in 0..60"), (0.005, "not a whole number of controller periods"),
+])
+def test_a_bad_settling_allowance_is_refused_naming_the_file(tmp_path, capsys, value, message):
+    from controller.setpoint_file import write_setpoints
+
+    t = np.arange(11) * PERIOD
+    q = np.tile(Q_START, (11, 1))
+    path = tmp_path / "bad.sp"
+    write_setpoints(path, t, q, header={"robot": "v15", "period_s": PERIOD})
+    text = path.read_text().replace("# period_s = 0.01\n", f"# period_s = 0.01\n# settle_s = {value}\n")
+    path.write_text(text)
+    record = tmp_path / "bad.mcap"
+    assert v15(["validate", str(path), "--engine", "inprocess", "--record", str(record)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "settle_s" in err and message in err
+    assert not record.exists()                      # refused before anything ran
+
+
+def test_a_problem_allowance_must_be_whole_periods():
+    with pytest.raises(Exception, match=r"settle_s = 0.005 s: not a whole number"):
+        problem = parse_problem(short_move_problem(0.005))
+        try:
+            problem.evaluate(move())
+        finally:
+            problem.close()
+    with pytest.raises(Exception, match=r"settle_s: must be at most 60"):
+        parse_problem(short_move_problem(100.0))
