@@ -374,6 +374,7 @@ class Collocation(Optimizer):
         converged = False
         failures = []
         solved = {}   # eps: its last successful solve
+        nearest = None  # closed loop: the inadmissible solve with the lowest cost
         while True:
             schedule = self.eps_schedule if eps_final is None else (eps_final,)
             if closed and eps_final is None:
@@ -438,6 +439,11 @@ class Collocation(Optimizer):
                 if evaluation.admissible and evaluation.cost < best[0].cost:
                     best = (evaluation, traj)
                     open_loop = fig["energy_J"]
+                elif closed and (nearest is None or evaluation.cost < nearest[0].cost):
+                    # not admissible in the closed loop (the open-loop optimum brakes
+                    # late and leaves the loop behind, so its move does not end): the
+                    # polish starts from the one nearest to admissible if none is
+                    nearest = (evaluation, traj, fig["energy_J"])
             if done_here is None:
                 break
             value = (done_here["duration_s"] if problem.objective == "time"
@@ -459,6 +465,8 @@ class Collocation(Optimizer):
             stopped = f"mesh limit {max_mesh} intervals reached"
         if failures and refinements[-1]["success"]:
             stopped += "; " + "; ".join(failures)
+        if closed and trajectory is initial and nearest is not None:
+            evaluation, trajectory, open_loop = nearest
         if closed and self.polish > 0 and trajectory is not initial:
             trajectory, evaluation = self._polish(problem, ev, trajectory)
         solver = {"status": refinements[-1]["status"],

@@ -288,3 +288,20 @@ def test_single_link_speed_limit_is_held():
     ev = parse_problem(text.replace("initial = 1.0", "initial = 0.5"), "x.toml").evaluate(
         type(fast)(fast.spline, 0.5))
     assert not ev.admissible and "speed limit" in ev.reason
+
+
+def test_v15_closed_loop_polish_starts_from_a_solve_whose_move_does_not_end():
+    """On the pick and place the open-loop optimum brakes late: in the
+    closed loop its move does not end within the window (inadmissible), and
+    the polish takes it from there to an admissible trajectory far below the
+    initial one, whose move ends."""
+    p = load_problem("v15-pick-place")
+    try:
+        r = Collocation(mesh=16, max_mesh=16, eps_schedule=(1.0,), polish=120,
+                        polish_warp=60).run(p)
+    finally:
+        p.close()
+    assert not any(f["admissible"] for f in r.refinements)      # every solve lags the loop
+    assert r.best.admissible and r.trajectory is not r.initial_trajectory
+    assert r.best.cost < 0.5 * r.initial.cost
+    assert r.best.result.figures["move_end"]["ended"]
