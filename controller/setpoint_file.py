@@ -28,7 +28,6 @@ import contextlib
 import math
 import os
 import tempfile
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,7 +36,8 @@ import numpy as np
 from controller.follow_limits import CONTROLLER_PERIOD_S, follow_limits
 from robot_model.parameters import ParameterError, Robot, load_robot
 from v15base.errors import UserError
-from v15base.text_file import read_text_file
+from v15base.out_folder import output_file
+from v15base.text_file import parse_toml, read_text_file
 
 __all__ = [
     "FORMAT",
@@ -189,18 +189,23 @@ def write_setpoints(path, t, q, qd=None, header: dict | None = None,
                    for line in toml_text(doc).strip("\n").split("\n"))
     data = np.column_stack([t, q] + ([qd] if qd is not None else []))
     body = "\n".join(" ".join(f"{x:.9g}" for x in row) for row in data) + "\n"
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
+    path = output_file(path, "setpoint file")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
+    except OSError as exc:
+        raise SetpointFileError(f"{path}: cannot be written ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(head + "#\n" + body)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):    # not written yet
             os.unlink(tmp)
+        if isinstance(exc, OSError):                    # a full disk, a folder gone
+            raise SetpointFileError(f"{path}: cannot be written ({exc.strerror or exc})") \
+                from None
         raise
 
 
@@ -249,12 +254,7 @@ def read_setpoints(path, robot: str | None = None,
             first_data = n
             break
     where = f"{path}"
-    try:
-        doc = tomllib.loads("\n".join(head))
-    except tomllib.TOMLDecodeError as exc:
-        raise SetpointFileError(f"{where}: header is not valid TOML ({exc})") from None
-    except RecursionError:
-        raise SetpointFileError(f"{where}: header is nested too deeply") from None
+    doc = parse_toml("\n".join(head), where, SetpointFileError, "header is ")
     fmt = doc.get("setpoints")
     if not isinstance(fmt, dict) or fmt.get("format") != FORMAT:
         raise SetpointFileError(f"{where}: line 1: not a setpoint file (header "

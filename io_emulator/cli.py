@@ -12,10 +12,9 @@ from __future__ import annotations
 import json
 import os
 import sys
-from pathlib import Path
 
 from v15base.errors import UserError
-from v15base.text_file import decode_text
+from v15base.text_file import decode_text, read_text_file
 
 __all__ = ["register"]
 
@@ -28,16 +27,8 @@ def _read_script(path: str) -> tuple[str, str]:
         stream = getattr(sys.stdin, "buffer", None)      # text only when replaced (tests)
         data = stream.read(MAX_TEXT + 1) if stream is not None else \
             sys.stdin.read(MAX_TEXT + 1).encode("utf-8", "surrogatepass")
-        source = "<stdin>"
-    else:
-        p = source = Path(path)
-        try:
-            if p.stat().st_size > MAX_TEXT:
-                raise UserError(f"{p}: more than {MAX_TEXT} bytes, too long for a script")
-            data = p.read_bytes()
-        except OSError as exc:
-            raise UserError(f"{p}: cannot read the script ({exc.strerror})") from None
-    return decode_text(data, source, MAX_TEXT, "a script"), str(source)
+        return decode_text(data, "<stdin>", MAX_TEXT, "a script"), "<stdin>"
+    return read_text_file(path, MAX_TEXT, "a script"), str(path)
 
 
 def _format(record: dict) -> str:

@@ -23,7 +23,7 @@ from typing import Any, Iterable
 
 from hil_interface.binary_io import INPUT_BITS
 from v15base.errors import UserError
-from v15base.text_file import read_text_file
+from v15base.text_file import parse_json, parse_toml, read_text_file
 from v15base.toml_fields import is_number, is_whole
 
 __all__ = ["FAULT_KINDS", "FaultSchedule", "FaultSpec", "load_faults", "parse_faults"]
@@ -245,17 +245,15 @@ def parse_faults(obj) -> list[FaultSpec]:
         if not text:
             raise UserError("fault description: empty (expected a list of faults)")
         try:
-            obj = json.loads(text)
-        except RecursionError:
-            raise UserError("fault description: JSON nested too deeply") from None
+            obj = parse_json(text, "fault description")
         except json.JSONDecodeError as json_exc:
             try:
                 obj = tomllib.loads(text)
-            except RecursionError:
-                raise UserError("fault description: TOML nested too deeply") from None
             except tomllib.TOMLDecodeError as toml_exc:
                 raise UserError(f"fault description: not valid JSON ({json_exc}) or TOML "
                                 f"({toml_exc})") from None
+            except (RecursionError, ValueError):
+                obj = parse_toml(text, "fault description")   # says why, in one line
     if isinstance(obj, dict) and "kind" not in obj:
         if set(obj) - {"fault"}:
             raise UserError(f"fault description: unknown keys {sorted(set(obj) - {'fault'})}; "

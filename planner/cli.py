@@ -139,6 +139,11 @@ def _plan(args) -> int:
                          phase_timing=args.phase_timing)
     if getattr(args, "warm_start", None) is not None and args.method != "collocation":
         raise UserError(f"--warm-start applies to --method collocation only, not {args.method}")
+    if args.out:
+        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+        from v15base.out_folder import output_file
+
+        output_file(args.out, "setpoint file")          # refused before any planning
     problem = _problem(args)
     rep = args.representation or (problem.representation if args.method == "powell" else None)
     parallel = args.method in PARALLEL_METHODS

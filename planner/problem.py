@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from planner.splines import KINDS, build_spline, c2_slopes
 from planner.trajectory import TimeDomainTrajectory
 from robot_model.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
 from v15base.errors import UserError
-from v15base.text_file import read_text_file
+from v15base.text_file import parse_toml, read_text_file
 from v15base.toml_fields import Fields
 
 __all__ = [
@@ -328,7 +327,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
             raise ProblemError(f"no problem {str(name_or_path)!r}: not a file, and the "
                                f"built-in problems are {', '.join(builtin_problems())}")
         path = builtin
-    if not path.is_file():
+    if not path.exists():
         raise ProblemError(f"problem file {str(path)!r} does not exist")
     text = read_text_file(path, MAX_TEXT, "a problem file", ProblemError)
     return parse_problem(text, str(path))
@@ -339,12 +338,7 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
     if len(text) > MAX_TEXT:
         raise ProblemError(f"{source}: {len(text)} characters, more than a problem file may "
                            f"hold ({MAX_TEXT})")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemError(f"{source}: not valid TOML ({exc})") from None
-    except RecursionError:
-        raise ProblemError(f"{source}: not valid TOML (nested too deeply)") from None
+    doc = parse_toml(text, source, ProblemError)
     top = _Fields(source, doc, "")
 
     pt = top.table("problem", required=True)

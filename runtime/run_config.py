@@ -43,6 +43,7 @@ MODES = ("realtime", "lockstep")
 PLANNERS = ("hold", "sinewave", "file", "hand")
 SESSIONS = ("supervisor", "hardware", "cpu0", "cpu1", "cpu2")
 
+MAX_DURATION_S = 366 * 24 * 3600.0
 Millis = Annotated[int, Meta(ge=1, le=10000)]      # a period: whole milliseconds in 1..10000
 
 
@@ -102,7 +103,8 @@ class RunConfig:
     robot: str = "v15"
     q_start: tuple[float, float, float] | None = None
     seed: Any = 0
-    duration_s: Annotated[float, Meta(gt=0)] | None = None
+    # at most a year of virtual or real time: the clocks count whole milliseconds
+    duration_s: Annotated[float, Meta(gt=0, le=MAX_DURATION_S)] | None = None
     controller: str = "pi"
     controller_params: dict = field(default_factory=dict)  # NAME: value of the law (--param)
     controller_period_ms: Millis = 10
@@ -210,7 +212,7 @@ REFUSALS = {
     "rt_priority": lambda v: f"real-time priority {v!r}: an integer in 0..99 "
                              "(0: the normal scheduler)",
     "controller_params": lambda v: f"controller parameters {v!r}: expected NAME: value pairs",
-    "duration_s": lambda v: f"duration {v!r} s: must be positive",
+    "duration_s": lambda v: f"duration {v!r} s: must be positive and at most {MAX_DURATION_S:g} s",
     "q_start": lambda v: f"start posture: expected 3 joint angles, got {v!r}",
     **{name: (lambda v, name=name: f"{name.replace('_', ' ')} = {v!r}: whole milliseconds "
                                    "in 1..10000")

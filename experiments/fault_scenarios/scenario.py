@@ -23,13 +23,13 @@ not one of ...``) and nothing runs.
 
 from __future__ import annotations
 
-import tomllib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from io_emulator.fault_injection import FaultSpec
 from v15base.errors import UserError
-from v15base.text_file import read_text_file
+from v15base.text_file import parse_toml, read_text_file
 from v15base.toml_fields import Fields
 
 __all__ = ["ACTIONS", "CATALOGUE", "DETECTORS", "Injection", "SAFE_STATES", "Scenario",
@@ -206,13 +206,19 @@ def _expect(src: str, raw) -> dict:
     return out
 
 
+MAX_NAME = 100      # characters of a scenario's name: a file name part, well inside NAME_MAX
+
+
 def parse_scenario(doc: dict, source: str = "<scenario>", folder: Path | None = None) -> Scenario:
     """A checked scenario from a parsed TOML document."""
     top = _table(source, "the file", doc)
     s = _table(source, "[scenario]", top.get("scenario"))
     name = s.string("name")
-    if any(c in name for c in "/\\ ") or name.startswith("."):
-        s.fail("name", f"{name!r}: letters, digits, '-' and '_' only (it names the recording)")
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", name):
+        s.fail("name", f"{name[:40]!r}{'...' if len(name) > 40 else ''}: letters, digits, '-', "
+                       "'.' and '_' only (it names the recording)")
+    if len(name) > MAX_NAME:
+        s.fail("name", f"{len(name)} characters, more than {MAX_NAME} (it names the recording)")
     description = s.string("description", "")
     expected = s.string("expected", "")
     s.done()
@@ -242,12 +248,7 @@ def load_scenario(path) -> Scenario:
     if not p.exists():
         raise ScenarioError(f"{p}: no such scenario file")
     text = read_text_file(p, MAX_TEXT, "a scenario file", ScenarioError)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p.name}: not valid TOML ({exc})") from None
-    except RecursionError:
-        raise ScenarioError(f"{p.name}: not valid TOML (nested too deeply)") from None
+    doc = parse_toml(text, p.name, ScenarioError)
     return parse_scenario(doc, p.name, p.parent)
 
 

@@ -32,7 +32,6 @@ from the nominal ones (``overrides``, for the hardware process).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,7 +39,7 @@ from plant_fmu.variables import parameter_values, variable_table
 from robot_model import parameters as P
 from robot_model.parameters import load_robot
 from v15base.errors import UserError
-from v15base.text_file import read_text_file
+from v15base.text_file import parse_toml, read_text_file
 
 __all__ = ["NOMINAL_ROBOT", "TRUTHS", "Truth", "load_truth"]
 
@@ -110,11 +109,9 @@ def _check_table(source: str, table: dict, base: dict) -> None:
 
 def _from_file(path: Path) -> Truth:
     try:
-        doc = tomllib.loads(read_text_file(path, MAX_TEXT, "a truth file"))
+        doc = parse_toml(read_text_file(path, MAX_TEXT, "a truth file"), path)
     except UserError as exc:
         raise UserError(f"truth file {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"truth file {path}: not valid TOML ({exc})") from None
     base_name = doc.get("base", NOMINAL_ROBOT)
     if not isinstance(base_name, str):
         raise UserError(f"truth file {path}: base: expected a robot name, got {base_name!r}")

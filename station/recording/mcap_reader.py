@@ -33,6 +33,7 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 
 from v15base.errors import UserError
+from v15base.text_file import regular_file
 
 __all__ = ["RecordedMessage", "Recording", "Truncation", "read_recording"]
 
@@ -108,6 +109,7 @@ def read_recording(path) -> Recording:
     a UserError if the file is not a recording at all or is damaged in the
     middle."""
     p = Path(path)
+    regular_file(p)                         # a FIFO would block, a device never end
     try:
         raw = p.read_bytes()
     except OSError as exc:

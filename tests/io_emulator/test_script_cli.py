@@ -83,7 +83,7 @@ def test_cli_error_exits_2_and_runs_nothing(capsys, tmp_path):
     assert rc == 2 and out == ""
     assert "bad.txt:2: unknown command 'bogus'" in err
     rc, _, err = run_cli(["io", "run", str(tmp_path / "missing.txt")], capsys)
-    assert rc == 2 and "cannot read the script" in err
+    assert rc == 2 and "missing.txt: cannot read" in err
 
 
 def test_hex_and_decimal_give_the_same_access():

@@ -258,3 +258,101 @@ def test_a_scenario_that_cannot_load_is_bad_input(capsys, tmp_path):
     assert rc == 2
     one_line_error(err, "scenario zenoh-setpoint-delay", "jump-long-period.sp: line 12")
     assert not list((tmp_path / "out").glob("*.mcap"))
+
+
+# ---- inputs that are not regular files: refused before they are opened ----
+
+def _good_setpoints(folder: Path) -> Path:
+    from controller.setpoint_file import write_setpoints
+    from robot_model.parameters import load_robot
+
+    q0 = load_robot("v15").postures["pick_place_start"]
+    path = folder / "hold.sp"
+    write_setpoints(path, np.arange(11) * 0.01, np.tile(q0, (11, 1)),
+                    header={"robot": "v15", "period_s": 0.01})
+    return path
+
+
+@pytest.fixture
+def specials(tmp_path):
+    """A FIFO without a writer (reading it would block), a character device
+    that never ends, a folder."""
+    import os
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    return {"a FIFO": fifo, "a character device": Path("/dev/zero"), "a folder": tmp_path}
+
+
+@pytest.mark.parametrize("make_args", [
+    lambda f, tmp: ["io", "run", f],
+    lambda f, tmp: ["io", "run", GOOD_SCRIPT, "--faults", f],
+    lambda f, tmp: ["validate", f, "--engine", "inprocess", "--record", tmp / "v.mcap"],
+    lambda f, tmp: ["validate", _good_setpoints(tmp), "--engine", "inprocess", "--truth", f,
+                    "--record", tmp / "t.mcap"],
+    lambda f, tmp: ["export", f, "--csv"],
+    lambda f, tmp: ["plan", f, "--method", "powell"],
+    lambda f, tmp: ["faults", f],
+    lambda f, tmp: ["run", "--lockstep", "--duration", "0.1", "--planner", "file",
+                    "--setpoints", f],
+], ids=["io-run", "io-faults", "validate", "truth", "export", "plan", "faults", "run-setpoints"])
+def test_a_loader_refuses_what_is_not_a_regular_file(capsys, tmp_path, specials, make_args):
+    for kind, path in specials.items():
+        rc, out, err = v15(capsys, *make_args(path, tmp_path))
+        assert rc == 2, (kind, err)
+        assert "Traceback" not in err
+        lines = [x for x in err.splitlines() if x.strip()]
+        assert lines and str(path) in lines[-1] and ("not a regular file" in lines[-1]
+                                                     or "is a folder" in lines[-1]), (kind, err)
+
+
+# ---- inputs that used to end in a traceback ----
+
+def test_a_number_python_will_not_convert_is_one_line(capsys, tmp_path):
+    """An integer of more than 4300 digits in any TOML or JSON input."""
+    digits = "9" * 5000
+    faults = tmp_path / "f.toml"
+    faults.write_text(f'[[fault]]\nkind = "adc_noise"\nchannel = {digits}\nsigma_V = 0.01\n')
+    rc, _, err = v15(capsys, "io", "run", GOOD_SCRIPT, "--faults", faults)
+    assert rc == 2
+    one_line_error(err, "f.toml", "more than 4300 digits")
+    as_json = tmp_path / "f.json"
+    as_json.write_text(f'[{{"kind": "adc_noise", "channel": {digits}}}]')
+    rc, _, err = v15(capsys, "io", "run", GOOD_SCRIPT, "--faults", as_json)
+    assert rc == 2
+    one_line_error(err, "f.json", "more than 4300 digits")
+    problem = tmp_path / "p.toml"
+    problem.write_text(f"[problem]\nname = {digits}\n")
+    rc, _, err = v15(capsys, "plan", problem, "--method", "powell")
+    assert rc == 2
+    one_line_error(err, "p.toml", "more than 4300 digits")
+
+
+def test_a_scenario_name_too_long_for_a_file_name(capsys, tmp_path):
+    src = Path(__file__).resolve().parents[2] / "experiments" / "fault_scenarios" / "catalogue"
+    text = sorted(src.glob("*.toml"))[0].read_text()
+    import re
+
+    long = tmp_path / "long.toml"
+    long.write_text(re.sub(r'^name = .*$', 'name = "' + "x" * 5000 + '"', text, count=1,
+                           flags=re.M))
+    rc, _, err = v15(capsys, "faults", long, "--out", tmp_path / "out")
+    assert rc == 2
+    one_line_error(err, "long.toml", "[scenario]", "name", "more than 100")
+    assert not (tmp_path / "out").exists()
+
+
+def test_plan_out_where_no_file_can_be_written(capsys, tmp_path):
+    for out, words in ((tmp_path, ["is a folder"]),
+                       ("/proc/no-such-folder/p.sp", ["/proc/no-such-folder/p.sp", "cannot be made"])):
+        rc, _, err = v15(capsys, "plan", "three-link", "--method", "powell",
+                         "--max-evaluations", "3", "--out", out)
+        assert rc == 2
+        one_line_error(err, *words)
+
+
+@pytest.mark.parametrize("value", ["1e308", "inf", "nan", "-1"])
+def test_run_duration_out_of_range(capsys, value):
+    rc, _, err = v15(capsys, "run", "--lockstep", "--duration", value)
+    assert rc == 2
+    one_line_error(err, "duration")
