@@ -8,7 +8,8 @@ The targets and their input generators are tests/reliability/targets.py
 inputs (numbers replaced by extreme values, lines dropped, doubled, cut,
 nested 2000 deep, unknown keys), random text and bytes, CAN frames and
 register requests, operator page commands; first, every file of the corpus
-tests/files/bad/ through every file loader.
+tests/files/bad/ through every file loader, then a FIFO, /dev/zero, /dev/null
+and a folder.
 
 Per target: inputs run, accepted, refused (the one-line UserError), tracebacks
 (any other exception: the first of each kind is written to build/fuzz/), hangs
@@ -51,7 +52,7 @@ def run_target(name: str, n: int, seed: int, limit_s: float) -> dict:
     """N inputs of one target; the counts."""
     logging.disable(logging.WARNING)
     warnings.simplefilter("ignore")         # numpy's overflow warnings of refused inputs
-    from tests.reliability.targets import GENERATORS, RandomChoices
+    from tests.reliability.targets import GENERATORS, RandomChoices, special_files
 
     fn, gen = GENERATORS[name]
     signal.signal(signal.SIGALRM, _alarm)
@@ -61,6 +62,7 @@ def run_target(name: str, n: int, seed: int, limit_s: float) -> dict:
     inputs = []
     if name in FILE_TARGETS:
         inputs = [p.read_bytes() for p in sorted((ROOT / "tests" / "files" / "bad").iterdir())]
+        inputs += special_files()       # a FIFO, devices, a folder: refused, never read
     choices = RandomChoices(random.Random(f"{seed}-{name}"))
     t0 = time.perf_counter()
     for k in range(n):

@@ -140,7 +140,19 @@ def mutated(seeds: list[str], binary: bool = True):
     return st.composite(lambda draw: mutated_input(HypothesisChoices(draw), seeds, binary))()
 
 
+def special_files() -> list[Path]:
+    """Inputs that are not regular files, for every file loader: a FIFO
+    without a writer (reading it blocks), character devices (one endless,
+    one empty), a folder."""
+    fifo = TMP / f"fifo-{os.getpid()}"
+    if not fifo.exists():
+        os.mkfifo(fifo)
+    return [fifo, Path("/dev/zero"), Path("/dev/null"), TMP]
+
+
 def _write(data, suffix: str) -> Path:
+    if isinstance(data, Path):          # a special file of special_files(): loaded as it is
+        return data
     path = TMP / f"in-{os.getpid()}{suffix}"
     if isinstance(data, str):
         data = data.encode("utf-8", "surrogatepass")
@@ -206,6 +218,10 @@ def io_script(data) -> str:
     a fresh emulator (its refusals are results, never an exception)."""
     from io_emulator.script import parse_script
 
+    if isinstance(data, Path):          # a special file: through the command's own loader
+        from io_emulator.cli import _read_script
+
+        return _refused(_read_script, str(data))
     text = _text(data)
     try:
         cmds = parse_script(text, "fuzz.txt")
@@ -235,6 +251,8 @@ FAULTS = [p.read_text() for p in sorted((ROOT / "tests" / "files" / "faults").gl
 def fault_file(data) -> str:
     from io_emulator.fault_injection import load_faults
 
+    if isinstance(data, Path):
+        return _refused(load_faults, data)
     suffix = ".json" if _text(data).lstrip().startswith(("[", "{")) else ".toml"
     return _refused(load_faults, _write(data, suffix))
 

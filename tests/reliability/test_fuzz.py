@@ -38,3 +38,16 @@ def _property(name):
 def test_never_a_traceback(name, caplog):
     caplog.set_level(logging.ERROR)
     _property(name)()
+
+
+@pytest.mark.parametrize("name", ["problem_file", "setpoints", "io_script", "faults", "scenario"])
+def test_special_files_are_refused_unread(name):
+    """A FIFO without a writer, /dev/zero, /dev/null and a folder: each file
+    loader refuses them in one line, at once (a read would block or never end)."""
+    from tests.reliability.targets import special_files
+
+    fn, _ = TARGETS[name]
+    for path in special_files():
+        t0 = time.perf_counter()
+        assert fn(path) == "refused", path
+        assert time.perf_counter() - t0 < LIMIT_S
