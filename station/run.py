@@ -325,6 +325,8 @@ class Run:
         """The run reached its end (duration), or the hardware is gone."""
         if "hardware" not in self.alive or not self.supervisor.is_alive("hardware"):
             return True
+        if self.writer is not None and self.writer.failed is not None:
+            return True                 # the recording cannot be written: stop the run
         if self.config.lockstep:
             return self.recorder.finished.is_set()
         d = self.config.duration_s
@@ -470,6 +472,10 @@ class Run:
         for name, code in sorted(codes.items()):
             if code not in (0, None):
                 faults.append(f"{name} exited with code {code}")
+        if self.writer is not None and self.writer.failed is not None:
+            faults.append(f"{self.end_t_ms} ms: recording {self.record_path}: "
+                          f"{self.writer.failed}; the run was stopped (what was written is "
+                          "readable)")
         wall = (self.wall_end or time.monotonic()) - (self.wall_start or time.monotonic())
         duration = (self.end_t_ms or 0) / 1000.0
         return {
@@ -487,6 +493,7 @@ class Run:
             "servo_off_confirmed": powered_off,
             "tasks": tasks,
             "exit_codes": codes,
+            "recording_failed": None if self.writer is None else self.writer.failed,
         }
 
     def summary_for_recording(self) -> dict:

@@ -148,8 +148,32 @@ def configure(process: str | None = None, level: str | int | None = None) -> Non
         _handlers["file"].setLevel(_v15_level())
 
 
+class _LogFile(logging.FileHandler):
+    """The run's log file; one it can no longer write (a full disk) says so
+    once, in one line on stderr, and leaves the log to stderr: no traceback
+    per record."""
+
+    def handleError(self, record: logging.LogRecord | None) -> None:
+        exc = sys.exc_info()[1]
+        if _handlers.get("file") is self:
+            _handlers.pop("file", None)
+            logging.getLogger().removeHandler(self)
+            why = getattr(exc, "strerror", None) or exc
+            try:
+                sys.stderr.write(f"v15: log file {self.baseFilename}: cannot be written "
+                                 f"({why}); the log goes on on stderr only\n")
+            except (OSError, ValueError):
+                pass      # stderr is gone too: nothing left to tell
+
+    def close(self) -> None:
+        try:
+            super().close()
+        except OSError:
+            self.handleError(None)      # the last flush of a full disk: said once, above
+
+
 def _open_file(path: Path, mode: str) -> None:
-    h = logging.FileHandler(path, mode=mode, encoding="utf-8")
+    h = _LogFile(path, mode=mode, encoding="utf-8")
     h.setLevel(_v15_level())
     h.addFilter(_Process())
     h.setFormatter(logging.Formatter(FILE_FORMAT, DATE_FORMAT))

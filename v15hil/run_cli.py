@@ -62,7 +62,8 @@ def _run(args) -> int:
         for f in summary["faults"]:
             print(f"  fault: {f}")
         print(f"recording: {summary['recording']}")
-    return 1 if any(c not in (0, None) for c in summary["exit_codes"].values()) else 0
+    failed = any(c not in (0, None) for c in summary["exit_codes"].values())
+    return 1 if failed or summary.get("recording_failed") else 0
 
 
 def _export(args) -> int:

@@ -44,10 +44,13 @@ from robot_model.urdf import urdf
 from station.recording import foxglove
 from station.recording.mcap_chunks import ChunkedWriter
 from station.recording.schemas import schema_for
+from v15base import log as _logging
 from v15base.errors import UserError
 from v15base.json_text import plain
 
 __all__ = ["RecordingWriter", "VIRTUAL_EPOCH_NS", "TRANSFORMS", "LOG_TOPIC"]
+
+_log = _logging.logger("station.recording")
 
 PROFILE = "v15hil"
 LIBRARY = "v15hil-recorder"
@@ -104,6 +107,7 @@ class RecordingWriter:
             self._transforms = foxglove.FrameTransformsEncoder(self._robot)
         self.messages = 0
         self.closed = False
+        self.failed: str | None = None  # why the file could not be written (then closed)
         self._last_log_ns = 0
         self._window = None
         self._in_chunk = 0
@@ -195,14 +199,31 @@ class RecordingWriter:
         with self._lock:
             if self.closed:
                 return
-            log, publish = self._times(t_ms)
-            self._add(topic, log, publish, seq, data)
-            if self._robot is not None:
-                derivation = self._derived.get(topic, _UNSEEN)
-                if derivation is _UNSEEN:
-                    derivation = self._derived[topic] = self._derivation(topic)
-                if derivation is not None:
-                    self._derive(derivation, log, publish, data, decoded)
+            try:
+                log, publish = self._times(t_ms)
+                self._add(topic, log, publish, seq, data)
+                if self._robot is not None:
+                    derivation = self._derived.get(topic, _UNSEEN)
+                    if derivation is _UNSEEN:
+                        derivation = self._derived[topic] = self._derivation(topic)
+                    if derivation is not None:
+                        self._derive(derivation, log, publish, data, decoded)
+            except OSError as exc:
+                self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """The file cannot be written (a full disk, a folder gone): write
+        nothing more; what is on disk stays readable as a truncated recording
+        (``_lock`` held)."""
+        self.failed = f"cannot be written ({exc.strerror or exc})"
+        self.closed = True
+        self._stop.set()
+        _log.error("%s: %s; the recording ends here (what was written is readable)",
+                   self.path, self.failed)
+        try:
+            self._file.close()
+        except OSError:
+            pass      # the same error again: the descriptor is released all the same
 
     def _derivation(self, topic: str) -> tuple[str, str] | None:
         """("transforms" | "log", the derived topic) of a recorded topic, or None."""
@@ -235,18 +256,25 @@ class RecordingWriter:
         string maps: one key ``json``)."""
         with self._lock:
             if not self.closed:
-                self._writer.add_metadata(name, {"json": json.dumps(plain(values), sort_keys=True)})
+                try:
+                    self._writer.add_metadata(name, {"json": json.dumps(plain(values),
+                                                                        sort_keys=True)})
+                except OSError as exc:
+                    self._fail(exc)
 
     def flush(self) -> None:
         """Real time: close the open chunk; both: flush the file to the OS."""
         with self._lock:
             if self.closed:
                 return
-            if self.clock == "wall" and self._in_chunk:
-                self._writer.flush()
-                self._in_chunk = 0
-            else:
-                self._file.flush()
+            try:
+                if self.clock == "wall" and self._in_chunk:
+                    self._writer.flush()
+                    self._in_chunk = 0
+                else:
+                    self._file.flush()
+            except OSError as exc:
+                self._fail(exc)
 
     def _flush_loop(self) -> None:
         while not self._stop.wait(self.flush_s):
@@ -263,9 +291,12 @@ class RecordingWriter:
         with self._lock:
             if self.closed:
                 return
-            self.closed = True
-            self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+            try:
+                self._writer.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+                self._file.close()
+                self.closed = True
+            except OSError as exc:
+                self._fail(exc)
         self._flusher.join(timeout=1.0)

@@ -94,6 +94,7 @@ class RunRecorder:
             self.received[key] = m.seq
         if not self.lockstep:
             self.writer.write(key, m.t_ms, m.seq, data, msg)
+            self._check_writer()
             return
         self._pending.append(m)
         if release:
@@ -118,13 +119,15 @@ class RunRecorder:
         except MessageRefused as exc:
             _log.warning("a malformed finish mark: its counts ignored (%s)", exc)
             seq, messages = {}, []
-        with self._lock:
-            for key, raw in messages:
-                self._take(key, bytes(raw), release=False)
-            self.final_counts = seq
-            self._marks.append(seq)
-            self._release()
-        self.finished.set()
+        try:
+            with self._lock:
+                for key, raw in messages:
+                    self._take(key, bytes(raw), release=False)
+                self.final_counts = seq
+                self._marks.append(seq)
+                self._release()
+        finally:
+            self.finished.set()
 
     def forget(self, process: str) -> None:
         """``process`` died: its announced messages are not waited for."""
@@ -151,6 +154,13 @@ class RunRecorder:
         batch.sort(key=lambda m: (m.t_ms, m.key, m.seq))
         for m in batch:
             self.writer.write(m.key, m.t_ms, m.seq, m.data, m.decoded)
+        self._check_writer()
+
+    def _check_writer(self) -> None:
+        """A recording that cannot be written ends the run: ``finished``
+        wakes the supervisor, which stops it safely (``writer.failed`` says why)."""
+        if self.writer.failed is not None and not self.finished.is_set():
+            self.finished.set()
 
     def caught_up(self) -> bool:
         """All announced messages written (lockstep), or nothing pending."""
