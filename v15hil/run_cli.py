@@ -62,8 +62,15 @@ def _run(args) -> int:
         for f in summary["faults"]:
             print(f"  fault: {f}")
         print(f"recording: {summary['recording']}")
+    return exit_status(summary)
+
+
+def exit_status(summary: dict) -> int:
+    """1 for a run that faulted (a fatal error latched, a process lost or
+    exited with an error, a recording that could not be written: its
+    ``faults`` say which), 0 for a clean one."""
     failed = any(c not in (0, None) for c in summary["exit_codes"].values())
-    return 1 if failed or summary.get("recording_failed") else 0
+    return 1 if failed or summary["faults"] or summary.get("recording_failed") else 0
 
 
 def _export(args) -> int:

@@ -180,3 +180,20 @@ def test_a_bad_setpoint_file_is_refused_before_anything_starts(tmp_path):
     assert time.monotonic() - t0 < 30
     p = v15("run", "--planner", "file", "--record", str(out))
     assert p.returncode == 2 and "setpoint file" in p.stderr
+
+
+def test_a_run_that_faulted_at_its_start_exits_1(config, start_run):
+    """An emergency stop input set from the start: CPU_2 latches the fault in
+    its first cycles; the summary says so and `v15 run` would exit 1. The same
+    run without it is clean: 0."""
+    from v15hil.run_cli import exit_status
+
+    estop = [{"kind": "binary_input", "name": "emergency_stop", "value": 1}]
+    for faults, status in (([], 0), (estop, 1)):
+        run = start_run(config(mode="lockstep", duration_s=0.3, faults=faults),
+                        name=f"estop-{bool(faults)}")
+        run.wait()
+        summary = run.stop()
+        assert exit_status(summary) == status, summary["faults"]
+        if faults:
+            assert any("emergency stop" in f for f in summary["faults"])
