@@ -162,6 +162,7 @@ class Run:
         self._event_seq = 0
         self.t_ms = 0
         self._stopping = False
+        self._stop_events: int | None = None        # events received before the stop began
         self._lock = threading.Lock()
         self._changed = threading.Condition()      # a token came or went, the start arrived
         self.wall_start = None
@@ -388,6 +389,8 @@ class Run:
             return self.summary
         cfg = self.config
         self._stopping = True
+        with self._lock:
+            self._stop_events = len(self.events)   # the ordered stop's own events follow
         self.end_t_ms = self._end_time()
         self.wall_end = time.monotonic()
         powered_off = self._servo_off()
@@ -438,7 +441,8 @@ class Run:
     def _end_time(self) -> int:
         if self.config.lockstep:
             fin = self.recorder.finished.is_set() if self.recorder is not None else False
-            if fin and self.config.duration_ms is not None:
+            cut = self.writer is not None and self.writer.failed is not None
+            if fin and not cut and self.config.duration_ms is not None:
                 return self.config.duration_ms
             return self.t_ms
         if self.epoch is None:
@@ -464,6 +468,11 @@ class Run:
         faults = []
         with self._lock:
             events = list(self.events)
+        # a process that leaves during the ordered stop is the stop, not a fault
+        # (one that exits with an error still is: its exit code, below)
+        stop_from = len(events) if self._stop_events is None else self._stop_events
+        events = events[:stop_from] + [ev for ev in events[stop_from:]
+                                       if ev.get("kind") != "lost"]
         for ev in events:
             if ev.get("kind") in FAULT_EVENTS or (ev.get("kind") == "power"
                                                   and not ev.get("servo_powered")
