@@ -38,9 +38,35 @@ import numpy as np
 
 from robot_model.parameters import Robot
 
-__all__ = ["DriveModel", "DriveRun", "MEASURES", "trapezoid"]
+__all__ = ["DriveModel", "DriveRun", "MEASURES", "seed_power", "supply_power", "trapezoid"]
 
 MEASURES = ("supply", "net", "copper", "measured")
+
+
+def supply_power(current, omega, K_m, R) -> np.ndarray:
+    """max(0, R i^2 + K_m i omega) per sample and joint: the drive's supply
+    power (the one energy's integrand).
+
+    >>> float(supply_power([[2.0]], [[100.0]], [0.29], [3.0])[0, 0])
+    70.0
+    >>> float(supply_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])   # returned: not stored
+    0.0
+    """
+    i = np.asarray(current, float)
+    w = np.asarray(omega, float)
+    return np.maximum(0.0, i * i * np.asarray(R) + np.asarray(K_m) * i * w)
+
+
+def seed_power(current, omega, K_m, R) -> np.ndarray:
+    """max(0, K_m i omega) + i^2 R per sample and joint: the seed's formula,
+    which charges the copper loss also while the drive regenerates.
+
+    >>> float(seed_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])
+    12.0
+    """
+    i = np.asarray(current, float)
+    w = np.asarray(omega, float)
+    return np.maximum(0.0, np.asarray(K_m) * i * w) + i * i * np.asarray(R)
 
 
 def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
@@ -118,7 +144,7 @@ class DriveModel:
             v = self.R * i + self.K_m * omega
         p = v * i
         copper = i * i * self.R
-        measured = np.maximum(0.0, self.K_m * i * omega) + copper
+        measured = seed_power(i, omega, self.K_m, self.R)
         pos = np.maximum(0.0, p)
         per_joint = np.array([trapezoid(pos[:, j], t) for j in range(pos.shape[1])])
         copper_joint = np.array([trapezoid(copper[:, j], t) for j in range(pos.shape[1])])

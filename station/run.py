@@ -322,11 +322,16 @@ class Run:
     def epoch(self) -> float | None:
         return None if self.start_message is None else float(self.start_message["epoch_monotonic"])
 
+    @property
+    def recording_failed(self) -> str | None:
+        """Why the recording could not be written (the run is then stopped), or None."""
+        return None if self.writer is None else self.writer.failed
+
     def finished(self) -> bool:
         """The run reached its end (duration), or the hardware is gone."""
         if "hardware" not in self.alive or not self.supervisor.is_alive("hardware"):
             return True
-        if self.writer is not None and self.writer.failed is not None:
+        if self.recording_failed is not None:
             return True                 # the recording cannot be written: stop the run
         if self.config.lockstep:
             return self.recorder.finished.is_set()
@@ -441,8 +446,7 @@ class Run:
     def _end_time(self) -> int:
         if self.config.lockstep:
             fin = self.recorder.finished.is_set() if self.recorder is not None else False
-            cut = self.writer is not None and self.writer.failed is not None
-            if fin and not cut and self.config.duration_ms is not None:
+            if fin and self.recording_failed is None and self.config.duration_ms is not None:
                 return self.config.duration_ms
             return self.t_ms
         if self.epoch is None:
@@ -481,9 +485,9 @@ class Run:
         for name, code in sorted(codes.items()):
             if code not in (0, None):
                 faults.append(f"{name} exited with code {code}")
-        if self.writer is not None and self.writer.failed is not None:
+        if self.recording_failed is not None:
             faults.append(f"{self.end_t_ms} ms: recording {self.record_path}: "
-                          f"{self.writer.failed}; the run was stopped (what was written is "
+                          f"{self.recording_failed}; the run was stopped (what was written is "
                           "readable)")
         wall = (self.wall_end or time.monotonic()) - (self.wall_start or time.monotonic())
         duration = (self.end_t_ms or 0) / 1000.0
@@ -502,7 +506,7 @@ class Run:
             "servo_off_confirmed": powered_off,
             "tasks": tasks,
             "exit_codes": codes,
-            "recording_failed": None if self.writer is None else self.writer.failed,
+            "recording_failed": self.recording_failed,
         }
 
     def summary_for_recording(self) -> dict:

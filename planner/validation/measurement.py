@@ -59,6 +59,7 @@ import numpy as np
 
 from controller.calibration import Calibration, calibration
 from controller.processes.cpu0.rti600_server import read_channels
+from planner.drive_model import seed_power, supply_power
 from hil_interface.addresses import CURRENT_MONITOR, TACHOMETER
 from robot_model.parameters import load_robot
 
@@ -74,8 +75,6 @@ __all__ = [
     "read_motor_channels",
     "sample_weights",
     "sampled_energy",
-    "seed_power",
-    "supply_power",
 ]
 
 
@@ -218,32 +217,6 @@ def read_motor_channels(client, scaling: Scaling) -> tuple[list[int], list[int]]
 
 
 # ---------------------------------------------------------------- energy
-
-
-def supply_power(current, omega, K_m, R) -> np.ndarray:
-    """max(0, R i^2 + K_m i omega) per sample and joint: the drive's supply
-    power (the one energy's integrand).
-
-    >>> float(supply_power([[2.0]], [[100.0]], [0.29], [3.0])[0, 0])
-    70.0
-    >>> float(supply_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])   # returned: not stored
-    0.0
-    """
-    i = np.asarray(current, float)
-    w = np.asarray(omega, float)
-    return np.maximum(0.0, i * i * np.asarray(R) + np.asarray(K_m) * i * w)
-
-
-def seed_power(current, omega, K_m, R) -> np.ndarray:
-    """max(0, K_m i omega) + i^2 R per sample and joint: the seed's formula,
-    which charges the copper loss also while the drive regenerates.
-
-    >>> float(seed_power([[2.0]], [[-100.0]], [0.29], [3.0])[0, 0])
-    12.0
-    """
-    i = np.asarray(current, float)
-    w = np.asarray(omega, float)
-    return np.maximum(0.0, np.asarray(K_m) * i * w) + i * i * np.asarray(R)
 
 
 def sample_weights(t_ms, t_from_ms=None, t_to_ms=None) -> np.ndarray:

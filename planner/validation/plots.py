@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import numpy.linalg as la
 
-from planner.validation.measurement import Scaling, supply_power
+from planner.drive_model import supply_power
+from planner.validation.measurement import Scaling
 
 __all__ = ["report_plots"]
 

@@ -94,7 +94,6 @@ class RunRecorder:
             self.received[key] = m.seq
         if not self.lockstep:
             self.writer.write(key, m.t_ms, m.seq, data, msg)
-            self._check_writer()
             return
         self._pending.append(m)
         if release:
@@ -154,13 +153,6 @@ class RunRecorder:
         batch.sort(key=lambda m: (m.t_ms, m.key, m.seq))
         for m in batch:
             self.writer.write(m.key, m.t_ms, m.seq, m.data, m.decoded)
-        self._check_writer()
-
-    def _check_writer(self) -> None:
-        """A recording that cannot be written ends the run: ``finished``
-        wakes the supervisor, which stops it safely (``writer.failed`` says why)."""
-        if self.writer.failed is not None and not self.finished.is_set():
-            self.finished.set()
 
     def caught_up(self) -> bool:
         """All announced messages written (lockstep), or nothing pending."""
