@@ -16,6 +16,7 @@ from pathlib import Path
 from planner.validation.truth import load_truth
 from robot_model.parameters import load_robot, robot_names
 from v15base.errors import UserError
+from v15base.text_file import regular_file
 
 __all__ = ["controller_robot", "resolve_robot"]
 
@@ -32,9 +33,10 @@ def resolve_robot(spec, relative_to=None):
     path = Path(spec)
     if relative_to is not None and not path.is_absolute():
         path = Path(relative_to) / path
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"robot {spec!r}: not a robot of robots.toml ({', '.join(robot_names())}) "
                         "and no such robot file")
+    regular_file(path)                  # a FIFO or a device: refused before it is read
     key = (str(path.resolve()), path.stat().st_mtime_ns)
     if key not in _cache:
         try:

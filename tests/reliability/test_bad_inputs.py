@@ -295,7 +295,11 @@ def specials(tmp_path):
     lambda f, tmp: ["faults", f],
     lambda f, tmp: ["run", "--lockstep", "--duration", "0.1", "--planner", "file",
                     "--setpoints", f],
-], ids=["io-run", "io-faults", "validate", "truth", "export", "plan", "faults", "run-setpoints"])
+    lambda f, tmp: ["validate", _good_setpoints(tmp), "--engine", "inprocess", "--robot", f,
+                    "--record", tmp / "r.mcap"],
+    lambda f, tmp: ["identify", "--from", f],
+], ids=["io-run", "io-faults", "validate", "truth", "export", "plan", "faults", "run-setpoints",
+        "robot-file", "identify-from"])
 def test_a_loader_refuses_what_is_not_a_regular_file(capsys, tmp_path, specials, make_args):
     for kind, path in specials.items():
         rc, out, err = v15(capsys, *make_args(path, tmp_path))
