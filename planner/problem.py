@@ -361,6 +361,10 @@ def parse_problem(text: str, source: str = "<problem>") -> Problem:
         robot = load_robot(robot_name) if model_robot is None else robot
     except ParameterError as exc:
         pt.fail("robot", str(exc))
+    if model_robot is None and controller_robot(robot) != robot_name:
+        # a variant of a station's robot (v15-improved-friction): modelled as
+        # itself, its setpoint files for the station's controller (v15)
+        model_robot, robot_name = robot_name, controller_robot(robot)
     objective = pt.string("objective", "energy", choices=OBJECTIVES)
     pt.done()
     J = robot.n_joints

@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from planner.validation.truth import load_truth
-from robot_model.parameters import load_robot, robot_names
+from robot_model.parameters import io_owner, load_robot, robot_names
 from v15base.errors import UserError
 from v15base.text_file import regular_file
 
@@ -47,5 +47,8 @@ def resolve_robot(spec, relative_to=None):
 
 
 def controller_robot(robot) -> str:
-    """The robots.toml robot whose controller and I/O a robot runs with."""
-    return getattr(robot, "io_robot", "") or robot.name
+    """The robots.toml robot whose controller and I/O a robot runs with: a
+    robot file's base, or the robot of robots.toml that owns the I/O table a
+    robots.toml variant inherits."""
+    name = getattr(robot, "io_robot", "") or robot.name
+    return io_owner(name) if name in robot_names() else name

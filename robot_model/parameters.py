@@ -37,6 +37,7 @@ __all__ = [
     "RobotFields",
     "SingleLinkArm",
     "derived_robot",
+    "io_owner",
     "load_robot",
     "robot_lineage",
     "robot_names",
@@ -225,6 +226,19 @@ def robot_lineage(name: str) -> tuple[str, ...]:
             raise ParameterError(f"robot {chain[-1]!r}: base {base!r} is unknown or circular")
         chain.append(base)
     return tuple(chain)
+
+
+def io_owner(name: str) -> str:
+    """The robot of ``name``'s lineage whose own table holds the I/O hardware
+    (``io``): the station ``name`` runs on, whose controller executes its
+    setpoint files (``v15-improved-friction`` -> ``v15``); ``name`` itself
+    when none does.
+
+    >>> io_owner("v15-mismatch"), io_owner("three-link")
+    ('v15', 'three-link')
+    """
+    tables = _raw_tables()
+    return next((n for n in robot_lineage(name) if "io" in tables[n]), name)
 
 
 def robot_section(name: str, section: str) -> dict:

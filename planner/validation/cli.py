@@ -113,7 +113,8 @@ def register(sub) -> None:
     v.add_argument("setpoints", metavar="SETPOINTS", help="setpoint file (v15 plan --out)")
     v.add_argument("--truth", default="nominal", metavar="nominal|mismatch|FILE",
                    help="the plant executed on: nominal (the planner's model, default), mismatch "
-                        "(link 3 28.5 kg, improved friction) or a TOML file")
+                        "(link 3 28.5 kg, improved friction), a V15 variant of robots.toml "
+                        "(v15-improved-friction) or a TOML file")
     v.add_argument("--realtime", action="store_true", help="soft real time instead of lockstep")
     v.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
                    help="the four processes (default) or the in-process runner")

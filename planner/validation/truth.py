@@ -37,7 +37,7 @@ from pathlib import Path
 
 from plant_fmu.variables import parameter_values, variable_table
 from robot_model import parameters as P
-from robot_model.parameters import load_robot
+from robot_model.parameters import io_owner, load_robot, robot_names
 from v15base.errors import UserError
 from v15base.text_file import parse_toml, read_text_file
 
@@ -138,9 +138,15 @@ def load_truth(spec: str) -> Truth:
     if spec in TRUTHS:
         robot = load_robot(TRUTHS[spec])
         return Truth(spec, robot, _fmu_differences(robot), f"robots.toml [robots.{TRUTHS[spec]}]")
+    if spec in robot_names() and io_owner(spec) == NOMINAL_ROBOT and spec != NOMINAL_ROBOT:
+        # a variant of the station's robot in robots.toml (v15-improved-friction): the plant
+        # a problem on it was planned for
+        robot = load_robot(spec)
+        return Truth(spec, robot, _fmu_differences(robot), f"robots.toml [robots.{spec}]")
     path = Path(spec)
     if not path.exists():
-        raise UserError(f"truth {spec!r}: not nominal or mismatch, and no such file")
+        raise UserError(f"truth {spec!r}: not nominal or mismatch (nor a V15 variant of "
+                        "robots.toml), and no such file")
     truth = _from_file(path)
     for k, v in truth.overrides.items():
         if isinstance(v, float) and not math.isfinite(v):

@@ -143,12 +143,17 @@ def test_the_engines_measure_the_same_file_within_the_bound(tmp_path):
     assert a.energy_parts["model_error_J"] == pytest.approx(0.0, abs=1e-6)
 
 
+CLOSED_LOOP = {"v15-pick-place": "nominal", "v15-pick-place-improved-friction":
+               "v15-improved-friction"}      # built-in closed-loop problems, their plants
+
+
+@pytest.mark.parametrize("name", sorted(CLOSED_LOOP))
 @pytest.mark.parametrize("method", METHOD_NAMES)
-def test_every_method_ends_at_its_goal_in_execution(method, tmp_path):
-    """Each method's result on the pick and place (40 closed-loop runs),
-    written and executed: admissible, ended within the window, as its model
-    said, and no worse than where it started."""
-    problem = load_problem("v15-pick-place")
+def test_every_method_ends_at_its_goal_in_execution(method, name, tmp_path):
+    """Each method's result on each closed-loop problem (40 closed-loop runs),
+    written and executed on the plant it was planned for: admissible, ended
+    within the window, as its model said, and no worse than where it started."""
+    problem = load_problem(name)
     try:
         # dp: its smallest grid (one angle, three velocities per joint: 27 points)
         options = {"points": 1} if method == "dp" else {}
@@ -162,8 +167,10 @@ def test_every_method_ends_at_its_goal_in_execution(method, tmp_path):
         problem.close()
     assert best.admissible, best.reason
     assert best.cost <= result.initial.cost
-    d = validate(path, engine="inprocess", record=tmp_path / f"{method}.mcap").as_dict()
+    d = validate(path, CLOSED_LOOP[name], engine="inprocess",
+                 record=tmp_path / f"{method}.mcap").as_dict()
     assert d["admissible"], d["reason"]
+    assert d["model_energy_J"] == pytest.approx(d["plant_energy_J"], rel=1e-9)   # its own plant
     assert np.abs(d["final_error_rad"]).max() <= RULE.position_tol_rad
     assert np.abs(d["move_end"]["final_speed_rad_s"]).max() <= RULE.speed_tol_rad_s
     assert d["settling_time_s"] == pytest.approx(best.result.figures["move_end"]["settling_time_s"])
