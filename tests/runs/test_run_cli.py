@@ -51,8 +51,10 @@ def _realtime_5s(out: Path) -> dict:
     p = v15("run", "--realtime", "--duration", "5", "--planner", "sinewave",
             "--set", "amplitude=[0.05,0.05,0.05]", "--set", "frequency=0.5", "--nice", "-10",
             "--record", str(out), "--json", "--details", "--overwrite")
-    assert p.returncode == 0, p.stderr
-    return json.loads(p.stdout)
+    s = json.loads(p.stdout)
+    # a run that faulted exits 1 (a loaded machine can trip the watchdog: judged below)
+    assert p.returncode == (1 if s["faults"] else 0), p.stderr
+    return s
 
 
 def _check_realtime(s: dict, out: Path) -> None:
@@ -113,8 +115,9 @@ def test_stop_on_signal_powers_off_first_and_leaves_nothing(tmp_path, how):
         if p.poll() is None:
             p.kill()
             p.wait()
-    assert p.returncode == 0, stderr
     s = json.loads(stdout)
+    # a run that faulted exits 1 (an overloaded machine can trip the watchdog)
+    assert p.returncode == (1 if s["faults"] else 0), stderr
     assert s["servo_off_confirmed"]
     assert s["faults"] == [] or overloaded(s), s["faults"]
     assert all(code == 0 for code in s["exit_codes"].values())
