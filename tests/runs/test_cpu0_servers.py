@@ -6,6 +6,8 @@ and against the plant's own currents."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -54,9 +56,23 @@ def test_cpu0_requests_and_data_dump(config, start_run, arm):
 
     # motor state: the amplifiers' currents as the plant has them
     assert ask("motor", {"request": "OPEN"})["ok"]
+    # the plant's samples around the read: within a period the current moves by the
+    # velocity servo's response to each D/A write (docs/validation.md, "One measurement"),
+    # so the read lies within what the plant showed about it, not at one sample
+    seen = []
+
+    def watch(s: float) -> None:
+        end = time.monotonic() + s
+        while time.monotonic() < end:
+            seen.append(np.asarray(run.plant_last["current"], float))
+            time.sleep(0.002)
+
+    watch(0.05)
     r = ask("motor", {"request": "READ"})
+    watch(0.05)
     plant = run.plant_last
-    np.testing.assert_allclose(r["current_A"], plant["current"], atol=0.1)
+    lo, hi = np.min(seen, axis=0), np.max(seen, axis=0)
+    assert np.all((lo - 0.1 <= r["current_A"]) & (r["current_A"] <= hi + 0.1)), (r, lo, hi)
     assert abs(plant["current"][1]) > 0.5          # joint 2 holds the arm against gravity
     np.testing.assert_allclose(r["joint_velocity_rad_s"], plant["qd"], atol=0.02)
     r = ask("motor", {"request": "LOOPREAD", "enable": True, "period_ms": 5})
