@@ -29,6 +29,13 @@ def test_cpu0_requests_and_data_dump(config, start_run, arm):
     run = start_run(config(mode="realtime", loopread=()))
     lay = run.layout
     wait_until(lambda: run.plant_last is not None and run.t_ms > 200, 30, "the plant")
+    # the controller enabled and holding (a loaded machine is slower to get there)
+    wait_until(lambda: run.plant_last["servo_powered"] or run.state is not None
+               and run.state.get("faults"), 30, "servo power on")
+    if not run.plant_last["servo_powered"]:
+        why = overloaded(run.stop())
+        if why is not None:
+            pytest.skip(f"{why}: the controller faulted before the requests")
 
     def ask(dev, msg):
         return run.ask(lay.device(dev), msg)
