@@ -20,7 +20,7 @@ from typing import Callable
 
 from planner.identify.excitation import select_excitations, write_excitation
 from planner.identify.fit import fit_measured
-from planner.identify.measured import read_measured
+from planner.identify.measured import distinct, read_measured
 from planner.identify.robot_file import write_robot_file, written_parameters
 from planner.validation.execute import execute
 from planner.validation.measurement import Scaling
@@ -76,6 +76,7 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
     if from_recordings:
         paths = [Path(p) for p in from_recordings]
         runs = [read_measured(p) for p in paths]      # each checked before fitting
+        distinct(runs)
         names = [p.stem for p in paths]
         folder = Path(folder) if folder is not None else None
         runs_wall = 0.0

@@ -3,12 +3,18 @@ CPU_0's RTI-600 samples (current monitors, divided tachometers, already
 reconstructed to the middle of each 12-bit code's interval) and CPU_2's
 cycles (the joint angles its encoders measured, servo power, the counts it
 wrote), with their time stamps. The plant's own topic (``hardware/plant``)
-and the run's settings (which name the truth) are never read here: the fit
-sees what the real robot's controller could see.
+and the run's truth are never read here: the fit sees what the real robot's
+controller could see. Of the run's metadata only what says whether the
+recording can be fitted is read: that the run closed its recording with its
+summary (a truncated or killed run's file has none), that it did not fault,
+and the controller's robot (``settings.robot``). :func:`distinct` refuses the
+same run given twice (its samples would count twice and shrink the standard
+errors).
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +23,7 @@ import numpy as np
 from station.recording.mcap_reader import read_recording
 from v15base.errors import UserError
 
-__all__ = ["MEASURED_TOPICS", "Measured", "read_measured"]
+__all__ = ["MEASURED_TOPICS", "Measured", "distinct", "read_measured"]
 
 MEASURED_TOPICS = ("cpu0/motor/data", "cpu2/state")
 
@@ -37,6 +43,43 @@ class Measured:
     def __len__(self) -> int:
         return len(self.t)
 
+    def fingerprint(self) -> str:
+        """A digest of the samples themselves (the same run in two files, or
+        copied under another name, has the same one)."""
+        h = hashlib.sha256()
+        for a in (self.t, self.q, self.current, self.omega, self.servo_on):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+
+def distinct(runs) -> None:
+    """UserError naming both files when two runs hold the same samples."""
+    seen: dict[str, str] = {}
+    for run in runs:
+        key = run.fingerprint()
+        if key in seen:
+            raise UserError(f"{run.source}: the same run as {seen[key]} (the same samples); "
+                            "a run given twice would count twice and shrink the standard errors")
+        seen[key] = run.source
+
+
+def _fittable(p: Path, rec, robot: str) -> None:
+    """The recording is a whole run of ``robot``'s controller that did not fault."""
+    if not rec.complete or "summary" not in rec.metadata:
+        why = rec.truncation.reason if rec.truncation is not None else "no summary"
+        raise UserError(f"{p}: truncated ({why}; complete up to t = "
+                        f"{(rec.end_t_ms or 0) / 1000.0:.3f} s): only a run that closed its "
+                        "recording with its summary is fitted")
+    settings = rec.metadata.get("run", {}).get("settings", {})
+    theirs = settings.get("robot") if isinstance(settings, dict) else None
+    if theirs != robot:
+        what = "names no robot" if theirs is None else f"is of robot {theirs!r}"
+        raise UserError(f"{p}: the recording {what} (run.settings.robot); this fit is of "
+                        f"robot {robot!r}")
+    faults = rec.metadata["summary"].get("faults") or []
+    if faults:
+        raise UserError(f"{p}: the run faulted ({faults[0]}): its motion is not the servo's")
+
 
 def _topic(rec, suffix: str) -> list[dict]:
     msgs = [m.decoded() for m in rec.messages if m.topic.endswith(suffix)]
@@ -44,15 +87,17 @@ def _topic(rec, suffix: str) -> list[dict]:
     return msgs
 
 
-def read_measured(path, name: str | None = None) -> Measured:
-    """The controller-side channels of a recording (UserError naming the file
-    if it has none)."""
+def read_measured(path, name: str | None = None, robot: str = "v15") -> Measured:
+    """The controller-side channels of a recording of ``robot``'s controller
+    (UserError naming the file if it has none, or is not a whole run of
+    that robot, see the module text)."""
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: no such recording")
     if p.is_dir():
         raise UserError(f"{p}: is a folder, not a recording")
     rec = read_recording(p)
+    _fittable(p, rec, robot)
     motor = _topic(rec, MEASURED_TOPICS[0])
     state = _topic(rec, MEASURED_TOPICS[1])
     if len(motor) < 10:

@@ -220,7 +220,8 @@ def _run_inprocess(sp, period_ms, cycles, truth, record, seed, faults, progress,
     topics = {k: f"{PREFIX}/{k}" for k in ("cpu2/state", "cpu0/motor/data", "hardware/plant",
                                            "cpu1/setpoint")}
     seq = dict.fromkeys(topics, 0)
-    settings = {"engine": "inprocess", "truth": truth.name, "truth_overrides": truth.overrides,
+    settings = {"engine": "inprocess", "robot": "v15", "truth": truth.name,
+                "truth_overrides": truth.overrides,
                 "setpoints": str(sp.header.get("created_by", "")), "period_ms": period_ms,
                 "seed": seed, "faults": list(faults or [])}
     writer = RecordingWriter(record, {"settings": settings}, overwrite=True)

@@ -67,8 +67,9 @@ def test_the_mismatch_truth_friction_within_5_and_mass_within_2_percent(mismatch
 
 def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_path):
     """Recordings cut down to CPU_0's A/D samples and CPU_2's cycles (no plant
-    topic, no run settings naming the truth), the truth file deleted: the
-    fit gives the same figures."""
+    topic, no run settings naming the truth: only the controller's robot and
+    the run's summary), the truth file deleted: the fit gives the same
+    figures."""
     from station.recording.mcap_reader import read_recording
     from station.recording.mcap_writer import RecordingWriter
     from planner.identify.measured import MEASURED_TOPICS
@@ -78,13 +79,14 @@ def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_p
     for rec in ident.recordings:
         src = read_recording(rec)
         dst = tmp_path / f"{rec.split('/')[-1]}"
-        w = RecordingWriter(dst)
+        w = RecordingWriter(dst, {"settings": {"robot": "v15"}})
         for m in src.messages:
             if m.topic.endswith(MEASURED_TOPICS):
                 w.write(m.topic, m.t_ms, m.seq, m.data)
-        w.close()
+        w.close({"faults": []})
         cut = read_recording(dst)
-        assert not any("plant" in t for t in cut.topics()) and "run" not in cut.metadata
+        assert not any("plant" in t for t in cut.topics())
+        assert cut.metadata["run"] == {"settings": {"robot": "v15"}}
         stripped.append(str(dst))
     saved = truth.read_text()
     truth.unlink()
@@ -139,6 +141,58 @@ def test_identify_json_has_the_issue_keys(mismatch_file, tmp_path, capsys):
     assert v15(["identify", "--from", str(tmp_path / "none.mcap"), "--out", str(out)]) == 2
     assert "no such recording" in capsys.readouterr().err
     assert v15(["identify", "--from", *ident.recordings, "--truth", "mismatch"]) == 2
+
+
+def _copy_recording(src_path, dst, settings=None, summary=None, upto=None):
+    """A recording rewritten with other run settings or summary, or cut off."""
+    from station.recording.mcap_reader import read_recording
+    from station.recording.mcap_writer import RecordingWriter
+
+    src = read_recording(src_path)
+    w = RecordingWriter(dst, {"settings": settings if settings is not None
+                              else src.metadata["run"]["settings"]})
+    for m in src.messages:
+        if m.t_ms is not None:            # (derived channels are the writer's own)
+            w.write(m.topic, m.t_ms, m.seq, m.data)
+    w.close(summary if summary is not None else src.metadata["summary"])
+    if upto is not None:
+        raw = dst.read_bytes()
+        dst.write_bytes(raw[:int(len(raw) * upto)])
+    return dst
+
+
+def test_from_refuses_what_it_cannot_fit(mismatch_file, tmp_path, capsys):
+    """--from: a truncated recording, one without its summary, one of a
+    faulted run, the same run twice (also under another name) and a
+    recording of another robot are refused in one line, exit status 2,
+    before anything is written."""
+    ident, _, _ = mismatch_file
+    recs = ident.recordings
+    settings = __import__("station.recording.mcap_reader", fromlist=["x"]).read_recording(
+        recs[0]).metadata["run"]["settings"]
+    half = _copy_recording(recs[0], tmp_path / "half.mcap", upto=0.5)
+    copy = tmp_path / "copy.mcap"
+    shutil.copy(recs[1], copy)
+    other = _copy_recording(recs[0], tmp_path / "other.mcap",
+                            settings={**settings, "robot": "three-link"})
+    nameless = _copy_recording(recs[0], tmp_path / "nameless.mcap",
+                               settings={k: v for k, v in settings.items() if k != "robot"})
+    faulted = _copy_recording(recs[0], tmp_path / "faulted.mcap",
+                              summary={"faults": ["watchdog expired"]})
+    cases = {
+        "truncated": ([str(half), *recs[1:]], "half.mcap: truncated"),
+        "the same file twice": ([*recs, recs[0]], "the same run as"),
+        "a copy": ([*recs, str(copy)], "copy.mcap: the same run as"),
+        "another robot": ([str(other), *recs[1:]], "is of robot 'three-link'"),
+        "no robot": ([str(nameless), *recs[1:]], "names no robot"),
+        "faulted": ([str(faulted), *recs[1:]], "the run faulted (watchdog expired)"),
+    }
+    out = tmp_path / "robot.toml"
+    for case, (paths, message) in cases.items():
+        assert v15(["identify", "--from", *paths, "--out", str(out)]) == 2, case
+        err = capsys.readouterr().err.strip()
+        assert message in err and len(err.splitlines()) == 1, (case, err)
+        assert not out.exists(), case
 
 
 def _drawn_truth(seed: int) -> dict:
