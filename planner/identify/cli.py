@@ -36,6 +36,7 @@ def print_identification(ident, out=None) -> None:
     p("  residual rms     " + ", ".join(f"{x * 1000:.1f}" for x in fit.residual_rms_A)
       + " mA per current monitor (the nominal model: "
       + ", ".join(f"{x * 1000:.0f}" for x in before) + " mA)")
+    p(f"  held out         {ident.held_out.verdict()}")
     for path in ident.plots:
         p(f"  plot             {path}")
     p(f"  robot file       {ident.robot_file}")
@@ -49,8 +50,9 @@ def _identify(args) -> int:
         raise UserError("--from fits recordings that exist: it takes no --truth")
     say = progress_printer(args.quiet or args.json)
     names = [n for n in (args.excitations or "").split(",") if n]
+    held = [n for n in (args.held_out or "").split(",") if n]
     ident = identify(args.truth or "nominal", args.from_, args.out, args.dir, names or None,
-                     "inprocess", args.adc_noise, args.seed, say)
+                     "inprocess", args.adc_noise, args.seed, say, held or None)
     if args.plot:
         # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
         from planner.identify.plots import identification_plots
@@ -60,12 +62,15 @@ def _identify(args) -> int:
         print(json_text(ident.as_dict()))
     else:
         print_identification(ident)
+    if not ident.fit_ok:
+        print(f"v15 identify: {ident.held_out.verdict()}", file=sys.stderr)
+        return 3
     return 0
 
 
 def register(sub) -> None:
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.identify.excitation import EXCITATIONS
+    from planner.identify.excitation import EXCITATIONS, HELD_OUT
     from planner.identify.identify import ADC_NOISE_V
 
     p = sub.add_parser(
@@ -85,9 +90,15 @@ def register(sub) -> None:
                                                 "(default out/identify-<time>/)")
     p.add_argument("--plot", metavar="DIR", help="measured against model currents, per run")
     p.add_argument("--excitations", metavar="NAME[,NAME...]",
-                   help=f"which excitations (default all: {', '.join(EXCITATIONS)})")
+                   help=f"which excitations (default all: {', '.join(EXCITATIONS)}, and "
+                        f"{', '.join(HELD_OUT)} held out)")
+    p.add_argument("--held-out", metavar="NAME", default=None,
+                   help="the run (excitation or recording name) the fit does not use: the "
+                        f"identified model predicts it (default {', '.join(HELD_OUT)})")
     p.add_argument("--adc-noise", type=float, default=ADC_NOISE_V, metavar="V",
-                   help=f"Gaussian noise on every RTI-600 conversion (default {ADC_NOISE_V} V)")
+                   help=f"Gaussian noise on every RTI-600 conversion (default {ADC_NOISE_V} V); "
+                        "with --from, the noise figure of the card that recorded them (the "
+                        "held-out run's verdict compares with it)")
     p.add_argument("--seed", type=int, default=0, help="seeds the emulator's noise")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -10,6 +10,13 @@ sign and size (its mass and mass centre). Velocity ramps are cosine blends
 (the acceleration is continuous, so derivatives of the measured motion are
 smooth).
 
+One more run is never fitted: ``three-joints`` (:class:`JointSweep`), all
+three joints moving at once between two postures at two speeds, a motion
+unlike any the fit saw (coupled inertia, Coriolis terms, link 3's gravity at
+postures between the single-joint ones). The identified model predicts its
+currents; how far it misses, against the A/D's noise, says whether the fit
+holds (:mod:`planner.identify.holdout`).
+
 >>> t, q = excitation_setpoints(EXCITATIONS["joint1"], 0.01)
 >>> q.shape[1], bool(abs(q[0] - q[-1]).max() < 1e-9)
 (3, True)
@@ -25,8 +32,8 @@ import numpy as np
 from controller.setpoint_file import write_setpoints
 from v15base.errors import UserError
 
-__all__ = ["EXCITATIONS", "Excitation", "excitation_setpoints", "select_excitations",
-           "write_excitation"]
+__all__ = ["EXCITATIONS", "HELD_OUT", "Excitation", "JointSweep", "excitation_setpoints",
+           "select_excitations", "write_excitation"]
 
 RAMP_S = 0.4        # s, cosine velocity blend at each end of a move
 HOLD_S = 0.4        # s, held between moves
@@ -46,6 +53,58 @@ class Excitation:
     high: float
     speeds: tuple[float, ...]
     description: str = ""
+    held_out = False
+
+    def setpoints(self, period: float) -> np.ndarray:
+        """(n, 3) joint setpoints every ``period``: held start, the round trips."""
+        hold = max(1, int(round(HOLD_S / period)))
+        path = [np.full(hold, self.low)]
+        for v in self.speeds:
+            top = self.low + min(self.high - self.low, v * (CRUISE_S + RAMP_S))
+            path += [_move(self.low, top, v, period), np.full(hold, top),
+                     _move(top, self.low, v, period), np.full(hold, self.low)]
+        s = np.concatenate(path)
+        q = np.tile(np.asarray(self.posture, float), (s.size, 1))
+        q[:, self.joint] = s
+        return q
+
+    def header(self) -> dict:
+        return {"name": self.name, "joint": self.joint + 1, "low": self.low, "high": self.high,
+                "speeds_rad_s": list(self.speeds), "description": self.description}
+
+
+@dataclass(frozen=True)
+class JointSweep:
+    """Every joint at once from posture ``a`` to ``b`` and back, each at its
+    cruise speed ``speeds`` (joint rad/s) times each factor of ``scales``,
+    all starting together; the joints that arrive first hold until the last
+    one does."""
+
+    name: str
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    speeds: tuple[float, float, float]
+    scales: tuple[float, ...]
+    description: str = ""
+    held_out = True
+
+    def setpoints(self, period: float) -> np.ndarray:
+        hold = max(1, int(round(HOLD_S / period)))
+        a, b = np.asarray(self.a, float), np.asarray(self.b, float)
+        path = [np.tile(a, (hold, 1))]
+        for f in self.scales:
+            for x, y in ((a, b), (b, a)):
+                moves = [_move(x[j], y[j], self.speeds[j] * f, period) for j in range(3)]
+                n = max(len(m) for m in moves)
+                path.append(np.column_stack([np.concatenate([m, np.full(n - len(m), m[-1])])
+                                             for m in moves]))
+                path.append(np.tile(y, (hold, 1)))
+        return np.vstack(path)
+
+    def header(self) -> dict:
+        return {"name": self.name, "joints": [1, 2, 3], "from": list(self.a), "to": list(self.b),
+                "speeds_rad_s": list(self.speeds), "scales": list(self.scales),
+                "held_out": True, "description": self.description}
 
 
 EXCITATIONS = {
@@ -62,6 +121,12 @@ EXCITATIONS = {
                                  (0.4, 1.2),
                                  "joint 3 alone with link 2 upright: link 3's gravity on "
                                  "joints 2 and 3 at another lever"),
+}
+# never fitted: the identified model predicts it (planner/identify/holdout.py)
+HELD_OUT = {
+    "three-joints": JointSweep("three-joints", (-0.9, -1.95, -1.3), (0.9, -1.05, 0.5),
+                               (1.0, 0.5, 1.1), (0.6, 1.0),
+                               "every joint at once between two postures, held out of the fit"),
 }
 
 
@@ -86,38 +151,30 @@ def _move(a: float, b: float, v: float, period: float) -> np.ndarray:
     return a + np.sign(b - a) * s
 
 
-def excitation_setpoints(ex: Excitation, period: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-    """(t, q) of the excitation: held start, then the round trips."""
-    hold = max(1, int(round(HOLD_S / period)))
-    path = [np.full(hold, ex.low)]
-    for v in ex.speeds:
-        top = ex.low + min(ex.high - ex.low, v * (CRUISE_S + RAMP_S))
-        path += [_move(ex.low, top, v, period), np.full(hold, top),
-                 _move(top, ex.low, v, period), np.full(hold, ex.low)]
-    s = np.concatenate(path)
-    q = np.tile(np.asarray(ex.posture, float), (s.size, 1))
-    q[:, ex.joint] = s
-    t = np.arange(s.size) * period
-    return t, q
+def excitation_setpoints(ex, period: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """(t, q) of the excitation."""
+    q = ex.setpoints(period)
+    return np.arange(len(q)) * period, q
 
 
-def select_excitations(names=None) -> list[Excitation]:
-    """The named excitations (default all), UserError for an unknown name."""
+def select_excitations(names=None) -> list:
+    """The named excitations (default all, the held-out one last), UserError
+    for an unknown name."""
+    known = {**EXCITATIONS, **HELD_OUT}
     if not names:
-        return list(EXCITATIONS.values())
+        return list(known.values())
     out = []
     for n in names:
-        if n not in EXCITATIONS:
-            raise UserError(f"excitation {n!r}: unknown (known: {', '.join(EXCITATIONS)})")
-        out.append(EXCITATIONS[n])
+        if n not in known:
+            raise UserError(f"excitation {n!r}: unknown (known: {', '.join(known)})")
+        out.append(known[n])
     return out
 
 
-def write_excitation(ex: Excitation, path, period: float = 0.01) -> Path:
+def write_excitation(ex, path, period: float = 0.01) -> Path:
     """The excitation as a setpoint file (docs/setpoint_files.md)."""
     t, q = excitation_setpoints(ex, period)
     write_setpoints(path, t, q, header={
         "robot": "v15", "period_s": period, "created_by": f"v15 identify: excitation {ex.name}",
-        "excitation": {"name": ex.name, "joint": ex.joint + 1, "low": ex.low, "high": ex.high,
-                       "speeds_rad_s": list(ex.speeds), "description": ex.description}})
+        "excitation": ex.header()})
     return Path(path)

@@ -58,7 +58,7 @@ from robot_model.parameters import inertia_matrix, load_robot
 from robot_model.pinocchio_model import build_model
 from v15base.errors import UserError
 
-__all__ = ["FRICTION_KEYS", "FitResult", "fit_measured"]
+__all__ = ["FRICTION_KEYS", "FitResult", "fit_measured", "predicted_residuals"]
 
 FRICTION_KEYS = ("tau_mu", "K_f", "K_f2")
 W_MIN = 4.0          # rad/s motor speed: the joint's motor slides
@@ -444,3 +444,22 @@ def fit_measured(runs, robot="v15", iterations: int = 8, passes: int = 2) -> Fit
     return FitResult(theta[:, 0].copy(), theta[:, 1].copy(), theta[:, 2].copy(), float(m),
                      float(cx), stderr, resid, counts, n_iter, cov,
                      tuple(getattr(r, "name", "") for r in runs), before_rms, samples)
+
+
+def predicted_residuals(fit: FitResult, run, robot="v15") -> tuple[list[np.ndarray], dict]:
+    """The fitted model's residual (A, measured minus model current) on a run
+    it was not fitted to, per current monitor, on the equations the fit
+    would have used (the same selection of sliding samples); and, for the
+    figures, the samples as :attr:`FitResult.samples` has them (one run)."""
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    arm = _Arm(robot)
+    theta = np.column_stack([fit.tau_mu, fit.K_f, fit.K_f2])
+    try:
+        eq = _equations(arm, [run], fit.mass_3, fit.com_3, theta)
+    except UserError:
+        return [np.zeros(0)] * 3, {}
+    e = (eq.lhs - eq.Y3 @ arm.pi3(fit.mass_3, fit.com_3) - eq.phi @ theta.reshape(-1)) / eq.K_m
+    measured = run.current[eq.sample, eq.joint]
+    samples = {"run": eq.run, "sample": eq.sample, "joint": eq.joint, "current_A": measured,
+               "model_after_A": measured - e}
+    return [e[eq.joint == j] for j in range(3)], samples

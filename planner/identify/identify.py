@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from planner.identify.excitation import select_excitations, write_excitation
+from planner.identify.excitation import HELD_OUT, select_excitations, write_excitation
 from planner.identify.fit import fit_measured
+from planner.identify.holdout import held_out_check
 from planner.identify.measured import distinct, read_measured
 from planner.identify.robot_file import write_robot_file, written_parameters
 from planner.validation.execute import execute
@@ -43,11 +44,18 @@ class Identification:
     truth: str | None = None
     runs_wall_s: float = 0.0
     plots: list[str] = field(default_factory=list)
+    held_out: object = None            # planner.identify.holdout.HeldOut
+    held_out_recording: str = ""
+
+    @property
+    def fit_ok(self) -> bool:
+        return bool(self.held_out.fit_ok)
 
     def as_dict(self) -> dict:
         return {"parameters": written_parameters(self.fit), "stderr": self.fit.stderr,
                 "residual_rms_A": [float(x) for x in self.fit.residual_rms_A],
                 "excitations": list(self.excitations), "runs": len(self.recordings),
+                **self.held_out.as_dict(),
                 "wall_s": round(self.wall_s, 2), "robot_file": self.robot_file}
 
 
@@ -61,12 +69,29 @@ def noise_faults(sigma_V: float, robot: str = "v15") -> list[dict]:
             for c in Scaling.for_robot(robot).channels]
 
 
+def _split(names: list[str], held_out) -> tuple[list[int], int]:
+    """Indices of the runs fitted and of the one held out (its name one of
+    ``held_out``, default the held-out excitations); UserError unless there
+    is exactly one."""
+    wanted = tuple(held_out) if held_out else tuple(HELD_OUT)
+    out = [k for k, n in enumerate(names) if n in wanted]
+    if len(out) != 1:
+        got = "none" if not out else ", ".join(names[k] for k in out)
+        raise UserError(f"held-out run: {got} of the runs is named {' or '.join(wanted)}; "
+                        "every fit is validated on exactly one run it is not fitted to "
+                        "(name it with --held-out)")
+    return [k for k in range(len(names)) if k != out[0]], out[0]
+
+
 def identify(truth="nominal", from_recordings=None, out=None, folder=None, excitations=None,
              engine: str = "inprocess", adc_noise_V: float = ADC_NOISE_V, seed: int = 0,
-             progress: Callable[[str], None] | None = None) -> Identification:
+             progress: Callable[[str], None] | None = None, held_out=None) -> Identification:
     """Identify (see the module text). ``folder`` holds the excitation files
     and recordings (default ``out/identify-<time>/``); ``out`` the robot file
-    (default ``FOLDER/robot.toml``)."""
+    (default ``FOLDER/robot.toml``). One run (``held_out``, by name: default
+    the held-out excitation ``three-joints``) is not fitted: the identified
+    model predicts it, which says whether the fit holds
+    (:mod:`planner.identify.holdout`)."""
     if engine != "inprocess":
         raise UserError(f"engine {engine!r}: the fit needs the RTI-600 sampled at the end of a "
                         "held D/A period, as the single-process runner (inprocess) samples it")
@@ -78,12 +103,14 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
         runs = [read_measured(p) for p in paths]      # each checked before fitting
         distinct(runs)
         names = [p.stem for p in paths]
+        _split(names, held_out)
         folder = Path(folder) if folder is not None else None
         runs_wall = 0.0
     else:
         truth_obj = load_truth(truth) if isinstance(truth, str) else truth
         truth_name = truth_obj.name
         chosen = select_excitations(excitations)
+        _split([ex.name for ex in chosen], held_out)
         faults = noise_faults(adc_noise_V)
         folder = Path(folder) if folder is not None else default_out("identify")
         recs = folder / "recordings"
@@ -106,14 +133,23 @@ def identify(truth="nominal", from_recordings=None, out=None, folder=None, excit
             names.append(ex.name)
             runs.append(read_measured(rec, ex.name))
         runs_wall = time.perf_counter() - t0
-    say(f"fitting {sum(len(r) for r in runs)} samples of {len(runs)} runs")
+    fitted, kept_out = _split(names, held_out)
+    all_runs = runs
+    runs = [all_runs[k] for k in fitted]
+    say(f"fitting {sum(len(r) for r in runs)} samples of {len(runs)} runs; "
+        f"{names[kept_out]} held out")
     fit = fit_measured(runs)
+    verdict = held_out_check(fit, all_runs[kept_out], adc_noise_V, all_runs, seed=seed)
+    say(verdict.verdict())
     if out is None:
         if folder is None:
             raise UserError("--from without --out: name the robot file to write (--out ROBOT.toml)")
         out = folder / "robot.toml"
     how = f"truth {truth_name}" if truth_name else "recordings"
+    fitted_names = [names[k] for k in fitted]
     robot_file = write_robot_file(fit, out, description=(
-        f"identified from {len(runs)} runs ({', '.join(names)}; {how})"))
-    return Identification(fit, str(robot_file), names, [str(p) for p in paths],
-                          time.perf_counter() - t0, truth_name, runs_wall)
+        f"identified from {len(runs)} runs ({', '.join(fitted_names)}; {how})"),
+        verdict=verdict.verdict())
+    return Identification(fit, str(robot_file), fitted_names, [str(paths[k]) for k in fitted],
+                          time.perf_counter() - t0, truth_name, runs_wall, held_out=verdict,
+                          held_out_recording=str(paths[kept_out]))

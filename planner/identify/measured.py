@@ -39,6 +39,7 @@ class Measured:
     omega: np.ndarray      # (n, 3) rad/s motor speed, tachometers
     servo_on: np.ndarray   # (n,) servo power commanded by the last cycle
     source: str = ""
+    counts: np.ndarray | None = None   # (n, 3) servo driver counts the last cycle wrote
 
     def __len__(self) -> int:
         return len(self.t)
@@ -112,6 +113,7 @@ def read_measured(path, name: str | None = None, robot: str = "v15") -> Measured
         tc = np.asarray([m["t_ms"] for m in state], float)
         qc = np.asarray([m["q"] for m in state], float).reshape(-1, 3)
         on = np.asarray([bool(m.get("servo_on")) for m in state])
+        counts = np.asarray([m["servo_counts"] for m in state], float).reshape(-1, 3)
     except (KeyError, TypeError, ValueError) as exc:
         raise UserError(f"{p}: a motor sample or control cycle lacks a field ({exc})") from None
     # samples inside the cycles' span; joint angles and servo power at the sample times
@@ -119,4 +121,4 @@ def read_measured(path, name: str | None = None, robot: str = "v15") -> Measured
     ts, cur, spd = ts[keep], cur[keep], spd[keep]
     q = np.column_stack([np.interp(ts, tc, qc[:, j]) for j in range(3)])
     last = np.clip(np.searchsorted(tc, ts, side="left") - 1, 0, len(tc) - 1)
-    return Measured(name or p.stem, ts / 1000.0, q, cur, spd, on[last], str(p))
+    return Measured(name or p.stem, ts / 1000.0, q, cur, spd, on[last], str(p), counts[last])

@@ -4,11 +4,14 @@ excitation run, the moving joint's current monitor against time, with the
 current the nominal model gives for the measured motion (before the fit) and
 the identified model's (after), at the samples the fit used (its motor
 sliding); and ``residuals.png``, the fitted residual against motor speed
-per joint.
+per joint. The held-out run gets its figure too (``currents-<name>.png``,
+the identified model's prediction of a run it was not fitted to), and every
+figure's title carries the verdict when the fit does not hold.
 """
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -29,24 +32,35 @@ def identification_plots(ident, out_dir) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     s = ident.fit.samples
     paths = []
+    held = ident.held_out
+    mark = "" if held.fit_ok else "\n" + "\n".join(textwrap.wrap(held.verdict(), 110))
     runs = [read_measured(rec, name) for name, rec in zip(ident.excitations, ident.recordings)]
-    for r, (name, run) in enumerate(zip(ident.excitations, runs)):
-        mine = s["run"] == r
+    figures = [(name, run, s, s["run"] == r, f"excitation {name}")
+               for r, (name, run) in enumerate(zip(ident.excitations, runs))]
+    if held.samples:
+        hs = dict(held.samples)
+        hs["model_before_A"] = np.full(len(hs["sample"]), np.nan)
+        figures.append((held.name, read_measured(ident.held_out_recording, held.name), hs,
+                        np.ones(len(hs["sample"]), bool), f"held-out run {held.name}"))
+    for name, run, s_run, mine, title in figures:
         if not mine.any():
             continue
-        j = int(np.bincount(s["joint"][mine], minlength=3).argmax())
-        sel = mine & (s["joint"] == j)
-        t = run.t[s["sample"][sel]] - run.t[0]
+        j = (held.worst_joint - 1 if title.startswith("held-out")
+             else int(np.bincount(s_run["joint"][mine], minlength=3).argmax()))
+        sel = mine & (s_run["joint"] == j)
+        t = run.t[s_run["sample"][sel]] - run.t[0]
         fig, ax = plt.subplots(figsize=(10, 4.2))
         ax.plot(run.t - run.t[0], run.current[:, j], color="0.55", lw=0.8,
                 label=f"measured (current monitor {j + 1})")
-        ax.plot(t, s["model_before_A"][sel], ".", ms=2.0, color="tab:red",
-                label="nominal model, measured motion")
-        ax.plot(t, s["model_after_A"][sel], ".", ms=2.0, color="tab:blue",
+        if np.isfinite(s_run["model_before_A"][sel]).any():
+            ax.plot(t, s_run["model_before_A"][sel], ".", ms=2.0, color="tab:red",
+                    label="nominal model, measured motion")
+        ax.plot(t, s_run["model_after_A"][sel], ".", ms=2.0, color="tab:blue",
                 label="identified model, measured motion")
         ax.set_xlabel("t (s)")
         ax.set_ylabel(f"motor current, joint {j + 1} (A)")
-        ax.set_title(f"excitation {name}: measured against model currents")
+        ax.set_title(f"{title}: measured against model currents{mark}", fontsize=9 if mark else 11,
+                     color="black" if not mark else "tab:red")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
         p = out / f"currents-{name}.png"
@@ -64,7 +78,8 @@ def identification_plots(ident, out_dir) -> list[Path]:
         ax.set_xlabel(f"motor speed {j + 1} (rad/s)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("residual (mA)")
-    fig.suptitle("fit residual per current monitor (every fifth equation)")
+    fig.suptitle("fit residual per current monitor (every fifth equation)" + mark,
+                 color="black" if not mark else "tab:red")
     p = out / "residuals.png"
     fig.tight_layout()
     fig.savefig(p, dpi=110)

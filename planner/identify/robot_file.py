@@ -34,8 +34,11 @@ def _rows(rows) -> str:
     return "[" + ", ".join(_arr(r) for r in rows) + "]"
 
 
-def robot_toml(fit, base: str = "v15", description: str = "") -> str:
-    """The robot file's text for a :class:`planner.identify.fit.FitResult`."""
+def robot_toml(fit, base: str = "v15", description: str = "", verdict: str = "") -> str:
+    """The robot file's text for a :class:`planner.identify.fit.FitResult`;
+    ``verdict``: the held-out run's one line (planner/identify/holdout.py),
+    written as a comment (and into the description when the fit does not
+    hold, so that whatever prints the robot's description says so)."""
     b = robot_table(base)
     mass = list(b["links"]["mass"])
     com = [list(c) for c in b["links"]["com"]]
@@ -47,8 +50,10 @@ def robot_toml(fit, base: str = "v15", description: str = "") -> str:
         "# Robot identified by `v15 identify` from the currents and motion the",
         "# controller measured (docs/identification.md). Standard error and 95 %",
         "# interval of each estimate in the comment above it.",
+        *([f"# {verdict}"] if verdict else []),
         f'base = "{base}"',
-        f'description = "{description or "identified robot"}"',
+        f'description = "{description or "identified robot"}'
+        f'{" - THE FIT DOES NOT HOLD (held-out run)" if verdict.startswith("FIT DOES NOT") else ""}"',
         "",
         "[links]",
         f"# link 3: mass {p['mass_3']:.4g} +- {se['mass_3']:.2g} kg "
@@ -75,12 +80,13 @@ def written_parameters(fit) -> dict:
     return p
 
 
-def write_robot_file(fit, path, base: str = "v15", description: str = "") -> Path:
+def write_robot_file(fit, path, base: str = "v15", description: str = "",
+                     verdict: str = "") -> Path:
     """Write the robot file (its folder is created); UserError if it cannot."""
     path = Path(path)
     text = robot_toml(fit, base, description or
                       f"identified {datetime.datetime.now().strftime('%Y-%m-%d %H:%M')} from "
-                      f"{len(fit.names)} runs ({', '.join(fit.names)})")
+                      f"{len(fit.names)} runs ({', '.join(fit.names)})", verdict)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")

@@ -87,6 +87,7 @@ class Report:
                     and self.identified_energy_J else m0)
             out.append({
                 "trajectory": p.label,
+                "key": p.key,
                 "model_energy_J": model,
                 "model_reduction_pct": _reduction(own0, model),
                 "evaluations": p.evaluations,
@@ -113,8 +114,12 @@ class Report:
                 "stopped": p.note,
             })
         if self.identification is not None:
+            ok = self.identification.fit_ok
             for row, e in zip(out, self.identified_energy_J):
                 m = row["measured_energy_J"]
+                # the identified column of every row, and the row planned on it, stand
+                # on the fit: say on each whether it holds
+                row["identified_fit_ok"] = ok
                 row["identified_model_energy_J"] = e
                 row["identified_difference_pct"] = (None if e is None or m is None or not e
                                                     else 100.0 * (m - e) / e)
@@ -140,12 +145,14 @@ class Report:
                  + (" identified model (J) | measured vs identified (%) |" if ident else ""),
                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"
                  + (" ---: | ---: |" if ident else "")]
+        bad_fit = ident and not self.identification.fit_ok
         for r in self.rows():
-            lines.append(f"| {r['trajectory']} | {f(r['model_energy_J'])} | "
+            on_fit = " (!)" if bad_fit and r["key"].endswith("-identified") else ""
+            lines.append(f"| {r['trajectory']}{on_fit} | {f(r['model_energy_J'])} | "
                          f"{f(r['model_reduction_pct'])} | {r['evaluations']} | "
                          f"{f(r['measured_energy_J'])} | {f(r['measured_reduction_pct'])} | "
                          f"{f(r['difference_pct'], '{:+.1f}')} |"
-                         + (f" {f(r['identified_model_energy_J'])} | "
+                         + (f" {f(r['identified_model_energy_J'])}{' (!)' if bad_fit else ''} | "
                             f"{f(r['identified_difference_pct'], '{:+.1f}')} |" if ident else ""))
         lines += ["", "| trajectory | final error (mrad) | settled at (s) | sampling (J) | "
                       "quantisation (J, bound) | verdict |",
@@ -178,7 +185,13 @@ class Report:
             lines += ["", f"Identified on truth {i.truth} from {len(i.recordings)} excitation "
                           f"runs ({', '.join(i.excitations)}; {i.wall_s:.1f} s): robot file "
                           f"{i.robot_file}. The identified-model column is each trajectory "
-                          "predicted on it; the last row was planned on it."]
+                          "predicted on it; the last row was planned on it. "
+                          + i.held_out.verdict() + "."]
+            if bad_fit:
+                lines += ["", "(!) The fit does not hold: the identified-model column and the "
+                              "rows planned on the identified model are built on a model that "
+                              "does not explain the robot's currents (docs/identification.md, "
+                              "\"Does the fit hold?\")."]
         return "\n".join(lines)
 
 

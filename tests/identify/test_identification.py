@@ -63,6 +63,11 @@ def test_the_mismatch_truth_friction_within_5_and_mass_within_2_percent(mismatch
     # the fit explains the currents: residuals near the converter's noise
     assert max(ident.fit.residual_rms_A) < 0.1 < min(ident.fit.before_rms_A)
     assert ident.excitations == ["joint1", "joint2", "joint3", "joint3-upright"]
+    # the held-out run, all joints at once, is predicted within the A/D noise
+    held = ident.held_out
+    assert ident.fit_ok and held.name == "three-joints" and held.equations.min() > 500
+    assert max(held.ratio) < 2.0, held.verdict()
+    np.testing.assert_allclose(held.amplifier_gain, 1.0, atol=0.01)
 
 
 def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_path):
@@ -76,7 +81,7 @@ def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_p
 
     ident, truth, _ = mismatch_file
     stripped = []
-    for rec in ident.recordings:
+    for rec in [*ident.recordings, ident.held_out_recording]:
         src = read_recording(rec)
         dst = tmp_path / f"{rec.split('/')[-1]}"
         w = RecordingWriter(dst, {"settings": {"robot": "v15"}})
@@ -97,6 +102,7 @@ def test_the_fit_sees_only_the_recorded_controller_channels(mismatch_file, tmp_p
     assert again.truth is None
     assert again.as_dict()["parameters"] == ident.as_dict()["parameters"]
     assert again.fit.stderr == ident.fit.stderr
+    assert again.held_out.verdict() == ident.held_out.verdict()
 
 
 def test_the_robot_file_is_read_like_a_robot_of_robots_toml(mismatch_file, tmp_path, capsys):
@@ -130,10 +136,13 @@ def test_the_robot_file_is_read_like_a_robot_of_robots_toml(mismatch_file, tmp_p
 def test_identify_json_has_the_issue_keys(mismatch_file, tmp_path, capsys):
     ident, _, _ = mismatch_file
     out = tmp_path / "r.toml"
-    assert v15(["identify", "--from", *ident.recordings, "--out", str(out), "--json"]) == 0
+    recs = [*ident.recordings, ident.held_out_recording]
+    assert v15(["identify", "--from", *recs, "--out", str(out), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert set(d) == {"parameters", "stderr", "residual_rms_A", "excitations", "runs",
-                      "wall_s", "robot_file"}
+                      "fit_ok", "worst_joint", "ratio", "held_out", "wall_s", "robot_file"}
+    assert d["fit_ok"] is True and d["worst_joint"] in (1, 2, 3) and d["ratio"] < 2.0
+    assert d["held_out"]["run"] == "three-joints" and len(d["held_out"]["ratio"]) == 3
     assert set(d["parameters"]) == set(d["stderr"]) == {"tau_mu", "K_f", "K_f2", "mass_3",
                                                         "com_3"}
     assert all(len(d["parameters"][k]) == 3 for k in KEYS) and len(d["residual_rms_A"]) == 3
@@ -141,6 +150,17 @@ def test_identify_json_has_the_issue_keys(mismatch_file, tmp_path, capsys):
     assert v15(["identify", "--from", str(tmp_path / "none.mcap"), "--out", str(out)]) == 2
     assert "no such recording" in capsys.readouterr().err
     assert v15(["identify", "--from", *ident.recordings, "--truth", "mismatch"]) == 2
+    # every fit is validated on a run it is not fitted to
+    assert v15(["identify", "--from", *ident.recordings, "--out", str(tmp_path / "x.toml")]) == 2
+    assert "held-out run: none of the runs" in capsys.readouterr().err
+    # a held-out run that moves one joint validates nothing of the others
+    assert v15(["identify", "--from", *recs, "--held-out", "joint3-upright",
+                "--out", str(tmp_path / "y.toml"), "--json"]) == 3
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    assert d["held_out"]["run"] == "joint3-upright" and d["fit_ok"] is False
+    assert d["held_out"]["equations"][:2] == [0, 0] and "joint3-upright" not in d["excitations"]
+    assert "fit not validated" in cap.err and "joint 1, 2" in cap.err
 
 
 def _copy_recording(src_path, dst, settings=None, summary=None, upto=None):
@@ -167,7 +187,7 @@ def test_from_refuses_what_it_cannot_fit(mismatch_file, tmp_path, capsys):
     recording of another robot are refused in one line, exit status 2,
     before anything is written."""
     ident, _, _ = mismatch_file
-    recs = ident.recordings
+    recs = [*ident.recordings, ident.held_out_recording]
     settings = __import__("station.recording.mcap_reader", fromlist=["x"]).read_recording(
         recs[0]).metadata["run"]["settings"]
     half = _copy_recording(recs[0], tmp_path / "half.mcap", upto=0.5)
@@ -181,6 +201,8 @@ def test_from_refuses_what_it_cannot_fit(mismatch_file, tmp_path, capsys):
                               summary={"faults": ["watchdog expired"]})
     cases = {
         "truncated": ([str(half), *recs[1:]], "half.mcap: truncated"),
+        "the held-out run truncated": ([*recs[:-1], str(_copy_recording(
+            recs[-1], tmp_path / "three-joints.mcap", upto=0.5))], "three-joints.mcap: truncated"),
         "the same file twice": ([*recs, recs[0]], "the same run as"),
         "a copy": ([*recs, str(copy)], "copy.mcap: the same run as"),
         "another robot": ([str(other), *recs[1:]], "is of robot 'three-link'"),
@@ -193,6 +215,33 @@ def test_from_refuses_what_it_cannot_fit(mismatch_file, tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert message in err and len(err.splitlines()) == 1, (case, err)
         assert not out.exists(), case
+
+
+OUTSIDE = {
+    # a mass centre off the link's axis (the fit takes c_y, c_z as known)
+    "com": ("[links]\ncom = [[0.0, -0.119, -0.143], [0.37, 0.0, -0.18], [-0.0314, 0.02, 0.0]]",
+            "current misses by"),
+    # an amplifier gain 5 % high (the fit takes the card's figures as known)
+    "amplifier": ("[amplifier]\nK_SF = 4.2672", "servo amplifier"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OUTSIDE))
+def test_a_truth_outside_the_fitted_structure_is_flagged(case, tmp_path, capsys):
+    """The fit says, in one line, in its JSON, in its robot file and its
+    figures, that it does not hold; exit status 3."""
+    table, words = OUTSIDE[case]
+    truth = tmp_path / "truth.toml"
+    truth.write_text(f'base = "v15"\ndescription = "{case}"\n{table}\n')
+    assert v15(["identify", "--truth", str(truth), "--dir", str(tmp_path / "run"), "--json",
+                "--quiet", "--plot", str(tmp_path / "plots")]) == 3
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    assert d["fit_ok"] is False and d["worst_joint"] in (1, 2, 3)
+    line = cap.err.strip()
+    assert len(line.splitlines()) == 1 and "FIT DOES NOT HOLD" in line and words in line
+    assert "THE FIT DOES NOT HOLD" in (tmp_path / "run" / "robot.toml").read_text()
+    assert (tmp_path / "plots" / "currents-three-joints.png").exists()
 
 
 def _drawn_truth(seed: int) -> dict:

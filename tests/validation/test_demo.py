@@ -20,11 +20,13 @@ def test_demo_writes_everything_into_one_folder(tmp_path, capsys):
     # the loop: the same trajectories on the mismatch truth, identified, replanned
     loop = report.loop
     assert loop.truth == "mismatch" and loop.identification is not None
+    assert loop.identification.fit_ok
     rows = loop.rows()
     assert [r["trajectory"] for r in rows][-1] == "phase space, identified model"
     assert [r["setpoints"] for r in rows[:4]] == [r["setpoints"] for r in report.rows()]
     for r in rows:
         assert r["measured_energy_J"] > 0 and r["identified_model_energy_J"] > 0
+        assert r["identified_fit_ok"] is True
     # the identified model predicts what the mismatch robot measures
     assert abs(rows[0]["identified_difference_pct"]) < 2.0 < rows[0]["difference_pct"]
     assert "phase space, identified model" in (out / "report-2.md").read_text()
