@@ -86,15 +86,18 @@ class JointSweep:
     speeds: tuple[float, float, float]
     scales: tuple[float, ...]
     description: str = ""
-    held_out = True
+    held_out: bool = False
 
     def setpoints(self, period: float) -> np.ndarray:
         hold = max(1, int(round(HOLD_S / period)))
         a, b = np.asarray(self.a, float), np.asarray(self.b, float)
+        if np.allclose(a, b):
+            return np.tile(a, (hold, 1))
         path = [np.tile(a, (hold, 1))]
         for f in self.scales:
             for x, y in ((a, b), (b, a)):
-                moves = [_move(x[j], y[j], self.speeds[j] * f, period) for j in range(3)]
+                moves = [_move(x[j], y[j], self.speeds[j] * f, period) if x[j] != y[j]
+                         else np.full(1, x[j]) for j in range(3)]
                 n = max(len(m) for m in moves)
                 path.append(np.column_stack([np.concatenate([m, np.full(n - len(m), m[-1])])
                                              for m in moves]))
@@ -104,7 +107,7 @@ class JointSweep:
     def header(self) -> dict:
         return {"name": self.name, "joints": [1, 2, 3], "from": list(self.a), "to": list(self.b),
                 "speeds_rad_s": list(self.speeds), "scales": list(self.scales),
-                "held_out": True, "description": self.description}
+                "held_out": self.held_out, "description": self.description}
 
 
 EXCITATIONS = {
@@ -121,12 +124,33 @@ EXCITATIONS = {
                                  (0.4, 1.2),
                                  "joint 3 alone with link 2 upright: link 3's gravity on "
                                  "joints 2 and 3 at another lever"),
+    # joint 1 at three more postures of joints 2 and 3: the inertia about the
+    # vertical axis depends on them (link 2's and 3's inertias and products)
+    "joint1-reach": Excitation("joint1-reach", 0, (0.0, -0.785, 0.0), -1.2, 1.2,
+                               (0.25, 0.7, 1.4), "joint 1 alone, the arm reaching out"),
+    "joint1-folded": Excitation("joint1-folded", 0, (0.0, -1.9, 1.2), -1.2, 1.2,
+                                (0.25, 0.7, 1.4), "joint 1 alone, link 3 folded back"),
+    "joint1-low": Excitation("joint1-low", 0, (0.0, -2.2, -1.4), -1.2, 1.2,
+                             (0.25, 0.7, 1.4), "joint 1 alone, link 2 back, link 3 down"),
+    # joints 2 and 3 together (both motors sliding: the rotor inertia of
+    # motor 3 apart from link 3's inertia about its axis), same and opposite senses
+    "joints23": JointSweep("joints23", (0.0, -2.1, -1.5), (0.0, -0.9, 0.9), (0.0, 0.6, 1.2),
+                           (0.5, 1.0, 1.5), "joints 2 and 3 together, the same sense"),
+    "joints23-counter": JointSweep("joints23-counter", (0.0, -2.1, 0.9), (0.0, -0.9, -1.5),
+                                   (0.0, 0.6, 1.2), (0.5, 1.0, 1.5),
+                                   "joints 2 and 3 together, opposite senses"),
+    # all three at once (the couplings between joint 1 and joints 2, 3)
+    "sweep-a": JointSweep("sweep-a", (-1.0, -1.1, -1.4), (1.0, -2.0, 0.6), (1.2, 0.5, 1.0),
+                          (0.6, 1.0), "every joint at once, first pair of postures"),
+    "sweep-b": JointSweep("sweep-b", (1.0, -0.6, 0.2), (-1.0, -1.6, -1.2), (1.4, 0.5, 0.8),
+                          (0.6, 1.0), "every joint at once, second pair of postures"),
 }
 # never fitted: the identified model predicts it (planner/identify/holdout.py)
 HELD_OUT = {
     "three-joints": JointSweep("three-joints", (-0.9, -1.95, -1.3), (0.9, -1.05, 0.5),
                                (1.0, 0.5, 1.1), (0.6, 1.0),
-                               "every joint at once between two postures, held out of the fit"),
+                               "every joint at once between two postures, held out of the fit",
+                               held_out=True),
 }
 
 

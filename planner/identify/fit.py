@@ -1,25 +1,28 @@
-"""The fit: friction of the three drives and link 3's mass and mass centre
-from the measured currents and motion.
+"""The fit: every identifiable parameter of the arm and its drives from the
+measured currents and motion.
 
-Per joint j and RTI-600 sample k, the motor shaft's torque balance
+Per motor j and RTI-600 sample k, the motor shaft's torque balance
 (plant.md, "Drives")::
 
-    K_m i_j = J_a,j dw_j/dt + [T^T tau(q, qd, qdd)]_j + tau_mu,j sgn w_j
-              + K_f,j w_j + K_f2,j w_j^2 sgn w_j
+    K_m,j i_j = J_a,j dw_j/dt + [T^T tau(q, qd, qdd)]_j + tau_mu,j sgn w_j
+                + K_f,j w_j + K_f2,j w_j^2 sgn w_j
 
 with i the current monitor, w the tachometer's motor speed, q the encoders'
 joint angles, qd = T w and qdd = T dw/dt (T the motor-to-joint matrix), and
-tau the mechanism's inverse dynamics (pinocchio's joint torque regressor: tau
-= Y(q, qd, qdd) pi, linear in every link's ten inertial parameters). Links 1
-and 2, the rotor inertias and K_m are the nominal model's (taken as known,
-as the original did); link 3's parameters are those of mass m and mass centre
-(c_x, nominal c_y, c_z) with the nominal inertia about the mass centre.
+tau the mechanism's inverse dynamics, linear in every link's ten inertial
+parameters (pinocchio's joint torque regressor). Known: K_m (a drive's
+whole torque balance scales with it: no current and motion can tell it from
+the mechanism's parameters), the transmission, the amplifier cards'
+figures, the kinematics and gravity. Estimated: the 25 base parameters of
+:mod:`planner.identify.base_parameters` (every link's inertial parameters,
+the rotor inertias and the friction of either model, in the combinations
+the motors can tell), then the physically consistent standard parameters
+nearest them (:func:`consistent`) for the robot file.
 
-- **Linear** in the friction figures and, through the regressor, in m and
-  m c_x (the m c_x^2 of the parallel-axis theorem aside): the first solution
-  is linear least squares; Gauss-Newton on (friction, m, c_x) then refines it
-  (a few steps; the friction part stays linear); the equations are then
-  built again with the estimate and solved once more.
+- **Linear.** The balance is linear in the base parameters: weighted least
+  squares, iterated with Huber's weights; the equations are then built again
+  with the estimate (the accelerations below depend on it) and solved once
+  more.
 - **The acceleration a sample sees**: the sample ends a period in which the
   D/A voltage was held and the velocity servo settled within milliseconds;
   dw/dt is that first-order system's at the period's end
@@ -38,13 +41,10 @@ as the original did); link 3's parameters are those of mass m and mass centre
   (the servo's transients), so the covariance is the
   heteroscedasticity- and autocorrelation-consistent one (Newey-West, lag
   ``HAC_LAG`` samples, within each run and joint) or the cluster-robust one
-  (each move of a joint a cluster), whichever is larger per parameter; to it
-  adds a floor of ``MODEL_REL`` of the estimate (``COM_FLOOR_M`` for the
-  mass centre) for what the residuals cannot show (the fit's model of a
-  period, the data the amplifier's limit leaves at high speed: on drawn
-  truths the estimates were off by up to 1.2 % in a viscous figure and
-  0.3 % in the mass while the statistical errors were a third of that).
-  95 % intervals are estimate +- 1.96 standard errors.
+  (each move of a joint a cluster), whichever is larger per parameter. No
+  floor. 95 % intervals are estimate +- 1.96 standard errors.
+- **Condition number** of the weighted regressor, its columns scaled to unit
+  length: how well the excitations separate the base parameters.
 """
 
 from __future__ import annotations
@@ -53,12 +53,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+import scipy.optimize
+import scipy.signal
 
-from robot_model.parameters import inertia_matrix, load_robot
+from planner.identify.base_parameters import (BaseStructure, base_structure, motor_regressor,
+                                              standard_vector)
+from robot_model.parameters import load_robot
 from robot_model.pinocchio_model import build_model
 from v15base.errors import UserError
 
-__all__ = ["FRICTION_KEYS", "FitResult", "fit_measured", "predicted_residuals"]
+__all__ = ["FRICTION_KEYS", "FitResult", "consistent", "end_of_period_acceleration",
+           "fit_measured", "predicted_residuals", "physical"]
 
 FRICTION_KEYS = ("tau_mu", "K_f", "K_f2")
 W_MIN = 4.0          # rad/s motor speed: the joint's motor slides
@@ -67,78 +72,149 @@ GAP = 5              # samples: a longer gap between equations starts the next m
 W_MOVING = 0.5       # rad/s: a motor this fast is in the servo's hands, not stuck
 CLIP_MARGIN_A = 1.5  # A below the amplifier's limit
 HUBER_K = 2.5        # residual spreads
-MODEL_REL = 5.0e-3   # systematic floor of every standard error, relative to the estimate
-COM_FLOOR_M = 1.0e-4  # ... and of the mass centre's, absolute (it may be near 0)
+SMOOTH = 9           # samples of the tachometers' local polynomial (the speed change)
+SMOOTH_ORDER = 3     # its degree
 Z95 = 1.959963984540054
+# the prior of the physically consistent standard parameters, relative to
+# the nominal robot's: it decides only what the currents cannot tell
+# (docs/identification.md): links 1 and 2 and the rotors as the nominal
+# robot's (as the original took them), link 3 free
+PRIOR_REL = {"link1": 0.01, "link2": 0.01, "link3": 1.0, "J_a": 0.01}
+INERTIAL = 33        # standard parameters of links and rotors; then the friction
+
+
+def physical(theta: np.ndarray) -> dict:
+    """Standard parameters as robots.toml writes them: per link mass, mass
+    centre, inertia about it [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]; J_a; friction."""
+    mass, com, inertia = [], [], []
+    for L in range(3):
+        pi = np.asarray(theta[10 * L:10 * L + 10], float)
+        m = float(pi[0])
+        c = pi[1:4] / m if m > 0 else np.zeros(3)
+        I0 = np.array([[pi[4], pi[5], pi[7]], [pi[5], pi[6], pi[8]], [pi[7], pi[8], pi[9]]])
+        Ic = I0 - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        mass.append(m)
+        com.append(c.tolist())
+        inertia.append([Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]])
+    f = np.asarray(theta[33:42], float).reshape(3, 3)
+    return {"mass": mass, "com": com, "inertia": inertia,
+            "J_a": [float(x) for x in theta[30:33]],
+            "tau_mu": f[:, 0].tolist(), "K_f": f[:, 1].tolist(), "K_f2": f[:, 2].tolist()}
 
 
 @dataclass
 class FitResult:
-    """Estimates (friction (3, 3) rows tau_mu, K_f, K_f2 per joint; mass_3;
-    com_3 along link 3) with standard errors, the residual per current
-    monitor, how many equations each joint contributed."""
+    """The base parameters with their covariance; the physically consistent
+    standard parameters nearest them (``theta``, 42: links, rotors,
+    friction); the residual per current monitor; how many equations each
+    joint contributed."""
 
-    tau_mu: np.ndarray
-    K_f: np.ndarray
-    K_f2: np.ndarray
-    mass_3: float
-    com_3: float
-    stderr: dict
-    residual_rms_A: np.ndarray
-    equations: np.ndarray                # per joint
-    iterations: int
-    covariance: np.ndarray = field(repr=False, default=None)
+    structure: BaseStructure
+    beta: np.ndarray
+    covariance: np.ndarray = field(repr=False)
+    theta: np.ndarray = field(repr=False)
+    theta_se: np.ndarray = field(repr=False)
+    residual_rms_A: np.ndarray = None
+    equations: np.ndarray = None              # per joint
+    iterations: int = 0
+    condition_number: float = float("nan")
+    misfit: float = 0.0                        # of the consistent set, in standard errors (rms)
     names: tuple[str, ...] = ()
-    before_rms_A: np.ndarray | None = None   # the nominal model's residual, same equations
+    before_rms_A: np.ndarray | None = None     # the nominal model's residual, same equations
     # per equation: run, sample, joint, measured current, the nominal model's
     # and the fitted model's current (A) - for the figures
     samples: dict = field(default_factory=dict, repr=False)
 
-    def parameters(self) -> dict:
-        return {"tau_mu": self.tau_mu.tolist(), "K_f": self.K_f.tolist(),
-                "K_f2": self.K_f2.tolist(), "mass_3": float(self.mass_3),
-                "com_3": float(self.com_3)}
+    @property
+    def beta_se(self) -> np.ndarray:
+        return np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
 
-    def interval(self, key: str):
-        v = np.asarray(self.parameters()[key], float)
-        s = np.asarray(self.stderr[key], float)
-        return v - Z95 * s, v + Z95 * s
+    @property
+    def mass_3(self) -> float:
+        return float(physical(self.theta)["mass"][2])
+
+    @property
+    def com_3(self) -> float:
+        return float(physical(self.theta)["com"][2][0])
+
+    @property
+    def tau_mu(self) -> np.ndarray:
+        return np.asarray(self.theta[33:42]).reshape(3, 3)[:, 0]
+
+    def parameters(self) -> dict:
+        p = physical(self.theta)
+        p["mass_3"] = p["mass"][2]
+        p["com_3"] = p["com"][2][0]
+        return p
+
+    @property
+    def stderr(self) -> dict:
+        """Standard errors of :meth:`parameters` (through the consistent
+        set: a value the currents cannot tell has its prior's)."""
+        return _physical_se(self.theta, self.theta_se_matrix)
+
+    theta_se_matrix: np.ndarray = field(default=None, repr=False)   # (42, 42) covariance
+
+    def base_parameters(self) -> list[dict]:
+        se = self.beta_se
+        return [{"name": n, "value": float(v), "stderr": float(s)}
+                for n, v, s in zip(self.structure.base_names(), self.beta, se)]
+
+    def interval(self, k: int):
+        """95 % interval of base parameter k."""
+        return self.beta[k] - Z95 * self.beta_se[k], self.beta[k] + Z95 * self.beta_se[k]
+
+
+def _physical_se(theta: np.ndarray, cov: np.ndarray | None) -> dict:
+    """Standard errors of :func:`physical`'s figures by the delta method."""
+    if cov is None:
+        cov = np.zeros((42, 42))
+    base = physical(theta)
+    flat0 = _flatten(base)
+    J = np.zeros((len(flat0), 42))
+    for k in range(42):
+        h = 1e-6 * max(1.0, abs(theta[k]))
+        t = theta.copy()
+        t[k] += h
+        J[:, k] = (_flatten(physical(t)) - flat0) / h
+    se = np.sqrt(np.maximum(np.einsum("ik,kl,il->i", J, cov, J), 0.0))
+    out, i = {}, 0
+    for key, value in base.items():
+        shape = np.shape(value)
+        n = int(np.prod(shape)) if shape else 1
+        out[key] = se[i:i + n].reshape(shape).tolist() if shape else float(se[i])
+        i += n
+    out["mass_3"] = out["mass"][2]
+    out["com_3"] = out["com"][2][0]
+    return out
+
+
+def _flatten(p: dict) -> np.ndarray:
+    return np.concatenate([np.asarray(v, float).reshape(-1) for v in p.values()])
 
 
 class _Arm:
-    """The known part of the model: pinocchio arm of the nominal robot."""
+    """What the fit takes as known: the nominal robot's kinematics, K_m,
+    transmission and amplifier; its standard parameters as the prior."""
 
     def __init__(self, robot) -> None:
-        self.pin = pin
         self.robot = robot
         self.model = build_model(robot)
         self.data = self.model.createData()
         self.T = np.asarray(robot.drives.motor_to_joint, float)
         self.K_m = np.asarray(robot.drives.K_m, float)
-        self.J_a = np.asarray(robot.drives.J_a, float)
-        links = robot.links
-        self.pi12 = np.concatenate([self.model.inertias[j + 1].toDynamicParameters()
-                                    for j in range(2)])
-        self.com3 = np.asarray(links.com[2], float)
-
-        self.I3 = inertia_matrix(links.inertia[2])
-        self.mass3 = float(links.mass[2])
         self.servo_gain = _servo_gain(robot)
         self.i_max = float(robot.drives.i_max)
+        self.structure = base_structure(robot.name) if robot.name else base_structure(robot)
+        self.nominal = standard_vector(robot)
 
-    def pi3(self, m: float, cx: float) -> np.ndarray:
-        c = self.com3.copy()
-        c[0] = cx
-        return self.pin.Inertia(float(m), c, self.I3).toDynamicParameters()
-
-    def regressors(self, q, qd, qdd) -> np.ndarray:
-        """(n, 3, 30) motor-side regressors T^T Y."""
-        n = len(q)
-        out = np.empty((n, 3, 30))
-        for k in range(n):
-            Y = self.pin.computeJointTorqueRegressor(self.model, self.data, q[k], qd[k], qdd[k])
-            out[k] = self.T.T @ Y
-        return out
+    def model_with(self, theta: np.ndarray):
+        """A pinocchio model of the arm with the links of ``theta``."""
+        model = build_model(self.robot)
+        for L in range(3):
+            model.inertias[L + 1] = pin.Inertia.FromDynamicParameters(
+                np.asarray(theta[10 * L:10 * L + 10], float))
+        return model
 
 
 def _servo_gain(robot) -> np.ndarray:
@@ -214,113 +290,11 @@ def _sliding(omega: np.ndarray, on: np.ndarray, current: np.ndarray, i_max: floa
     return ok
 
 
-@dataclass
-class _Equations:
-    lhs: np.ndarray          # K_m i - J_a dw - known part of T^T tau   (N,)
-    Y3: np.ndarray           # (N, 10) link 3's motor-side regressor rows
-    phi: np.ndarray          # (N, 9) friction regressors in their joint's columns
-    joint: np.ndarray        # (N,)
-    group: np.ndarray        # (N,) run * 3 + joint (for the correlation)
-    K_m: np.ndarray          # (N,) to turn torque into current
-    run: np.ndarray          # (N,) run index
-    sample: np.ndarray       # (N,) sample index in its run
-
-
-def _accelerations(arm: "_Arm", run, m3: float, c3: float, friction: np.ndarray) -> np.ndarray:
-    """(n, 3) end-of-period motor accelerations of a run (stuck motors: 0),
-    :func:`end_of_period_acceleration` for every sample, batched by the set
-    of motors moving."""
-    pin = arm.pin
-    model = arm.model.copy() if hasattr(arm.model, "copy") else arm.model
-    c = arm.com3.copy()
-    c[0] = c3
-    model.inertias[3] = pin.Inertia(float(m3), c, arm.I3)
-    data = model.createData()
-    n = len(run)
-    acc = np.zeros((n, 3))
-    if n < 2:
-        return acc
-    w = run.omega
-    moving = (np.abs(w[1:]) > W_MOVING) | (np.abs(w[:-1]) > W_MOVING)
-    moving &= run.servo_on[1:, None]
-    ks = np.flatnonzero(moving.any(axis=1)) + 1
-    if not len(ks):
-        return acc
-    M = np.array([pin.crba(model, data, run.q[k]) for k in ks])
-    M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
-    T = arm.T
-    Mm = np.einsum("ai,nab,bj->nij", T, M, T) + np.diag(arm.J_a)
-    # the load's change over a period: gravity on the motor shafts as the arm turns
-    grav = np.array([pin.computeGeneralizedGravity(model, data, q) for q in run.q]) @ T
-    h = np.diff(run.t)[ks - 1]
-    rate = (grav[ks] - grav[ks - 1]) / h[:, None]
-    D = arm.servo_gain + friction[:, 1] + 2.0 * friction[:, 2] * np.abs(w[ks])
-    dw = w[ks] - w[ks - 1]
-    masks = moving[ks - 1]
-    for mask in np.unique(masks, axis=0):
-        rows = np.flatnonzero((masks == mask).all(axis=1))
-        idx = np.flatnonzero(mask)
-        sub = np.ix_(rows, idx, idx)
-        d = np.sqrt(D[np.ix_(rows, idx)])                       # (r, m)
-        S = d[:, :, None] * np.linalg.inv(Mm[sub]) * d[:, None, :]
-        lam, V = np.linalg.eigh(0.5 * (S + np.swapaxes(S, 1, 2)))
-        g = lam / np.expm1(lam * h[rows, None])
-        Gs = np.einsum("rik,rk,rjk->rij", V, g, V)
-        a = np.einsum("rij,rj->ri", Gs, d * dw[np.ix_(rows, idx)]) / d
-        u = -rate[np.ix_(rows, idx)] / D[np.ix_(rows, idx)]
-        a += u - h[rows, None] * np.einsum("rij,rj->ri", Gs, d * u) / d
-        acc[ks[rows][:, None], idx[None, :]] = a
-    return acc
-
-
-def _equations(arm: "_Arm", runs, m3: float, c3: float, friction: np.ndarray) -> _Equations:
-    lhs, Y3, phi, joint, group, km, run_i, sample = [], [], [], [], [], [], [], []
-    for r, run in enumerate(runs):
-        if len(run) < 3:
-            continue
-        ok = _sliding(run.omega, run.servo_on, run.current, arm.i_max,
-                      arm.servo_gain / arm.K_m)
-        rows = np.flatnonzero(ok.any(axis=1))
-        if not len(rows):
-            continue
-        wd = _accelerations(arm, run, m3, c3, friction)
-        w = run.omega
-        qd = w[rows] @ arm.T.T
-        qdd = wd[rows] @ arm.T.T
-        Ym = arm.regressors(run.q[rows], qd, qdd)
-        for j in range(3):
-            sel = ok[rows, j]
-            if not sel.any():
-                continue
-            k = rows[sel]
-            Yj = Ym[sel, j, :]
-            known = Yj[:, :20] @ arm.pi12
-            lhs.append(arm.K_m[j] * run.current[k, j] - arm.J_a[j] * wd[k, j] - known)
-            Y3.append(Yj[:, 20:])
-            s = np.sign(w[k, j])
-            f = np.zeros((len(k), 9))
-            f[:, 3 * j] = s
-            f[:, 3 * j + 1] = w[k, j]
-            f[:, 3 * j + 2] = w[k, j] ** 2 * s
-            phi.append(f)
-            joint.append(np.full(len(k), j))
-            group.append(np.full(len(k), 3 * r + j))
-            km.append(np.full(len(k), arm.K_m[j]))
-            run_i.append(np.full(len(k), r))
-            sample.append(k)
-    if not lhs:
-        raise UserError("no sample in which a motor slides: nothing to fit (the recordings "
-                        "hold no motion)")
-    return _Equations(np.concatenate(lhs), np.vstack(Y3), np.vstack(phi),
-                      np.concatenate(joint), np.concatenate(group), np.concatenate(km),
-                      np.concatenate(run_i), np.concatenate(sample))
-
-
-def _clusters(eq: "_Equations") -> np.ndarray:
+def _clusters(eq: "_Samples") -> np.ndarray:
     """Cluster id per equation: one move of one joint (a run of consecutive
     samples of one joint's equations; a gap of more than GAP samples starts
     the next)."""
-    new = np.ones(len(eq.lhs), bool)
+    new = np.ones(len(eq.y), bool)
     new[1:] = (eq.group[1:] != eq.group[:-1]) | (np.diff(eq.sample) > GAP)
     return np.cumsum(new)
 
@@ -345,105 +319,337 @@ def _hac(X: np.ndarray, e: np.ndarray, group: np.ndarray) -> np.ndarray:
     return S
 
 
-def _solve(eq: _Equations, arm: "_Arm", m: float, cx: float, theta_f: np.ndarray,
-           iterations: int):
-    """Gauss-Newton on (friction, m, c_x) from the given start (the first step
-    is the linear least-squares solution), per-joint and Huber weights."""
 
-    def parts(m, cx):
-        eps = 1e-4
-        base = eq.Y3 @ arm.pi3(m, cx)
-        d_m = eq.Y3 @ (arm.pi3(1.0, cx) - arm.pi3(0.0, cx))
-        d_c = eq.Y3 @ ((arm.pi3(m, cx + eps) - arm.pi3(m, cx - eps)) / (2 * eps))
-        return base, d_m, d_c
 
-    theta_f = theta_f.copy()
-    weights = np.ones(len(eq.lhs))
+def _speed_change(run) -> np.ndarray:
+    """(n, 3) the motor speed's change over the period before each sample,
+    from the tachometers smoothed by a local quadratic (Savitzky-Golay, window
+    ``SMOOTH`` samples): the raw difference of two noisy readings would put
+    the tachometer's noise into the acceleration's regressor and bias every
+    inertia low (errors in the variables: 2-8 % at 3 mV). A sample whose
+    window reaches a stuck motor or a servo-power change takes the raw
+    difference."""
+    w = run.omega
+    n = len(w)
+    raw = np.zeros_like(w)
+    raw[1:] = np.diff(w, axis=0)
+    if n < SMOOTH:
+        return raw
+    h = float(np.median(np.diff(run.t)))
+    rate = scipy.signal.savgol_filter(w, SMOOTH, SMOOTH_ORDER, deriv=1, delta=h, axis=0,
+                                      mode="interp")
+    out = raw.copy()
+    out[1:] = 0.5 * (rate[1:] + rate[:-1]) * h
+    return out
+
+
+class _Samples:
+    """The equations of a set of runs with everything that does not depend
+    on the parameters computed once: at every sample with a motor moving,
+    the regressor rows (independent columns) of the gravity, of each column
+    of the motor-side mass matrix, and of the velocity terms and friction at
+    the measured speed; the speed change over the period before it. The
+    model's torque at a sample is then, for base parameters beta,
+
+        Mm(beta) a(beta) + V beta,   a = end-of-period acceleration
+
+    with Mm = [M_k beta]_k and the load's rate from the gravity rows at this
+    sample and the one before: a function of beta alone, evaluated in a few
+    array operations (:meth:`torque`)."""
+
+    def __init__(self, arm: _Arm, runs) -> None:
+        st = arm.structure
+        ind = st.independent
+        self.arm = arm
+        # the base columns of the friction slope d(friction)/d(omega)
+        col = {st.names[c]: i for i, c in enumerate(ind)}
+        self.kf = np.array([col[f"K_f{j + 1}"] for j in range(3)])
+        self.kf2 = np.array([col[f"K_f2{j + 1}"] for j in range(3)])
+        y, joint, group, km, run_i, sample, where = [], [], [], [], [], [], []
+        G, Gp, Mk, V, dw, h, w_now, masks = [], [], [], [], [], [], [], []
+        n_s = 0
+        model, data, T = arm.model, arm.data, arm.T
+        zero = np.zeros(3)
+        E = np.eye(3)
+
+        def reg(q, qd, qdd, wd, w):
+            return motor_regressor(model, data, T, q, qd, qdd, wd, w)[:, ind]
+
+        for r, run in enumerate(runs):
+            if len(run) < 3:
+                continue
+            ok = _sliding(run.omega, run.servo_on, run.current, arm.i_max,
+                          arm.servo_gain / arm.K_m)
+            rows = np.flatnonzero(ok.any(axis=1))
+            if not len(rows):
+                continue
+            w = run.omega
+            dw_run = _speed_change(run)
+            moving = np.zeros((len(run), 3), bool)
+            moving[1:] = (np.abs(w[1:]) > W_MOVING) | (np.abs(w[:-1]) > W_MOVING)
+            moving[1:] &= run.servo_on[1:, None]
+            for k in rows:
+                g_now = reg(run.q[k], zero, zero, zero, zero)
+                G.append(g_now)
+                Gp.append(reg(run.q[k - 1], zero, zero, zero, zero) if k > 0 else g_now)
+                Mk.append(np.stack([reg(run.q[k], zero, T @ E[c], E[c], zero) - g_now
+                                    for c in range(3)], axis=1))        # (3 rows, 3 cols, p)
+                V.append(reg(run.q[k], T @ w[k], zero, zero, w[k]))
+                dw.append(dw_run[k])
+                h.append(run.t[k] - run.t[k - 1] if k > 0 else 0.01)
+                w_now.append(w[k])
+                masks.append(moving[k] if k > 0 else np.zeros(3, bool))
+            for j in range(3):
+                sel = ok[rows, j]
+                if not sel.any():
+                    continue
+                k = rows[sel]
+                y.append(arm.K_m[j] * run.current[k, j])
+                joint.append(np.full(len(k), j))
+                group.append(np.full(len(k), 3 * r + j))
+                km.append(np.full(len(k), arm.K_m[j]))
+                run_i.append(np.full(len(k), r))
+                sample.append(k)
+                where.append(n_s + np.flatnonzero(sel))
+            n_s += len(rows)
+        if not y:
+            raise UserError("no sample in which a motor slides: nothing to fit (the recordings "
+                            "hold no motion)")
+        self.y = np.concatenate(y)
+        self.joint = np.concatenate(joint)
+        self.group = np.concatenate(group)
+        self.K_m = np.concatenate(km)
+        self.run = np.concatenate(run_i)
+        self.sample = np.concatenate(sample)
+        self.where = np.concatenate(where)          # equation -> sample row
+        self.G, self.Gp = np.array(G), np.array(Gp)
+        self.Mk, self.V = np.array(Mk), np.array(V)
+        self.dw, self.h, self.w = np.array(dw), np.array(h), np.array(w_now)
+        masks = np.array(masks)
+        self.groups = [(np.flatnonzero((masks == m).all(axis=1)), np.flatnonzero(m))
+                       for m in np.unique(masks, axis=0) if m.any()]
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+    def torque(self, beta: np.ndarray) -> np.ndarray:
+        """The model's motor torque of every equation (N m)."""
+        Mm = np.einsum("nijp,p->nij", self.Mk, beta)
+        Mm = 0.5 * (Mm + np.swapaxes(Mm, 1, 2))
+        rate = np.einsum("nip,p->ni", self.G - self.Gp, beta) / self.h[:, None]
+        D = (self.arm.servo_gain + beta[self.kf] + 2.0 * beta[self.kf2] * np.abs(self.w))
+        D = np.maximum(D, 1e-6)
+        acc = np.zeros_like(self.w)
+        for rows, idx in self.groups:
+            sub = np.ix_(rows, idx, idx)
+            d = np.sqrt(D[np.ix_(rows, idx)])
+            S = d[:, :, None] * np.linalg.inv(Mm[sub]) * d[:, None, :]
+            lam, Vec = np.linalg.eigh(0.5 * (S + np.swapaxes(S, 1, 2)))
+            lam = np.maximum(lam, 1e-9)
+            hh = self.h[rows, None]
+            g = lam / np.expm1(np.minimum(lam * hh, 700.0))
+            Gs = np.einsum("rik,rk,rjk->rij", Vec, g, Vec)
+            a = np.einsum("rij,rj->ri", Gs, d * self.dw[np.ix_(rows, idx)]) / d
+            u = -rate[np.ix_(rows, idx)] / D[np.ix_(rows, idx)]
+            a += u - hh * np.einsum("rij,rj->ri", Gs, d * u) / d
+            acc[rows[:, None], idx[None, :]] = a
+        tau = np.einsum("nij,nj->ni", Mm, acc) + np.einsum("nip,p->ni", self.V, beta)
+        return tau[self.where, self.joint]
+
+    def jacobian(self, beta: np.ndarray) -> np.ndarray:
+        """d torque / d beta, central differences (N, p)."""
+        J = np.empty((len(self.y), len(beta)))
+        for c in range(len(beta)):
+            step = 1e-6 * max(abs(beta[c]), 1e-6)
+            up, dn = beta.copy(), beta.copy()
+            up[c] += step
+            dn[c] -= step
+            J[:, c] = (self.torque(up) - self.torque(dn)) / (2.0 * step)
+        return J
+
+
+def _solve(eq: _Samples, beta0: np.ndarray, iterations: int):
+    """Gauss-Newton on the base parameters from ``beta0``, each step a
+    weighted least-squares solution: per-joint weights (the inverse of each
+    joint's residual spread) and Huber's."""
+    beta = beta0.copy()
+    weights = np.ones(len(eq.y))
     n_iter = 0
     for n_iter in range(1, iterations + 1):
-        base, d_m, d_c = parts(m, cx)
-        r0 = eq.lhs - base - eq.phi @ theta_f
+        e = eq.y - eq.torque(beta)
         if n_iter > 1:
             for j in range(3):
                 sel = eq.joint == j
-                s = 1.4826 * np.median(np.abs(r0[sel] - np.median(r0[sel]))) + 1e-12
-                u = np.abs(r0[sel]) / (HUBER_K * s)
+                s = 1.4826 * np.median(np.abs(e[sel] - np.median(e[sel]))) + 1e-12
+                u = np.abs(e[sel]) / (HUBER_K * s)
                 weights[sel] = np.minimum(1.0, 1.0 / np.maximum(u, 1e-12)) / s
-        X = np.column_stack([eq.phi, d_m, d_c])
-        Xw = X * weights[:, None]
-        scale = np.sqrt((Xw ** 2).sum(axis=0)) + 1e-30
-        step, *_ = np.linalg.lstsq(Xw / scale, r0 * weights, rcond=None)
+        J = eq.jacobian(beta)
+        Jw = J * weights[:, None]
+        scale = np.sqrt((Jw ** 2).sum(axis=0)) + 1e-30
+        step, *_ = np.linalg.lstsq(Jw / scale, e * weights, rcond=None)
         step /= scale
-        theta_f += step[:9]
-        m += step[9]
-        cx += step[10]
-        if n_iter > 2 and abs(step[9]) < 1e-6 * max(1.0, abs(m)) and abs(step[10]) < 1e-9:
+        beta = beta + step
+        if n_iter > 2 and np.all(np.abs(step) <= 1e-7 * (np.abs(beta) + 1e-9)):
             break
-    base, d_m, d_c = parts(m, cx)
-    e = eq.lhs - base - eq.phi @ theta_f
-    X = np.column_stack([eq.phi, d_m, d_c])
-    return m, cx, theta_f, e, X, weights, n_iter
+    e = eq.y - eq.torque(beta)
+    return beta, e, eq.jacobian(beta), weights, n_iter
 
 
-def fit_measured(runs, robot="v15", iterations: int = 8, passes: int = 2) -> FitResult:
-    """Fit the runs (:class:`planner.identify.measured.Measured`) with the
-    known part of the model from ``robot`` (the nominal one by default).
-    ``passes``: the end-of-period accelerations depend on link 3's inertia
-    and the friction slope, so the equations are rebuilt with the estimate
-    and solved again."""
-    robot = load_robot(robot) if isinstance(robot, str) else robot
-    arm = _Arm(robot)
-    m, cx = arm.mass3, float(arm.com3[0])
-    nominal_f = np.column_stack(robot.friction.active())       # (3, 3) rows per joint
-    theta = nominal_f.copy()
-    before_rms = None
-    n_iter = 0
-    for p in range(passes):
-        eq = _equations(arm, runs, m, cx, theta)
-        counts = np.bincount(eq.joint, minlength=3)
-        for j in range(3):
-            if counts[j] < 30:
-                raise UserError(f"joint {j + 1}: {counts[j]} samples with its motor sliding; "
-                                "at least 30 needed (add an excitation that moves it)")
-        if before_rms is None:
-            before = eq.lhs - eq.Y3 @ arm.pi3(m, cx) - eq.phi @ nominal_f.reshape(-1)
-            before_eq = eq
-            before_rms = np.array([np.sqrt(np.mean((before[eq.joint == j] / arm.K_m[j]) ** 2))
-                                   for j in range(3)])
-        m, cx, theta_f, e, X, weights, it = _solve(eq, arm, m, cx, theta.reshape(-1), iterations)
-        n_iter += it
-        theta = theta_f.reshape(3, 3)
-    Xw, ew = X * weights[:, None], e * weights
+def _covariance(Xb, e, weights, eq) -> tuple[np.ndarray, float]:
+    """The larger (per parameter) of the Newey-West and the cluster-robust
+    covariance; and the condition number of the weighted, column-scaled
+    regressor (the Jacobian at the estimate)."""
+    Xw, ew = Xb * weights[:, None], e * weights
     scale = np.sqrt((Xw ** 2).sum(axis=0)) + 1e-30
     Xs = Xw / scale
+    sv = np.linalg.svd(Xs, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     bread = np.linalg.pinv(Xs.T @ Xs)
     n, p = Xs.shape
-    # the larger of the two robust covariances, element by element on the diagonal
     hac = bread @ _hac(Xs, ew, eq.group) @ bread * n / max(1, n - p)
     cl = _clusters(eq)
     nc = int(cl.max())
-    clu = bread @ _cluster_meat(Xs, ew, cl) @ bread * (nc / max(1, nc - 1)) * (n - 1) / max(1, n - p)
+    clu = (bread @ _cluster_meat(Xs, ew, cl) @ bread * (nc / max(1, nc - 1))
+           * (n - 1) / max(1, n - p))
     var = np.maximum(np.diag(hac), np.diag(clu))
     d = np.sqrt(var / np.maximum(np.diag(clu), 1e-300))
     cov = clu * np.outer(d, d)          # the cluster correlations, the larger variances
-    cov = cov / np.outer(scale, scale)
-    estimate = np.concatenate([theta.reshape(-1), [m, cx]])
-    floor = MODEL_REL * np.abs(estimate)
-    floor[10] = COM_FLOOR_M
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0) + floor ** 2)
-    fse = se[:9].reshape(3, 3)
+    return cov / np.outer(scale, scale), cond
+
+
+# ------------------------------------------------------- the consistent standard parameters
+
+def _to_u(theta: np.ndarray) -> np.ndarray:
+    """Log-Cholesky coordinates of each link's pseudo-inertia (every u is a
+    physically consistent link: positive mass, inertia about the mass centre
+    positive definite and within the triangle inequalities) and the log of
+    each rotor inertia."""
+    u = []
+    for L in range(3):
+        pi = np.asarray(theta[10 * L:10 * L + 10], float)
+        m = max(float(pi[0]), 1e-6)
+        c = pi[1:4] / m
+        I0 = np.array([[pi[4], pi[5], pi[7]], [pi[5], pi[6], pi[8]], [pi[7], pi[8], pi[9]]])
+        Ic = I0 - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        Sc = 0.5 * np.trace(Ic) * np.eye(3) - Ic            # second moment about the centre
+        w, V = np.linalg.eigh(0.5 * (Sc + Sc.T))
+        Sc = (V * np.maximum(w, 1e-9 * max(1e-9, w.max()))) @ V.T
+        P = np.eye(3)[::-1]
+        S = P @ np.linalg.cholesky(P @ (Sc / m) @ P) @ P   # upper triangular, S S^T = Sc / m
+        u += [0.5 * np.log(m), np.log(S[0, 0]), np.log(S[1, 1]), np.log(S[2, 2]),
+              S[0, 1], S[0, 2], S[1, 2], *c]
+    return np.array(u + list(np.log(np.maximum(np.asarray(theta[30:33], float), 1e-12))))
+
+
+def _from_u(u: np.ndarray) -> np.ndarray:
+    theta = np.zeros(INERTIAL)
+    u = np.asarray(u, float)
+    for L in range(3):
+        a, d1, d2, d3, s12, s13, s23, cx, cy, cz = u[10 * L:10 * L + 10]
+        m = np.exp(2.0 * np.clip(a, -20.0, 20.0))
+        e = np.exp(np.clip([d1, d2, d3], -30.0, 30.0))
+        S = np.array([[e[0], s12, s13], [0.0, e[1], s23], [0.0, 0.0, e[2]]])
+        Sc = m * S @ S.T
+        Ic = np.trace(Sc) * np.eye(3) - Sc
+        c = np.array([cx, cy, cz])
+        I0 = Ic + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        theta[10 * L:10 * L + 10] = [m, *(m * c), I0[0, 0], I0[0, 1], I0[1, 1], I0[0, 2],
+                                     I0[1, 2], I0[2, 2]]
+    theta[30:33] = np.exp(np.clip(u[30:33], -40.0, 10.0))
+    return theta
+
+
+def _prior_sigma(nominal: np.ndarray) -> np.ndarray:
+    """Per standard inertial parameter, the prior's spread (PRIOR_REL of a
+    link's size: its mass, its mass times 0.1 m, its inertia's trace)."""
+    sig = np.zeros(INERTIAL)
+    for L in range(3):
+        pi = nominal[10 * L:10 * L + 10]
+        rel = PRIOR_REL[f"link{L + 1}"]
+        m = max(abs(pi[0]), 1.0)
+        tr = max(pi[4] + pi[6] + pi[9], 0.1)
+        sig[10 * L] = rel * m
+        sig[10 * L + 1:10 * L + 4] = rel * m * 0.1
+        sig[10 * L + 4:10 * L + 10] = rel * tr
+    sig[30:33] = PRIOR_REL["J_a"] * np.maximum(nominal[30:33], 1e-6)
+    return sig
+
+
+def consistent(structure: BaseStructure, beta: np.ndarray, cov: np.ndarray,
+               nominal: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """The physically consistent standard parameters (42) whose base
+    parameters are nearest ``beta`` (in its standard errors, the friction
+    taken as estimated, below zero as 0), the prior deciding what the
+    currents cannot tell; the misfit (rms, in standard errors) and the
+    inertial part's covariance through the projection (delta method)."""
+    inertial = np.array([i < INERTIAL for i in structure.independent])
+    B = np.zeros((structure.size, 42))
+    B[np.arange(structure.size), structure.independent] = 1.0
+    B[:, structure.dependent] += structure.K
+    Bi = B[inertial][:, :INERTIAL]
+    C = cov[np.ix_(inertial, inertial)]
+    w, V = np.linalg.eigh(0.5 * (C + C.T))
+    w = np.maximum(w, 1e-12 * max(w.max(), 1e-300))
+    Wh = (V / np.sqrt(w)).T                       # whitening: Wh^T Wh = C^-1
+    sig = _prior_sigma(nominal)
+    target = beta[inertial]
+
+    def residual(u, target):
+        th = _from_u(u)
+        return np.concatenate([Wh @ (Bi @ th - target), (th - nominal[:INERTIAL]) / sig])
+
+    u0 = _to_u(nominal)
+    sol = scipy.optimize.least_squares(residual, u0, args=(target,), method="trf",
+                                       x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                                       max_nfev=2000)
+    theta = np.concatenate([_from_u(sol.x), np.maximum(beta[~inertial], 0.0)])
+    misfit = float(np.sqrt(np.mean((Wh @ (Bi @ theta[:INERTIAL] - target)) ** 2)))
+    # covariance of the consistent set: the projection moved along each
+    # principal direction of the estimate's covariance
+    cov_theta = np.zeros((42, 42))
+    for k in range(len(w)):
+        step = np.sqrt(w[k]) * V[:, k]
+        moved = scipy.optimize.least_squares(residual, sol.x, args=(target + step,),
+                                             method="trf", x_scale="jac", xtol=1e-12,
+                                             ftol=1e-12, gtol=1e-12, max_nfev=500)
+        d = _from_u(moved.x) - theta[:INERTIAL]
+        cov_theta[:INERTIAL, :INERTIAL] += np.outer(d, d)
+    fric = np.flatnonzero(~inertial)
+    fcols = structure.independent[fric]
+    cov_theta[np.ix_(fcols, fcols)] = cov[np.ix_(fric, fric)]
+    return theta, misfit, cov_theta
+
+
+def fit_measured(runs, robot="v15", iterations: int = 8) -> FitResult:
+    """Fit the runs (:class:`planner.identify.measured.Measured`) with the
+    known part of the model from ``robot`` (the nominal one by default):
+    Gauss-Newton on the base parameters from the nominal robot's (the
+    end-of-period accelerations depend on the arm's inertia and the friction
+    slope: the model is not linear in them), then the physically consistent
+    standard parameters nearest the estimate."""
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    arm = _Arm(robot)
+    st = arm.structure
+    eq = _Samples(arm, runs)
+    counts = np.bincount(eq.joint, minlength=3)
+    for j in range(3):
+        if counts[j] < 30:
+            raise UserError(f"joint {j + 1}: {counts[j]} samples with its motor sliding; "
+                            "at least 30 needed (add an excitation that moves it)")
+    nominal_beta = st.base(arm.nominal)
+    before = eq.y - eq.torque(nominal_beta)
+    before_rms = np.array([np.sqrt(np.mean((before[eq.joint == j] / arm.K_m[j]) ** 2))
+                           for j in range(3)])
+    beta, e, J, weights, n_iter = _solve(eq, nominal_beta, iterations)
+    cov, cond = _covariance(J, e, weights, eq)
+    theta, misfit, cov_theta = consistent(st, beta, cov, arm.nominal)
     resid = np.array([np.sqrt(np.mean((e[eq.joint == j] / arm.K_m[j]) ** 2)) for j in range(3)])
-    stderr = {"tau_mu": fse[:, 0].tolist(), "K_f": fse[:, 1].tolist(), "K_f2": fse[:, 2].tolist(),
-              "mass_3": float(se[9]), "com_3": float(se[10])}
-    measured = np.array([runs[r].current[k, j] for r, k, j in zip(eq.run, eq.sample, eq.joint)])
-    same = len(before_eq.lhs) == len(eq.lhs)
+    measured = eq.y / eq.K_m
     samples = {"run": eq.run, "sample": eq.sample, "joint": eq.joint, "current_A": measured,
-               "model_after_A": measured - e / arm.K_m[eq.joint],
-               "model_before_A": (measured - before / arm.K_m[eq.joint]) if same
-               else np.full(len(measured), np.nan)}
-    return FitResult(theta[:, 0].copy(), theta[:, 1].copy(), theta[:, 2].copy(), float(m),
-                     float(cx), stderr, resid, counts, n_iter, cov,
-                     tuple(getattr(r, "name", "") for r in runs), before_rms, samples)
+               "model_after_A": measured - e / eq.K_m, "model_before_A": measured - before / eq.K_m}
+    return FitResult(st, beta, cov, theta, np.sqrt(np.diag(cov_theta)), resid, counts, n_iter,
+                     cond, misfit, tuple(getattr(r, "name", "") for r in runs), before_rms,
+                     samples, theta_se_matrix=cov_theta)
 
 
 def predicted_residuals(fit: FitResult, run, robot="v15") -> tuple[list[np.ndarray], dict]:
@@ -452,14 +658,12 @@ def predicted_residuals(fit: FitResult, run, robot="v15") -> tuple[list[np.ndarr
     would have used (the same selection of sliding samples); and, for the
     figures, the samples as :attr:`FitResult.samples` has them (one run)."""
     robot = load_robot(robot) if isinstance(robot, str) else robot
-    arm = _Arm(robot)
-    theta = np.column_stack([fit.tau_mu, fit.K_f, fit.K_f2])
     try:
-        eq = _equations(arm, [run], fit.mass_3, fit.com_3, theta)
+        eq = _Samples(_Arm(robot), [run])
     except UserError:
         return [np.zeros(0)] * 3, {}
-    e = (eq.lhs - eq.Y3 @ arm.pi3(fit.mass_3, fit.com_3) - eq.phi @ theta.reshape(-1)) / eq.K_m
-    measured = run.current[eq.sample, eq.joint]
+    e = (eq.y - eq.torque(fit.beta)) / eq.K_m
+    measured = eq.y / eq.K_m
     samples = {"run": eq.run, "sample": eq.sample, "joint": eq.joint, "current_A": measured,
                "model_after_A": measured - e}
     return [e[eq.joint == j] for j in range(3)], samples
