@@ -24,14 +24,18 @@ def print_identification(ident, out=None) -> None:
     src = f"truth {ident.truth}" if ident.truth else "recordings"
     p(f"identify: {len(ident.recordings)} runs ({', '.join(ident.excitations)}; {src}), "
       f"{int(fit.equations.sum())} equations, {ident.wall_s:.1f} s")
-    p("  parameter        joint 1                    joint 2                    joint 3")
+    p(f"  base parameters  {fit.structure.size} (condition number of the excitations "
+      f"{fit.condition_number:.3g}); estimate +- standard error (95 %: +- {Z95:.2f} of it)")
+    for b in fit.base_parameters():
+        p(f"    {b['name']:<64} {b['value']:>12.6g} +- {b['stderr']:.2g}")
+    p("  consistent robot (links 1 and 2 the base robot's where the currents cannot tell):")
+    p("    link masses    " + ", ".join(f"{m:.4g}" for m in par["mass"]) + " kg (link 3 +- "
+      f"{se['mass_3']:.2g})")
+    p(f"    link 3 centre  {', '.join(f'{c:.4g}' for c in par['com'][2])} m")
+    p("    rotor inertia  " + ", ".join(f"{x:.4g}" for x in par["J_a"]) + " kg m^2")
     for key, unit in (("tau_mu", "N m"), ("K_f", "N m s"), ("K_f2", "N m s^2")):
         cells = [f"{v:.4g} +- {s:.2g}" for v, s in zip(par[key], se[key])]
-        p(f"  {key:<7} {unit:<8} " + "".join(f"{c:<27}" for c in cells))
-    for key, unit in (("mass_3", "kg"), ("com_3", "m")):
-        v, s = par[key], se[key]
-        p(f"  {key:<7} {unit:<8} {v:.5g} +- {s:.2g}   (95 %: {v - Z95 * s:.5g} .. "
-          f"{v + Z95 * s:.5g})")
+        p(f"    {key:<7} {unit:<7}" + "".join(f"{c:<24}" for c in cells))
     before = fit.before_rms_A
     p("  residual rms     " + ", ".join(f"{x * 1000:.1f}" for x in fit.residual_rms_A)
       + " mA per current monitor (the nominal model: "

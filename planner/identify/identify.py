@@ -52,8 +52,12 @@ class Identification:
         return bool(self.held_out.fit_ok)
 
     def as_dict(self) -> dict:
-        return {"parameters": written_parameters(self.fit), "stderr": self.fit.stderr,
-                "residual_rms_A": [float(x) for x in self.fit.residual_rms_A],
+        fit = self.fit
+        return {"parameters": written_parameters(fit), "stderr": fit.stderr,
+                "base_parameters": fit.base_parameters(),
+                "condition_number": round(float(fit.condition_number), 3),
+                "not_identifiable": fit.structure.unidentifiable(),
+                "residual_rms_A": [float(x) for x in fit.residual_rms_A],
                 "excitations": list(self.excitations), "runs": len(self.recordings),
                 **self.held_out.as_dict(),
                 "wall_s": round(self.wall_s, 2), "robot_file": self.robot_file}

@@ -1,9 +1,9 @@
 """The identified robot as a robot file: a TOML document holding one robot
-table at its top level in robots.toml's format, ``base = "v15"`` and only the
-identified keys (link 3's mass and mass centre go in as the full ``mass`` and
-``com`` arrays of ``[links]``, the other links' entries the base robot's;
-``[friction]`` the base model's three keys, the base robot's
-``use_improved = false`` selecting them). Every component reads it as it
+table at its top level in robots.toml's format, ``base = "v15"`` and the
+identified keys: ``[links]`` mass, com and inertia of every link, ``[drives]``
+J_a, ``[friction]`` the base model's three keys (the base robot's
+``use_improved = false`` selecting them). The base parameters the fit
+estimated go in as comments. Every component reads it as it
 reads a robot of robots.toml: ``--robot FILE``, ``robot = "FILE"`` in a
 problem file, ``--truth FILE``.
 
@@ -39,36 +39,41 @@ def robot_toml(fit, base: str = "v15", description: str = "", verdict: str = "")
     ``verdict``: the held-out run's one line (planner/identify/holdout.py),
     written as a comment (and into the description when the fit does not
     hold, so that whatever prints the robot's description says so)."""
-    b = robot_table(base)
-    mass = list(b["links"]["mass"])
-    com = [list(c) for c in b["links"]["com"]]
     p = written_parameters(fit)
-    mass[2] = p["mass_3"]
-    com[2][0] = p["com_3"]
     se = fit.stderr
+    bad = verdict.startswith(("FIT DOES NOT", "fit not validated"))
     lines = [
         "# Robot identified by `v15 identify` from the currents and motion the",
-        "# controller measured (docs/identification.md). Standard error and 95 %",
-        "# interval of each estimate in the comment above it.",
+        "# controller measured (docs/identification.md): the physically consistent",
+        "# parameters nearest the estimated base parameters (listed at the end with",
+        "# their standard errors; what the currents cannot tell is the base robot's).",
         *([f"# {verdict}"] if verdict else []),
         f'base = "{base}"',
         f'description = "{description or "identified robot"}'
-        f'{" - THE FIT DOES NOT HOLD (held-out run)" if verdict.startswith("FIT DOES NOT") else ""}"',
+        f'{" - THE FIT DOES NOT HOLD (held-out run)" if bad else ""}"',
         "",
         "[links]",
         f"# link 3: mass {p['mass_3']:.4g} +- {se['mass_3']:.2g} kg "
-        f"(95 %: {p['mass_3'] - Z95 * se['mass_3']:.4g} .. {p['mass_3'] + Z95 * se['mass_3']:.4g}),",
-        f"# mass centre along the link {p['com_3']:.5g} +- {se['com_3']:.2g} m",
-        f"mass = {_arr(mass)}",
-        f"com = {_rows(com)}",
+        f"(95 %: {p['mass_3'] - Z95 * se['mass_3']:.4g} .. {p['mass_3'] + Z95 * se['mass_3']:.4g},"
+        " links 1 and 2 taken as the base robot's where the currents cannot tell them)",
+        f"mass = {_arr(p['mass'])}",
+        f"com = {_rows(p['com'])}",
+        f"inertia = {_rows(p['inertia'])}",
+        "",
+        "[drives]",
+        f"J_a = {_arr(p['J_a'])}",
         "",
         "[friction]",
     ]
     for key in ("tau_mu", "K_f", "K_f2"):
-        v, s = np.asarray(p[key]), np.asarray(se[key])
-        lines.append("# +- " + ", ".join(f"{x:.2g}" for x in s) + "; 95 %: "
-                     + ", ".join(f"{a:.4g} .. {c:.4g}" for a, c in zip(v - Z95 * s, v + Z95 * s)))
+        v, s_ = np.asarray(p[key]), np.asarray(se[key])
+        lines.append("# +- " + ", ".join(f"{x:.2g}" for x in s_) + "; 95 %: "
+                     + ", ".join(f"{a:.4g} .. {c:.4g}" for a, c in zip(v - Z95 * s_, v + Z95 * s_)))
         lines.append(f"{key} = {_arr(v)}")
+    lines += ["", f"# base parameters (condition number of the excitations: "
+                  f"{fit.condition_number:.3g}), estimate +- standard error:"]
+    lines += [f"#   {b['name']} = {b['value']:.6g} +- {b['stderr']:.2g}"
+              for b in fit.base_parameters()]
     return "\n".join(lines) + "\n"
 
 

@@ -65,6 +65,7 @@ class Report:
     robot: str | None = None               # the planning model's robot when not the problem's
     identification: object = None          # planner.identify.identify.Identification
     identified_energy_J: list = field(default_factory=list)   # per row, the identified model's
+    truth_initial_J: float | None = None   # the initial row on the truth's own model (regret rows)
 
     def model_energies(self) -> list:
         """Per row, the model energy over the executed window: the
@@ -84,7 +85,8 @@ class Report:
             d = v.as_dict() if v is not None else {}
             # a row planned on the identified model: its reduction against that model's initial
             own0 = (self.identified_energy_J[0] if p.key.endswith("-identified")
-                    and self.identified_energy_J else m0)
+                    and self.identified_energy_J else
+                    self.truth_initial_J if p.key.endswith("-truth") else m0)
             out.append({
                 "trajectory": p.label,
                 "key": p.key,
@@ -133,7 +135,18 @@ class Report:
             d["robot"] = self.robot
         if self.identification is not None:
             d["identification"] = self.identification.as_dict()
+            d["regret_pct"] = self.regret_pct()
         return d
+
+    def regret_pct(self) -> float | None:
+        """How much more the phase-space trajectory planned on the identified
+        model costs than the one planned on the truth itself, both measured
+        on the truth (percent of the latter); None without both rows."""
+        by_key = {p.key: v for p, v in zip(self.planned, self.validations)}
+        mine, best = by_key.get("phase-identified"), by_key.get("phase-truth")
+        if mine is None or best is None or not best.measured_energy_J:
+            return None
+        return 100.0 * (mine.measured_energy_J - best.measured_energy_J) / best.measured_energy_J
 
     def markdown(self) -> str:
         def f(x, fmt="{:.1f}"):
@@ -187,6 +200,12 @@ class Report:
                           f"{i.robot_file}. The identified-model column is each trajectory "
                           "predicted on it; the last row was planned on it. "
                           + i.held_out.verdict() + "."]
+            regret = self.regret_pct()
+            if regret is not None:
+                lines += ["", f"Regret of the identified plan: {regret:+.2f} % (the phase-space "
+                              "row planned on the identified model against the one planned on "
+                              "the truth itself, both measured on the truth; docs/validation.md, "
+                              "\"Regret\")."]
             if bad_fit:
                 lines += ["", "(!) The fit does not hold: the identified-model column and the "
                               "rows planned on the identified model are built on a model that "
@@ -301,11 +320,28 @@ def _identify_and_replan(report: Report, out: Path, profile: str, truth_obj, wor
     rows = plan_rows(where, profile, workers, say, False, rows=("initial", "time3", "phase"),
                      robot=ident.robot_file, tag="identified")
     phase = rows[-1]
-    execute_row(len(report.planned), phase, len(report.planned) + 1)
+    execute_row(len(report.planned), phase, len(report.planned) + 2)
     report.planned.append(phase)
     if report.profile.startswith("reused"):
         report.profile = f"reused setpoint files; the identified rows: profile {profile}"
     report.identified_energy_J.append(phase.model_energy_J)
+    # the regret: the same rows planned on the truth itself (known in
+    # emulation), executed; how much more the identified plan costs, measured
+    truth_rows = plan_rows(where, profile, workers, say, False, rows=("initial", "time3", "phase"),
+                           robot=truth_robot(truth_obj), tag="truth")
+    best = truth_rows[-1]
+    report.truth_initial_J = truth_rows[0].model_energy_J
+    execute_row(len(report.planned), best, len(report.planned) + 1)
+    report.planned.append(best)
+    report.identified_energy_J.append(predicted_energy(read_setpoints(best.setpoints),
+                                                       ident.robot_file))
+
+
+def truth_robot(truth_obj) -> str:
+    """The robot a truth plans as: a robots.toml name or the truth file."""
+    from planner.validation.truth import TRUTHS
+
+    return TRUTHS.get(truth_obj.name) or truth_obj.source
 
 
 def add_report_arguments(p) -> None:

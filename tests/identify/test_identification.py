@@ -17,7 +17,10 @@ import pytest
 from robot_model.parameters import load_robot
 from planner.identify.fit import Z95
 from planner.identify.identify import ADC_NOISE_V, identify
+from planner.identify.base_parameters import standard_vector
+from planner.identify.drawn_truth import drawn_truth, truth_text
 from planner.identify.robot_file import truth_toml
+from planner.validation.truth import load_truth
 from v15hil.cli import main as v15
 
 NOMINAL = load_robot("v15")
@@ -31,14 +34,14 @@ def _truth_values(robot) -> dict:
             "com_3": robot.links.com[2][0]}
 
 
-def _outside_interval(ident, truth: dict) -> list[str]:
-    p, se = ident.as_dict()["parameters"], ident.fit.stderr
-    bad = []
-    for key, value in truth.items():
-        est, s, v = (np.atleast_1d(np.asarray(x, float)) for x in (p[key], se[key], value))
-        for j in np.flatnonzero(np.abs(est - v) > Z95 * s):
-            bad.append(f"{key}[{j}]: truth {v[j]:.6g}, estimate {est[j]:.6g} +- {s[j]:.2g}")
-    return bad
+def _base_outside(ident, truth_robot) -> list[str]:
+    """The truth's base parameters outside their 95 % intervals."""
+    fit = ident.fit
+    true = fit.structure.base(standard_vector(truth_robot))
+    z = (fit.beta - true) / fit.beta_se
+    return [f"{n}: truth {t:.6g}, estimate {b:.6g} +- {s:.2g}"
+            for n, t, b, s, zz in zip(fit.structure.base_names(), true, fit.beta, fit.beta_se, z)
+            if abs(zz) > Z95]
 
 
 @pytest.fixture(scope="module")
@@ -57,12 +60,15 @@ def test_the_mismatch_truth_friction_within_5_and_mass_within_2_percent(mismatch
     p = ident.as_dict()["parameters"]
     t = _truth_values(MISMATCH)
     for key in KEYS:
-        np.testing.assert_allclose(p[key], t[key], rtol=0.05, err_msg=key)
+        np.testing.assert_allclose(p[key], t[key], rtol=0.05, atol=1e-9, err_msg=key)
     assert p["mass_3"] == pytest.approx(28.5, rel=0.02)
-    assert _outside_interval(ident, t) == []
+    # every base parameter, most of them inside their 95 % intervals (no floor)
+    assert ident.fit.structure.size == 25 and ident.fit.condition_number < 50
+    assert len(_base_outside(ident, MISMATCH)) <= 5, _base_outside(ident, MISMATCH)
     # the fit explains the currents: residuals near the converter's noise
     assert max(ident.fit.residual_rms_A) < 0.1 < min(ident.fit.before_rms_A)
-    assert ident.excitations == ["joint1", "joint2", "joint3", "joint3-upright"]
+    assert ident.excitations[:4] == ["joint1", "joint2", "joint3", "joint3-upright"]
+    assert "three-joints" not in ident.excitations
     # the held-out run, all joints at once, is predicted within the A/D noise
     held = ident.held_out
     assert ident.fit_ok and held.name == "three-joints" and held.equations.min() > 500
@@ -139,14 +145,17 @@ def test_identify_json_has_the_issue_keys(mismatch_file, tmp_path, capsys):
     recs = [*ident.recordings, ident.held_out_recording]
     assert v15(["identify", "--from", *recs, "--out", str(out), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert set(d) == {"parameters", "stderr", "residual_rms_A", "excitations", "runs",
+    assert set(d) == {"parameters", "stderr", "base_parameters", "condition_number",
+                      "not_identifiable", "residual_rms_A", "excitations", "runs",
                       "fit_ok", "worst_joint", "ratio", "held_out", "wall_s", "robot_file"}
+    assert len(d["base_parameters"]) == 25 and d["condition_number"] < 50
+    assert any(n.startswith("link2.mc_x: ") and "link3.m" in n for n in d["not_identifiable"])
     assert d["fit_ok"] is True and d["worst_joint"] in (1, 2, 3) and d["ratio"] < 2.0
     assert d["held_out"]["run"] == "three-joints" and len(d["held_out"]["ratio"]) == 3
-    assert set(d["parameters"]) == set(d["stderr"]) == {"tau_mu", "K_f", "K_f2", "mass_3",
-                                                        "com_3"}
+    assert set(d["parameters"]) == set(d["stderr"]) == {
+        "tau_mu", "K_f", "K_f2", "mass", "com", "inertia", "J_a", "mass_3", "com_3"}
     assert all(len(d["parameters"][k]) == 3 for k in KEYS) and len(d["residual_rms_A"]) == 3
-    assert d["runs"] == 4 and d["robot_file"] == str(out) and out.exists()
+    assert d["runs"] == len(ident.recordings) and d["robot_file"] == str(out) and out.exists()
     assert v15(["identify", "--from", str(tmp_path / "none.mcap"), "--out", str(out)]) == 2
     assert "no such recording" in capsys.readouterr().err
     assert v15(["identify", "--from", *ident.recordings, "--truth", "mismatch"]) == 2
@@ -218,11 +227,9 @@ def test_from_refuses_what_it_cannot_fit(mismatch_file, tmp_path, capsys):
 
 
 OUTSIDE = {
-    # a mass centre off the link's axis (the fit takes c_y, c_z as known)
-    "com": ("[links]\ncom = [[0.0, -0.119, -0.143], [0.37, 0.0, -0.18], [-0.0314, 0.02, 0.0]]",
-            "current misses by"),
-    # an amplifier gain 5 % high (the fit takes the card's figures as known)
-    "amplifier": ("[amplifier]\nK_SF = 4.2672", "servo amplifier"),
+    # the fit takes the amplifier cards' figures as known
+    "amplifier": ("[amplifier]\nK_SF = 4.2672", "servo amplifier"),       # gain 5 % high
+    "tachometer": ("[amplifier]\nK_tach = 0.0252", "servo amplifier"),    # feedback 5 % high
 }
 
 
@@ -244,35 +251,30 @@ def test_a_truth_outside_the_fitted_structure_is_flagged(case, tmp_path, capsys)
     assert (tmp_path / "plots" / "currents-three-joints.png").exists()
 
 
-def _drawn_truth(seed: int) -> dict:
-    """Each improved-model friction figure 0.5-3 times its value, link 3 of
-    20-45 kg, its mass centre -80..+20 mm along the link."""
-    rng = np.random.default_rng(seed)
-    f = NOMINAL.friction
-    return {"tau_mu": f.improved_tau_mu * rng.uniform(0.5, 3, 3),
-            "K_f": f.improved_K_f * rng.uniform(0.5, 3, 3),
-            "K_f2": f.improved_K_f2 * rng.uniform(0.5, 3, 3),
-            "mass_3": rng.uniform(20, 45), "com_3": rng.uniform(-0.08, 0.02)}
-
-
 @pytest.mark.parametrize("seed", [1, 2])
-def test_drawn_truths_are_inside_the_95_percent_intervals(seed, tmp_path):
-    t = _drawn_truth(seed)
+def test_drawn_truths_across_the_whole_structure(seed, tmp_path):
+    """Every link's mass, mass centre and inertia, the rotors and the
+    friction of either model drawn (planner/identify/drawn_truth.py): the
+    base parameters come back, inside their 95 % intervals but for a few
+    (benchmarks/bench_identify.py --draws 50 measures the coverage); the
+    fit holds on the held-out run."""
     truth = tmp_path / "truth.toml"
-    truth.write_text(truth_toml(t["tau_mu"], t["K_f"], t["K_f2"], t["mass_3"], t["com_3"]))
+    truth.write_text(truth_text(drawn_truth(seed)))
     ident = identify(str(truth), folder=tmp_path / "run", seed=seed)
-    assert _outside_interval(ident, t) == []
+    outside = _base_outside(ident, load_truth(str(truth)).robot)
+    assert len(outside) <= 5, outside
+    assert ident.fit_ok, ident.held_out.verdict()
 
 
 def test_the_nominal_truth_gives_the_nominal_model_back(tmp_path):
     ident = identify("nominal", folder=tmp_path / "run")
     p = ident.as_dict()["parameters"]
-    t = _truth_values(NOMINAL)
-    assert _outside_interval(ident, t) == []
+    assert len(_base_outside(ident, NOMINAL)) <= 5, _base_outside(ident, NOMINAL)
     np.testing.assert_allclose(p["tau_mu"], 0.33, rtol=0.02)
     np.testing.assert_allclose(p["K_f"], 2.9e-4, rtol=0.1)   # 0.04 N m at full speed
     assert max(p["K_f2"]) < 1e-6                       # none: the base model has no square term
     assert p["mass_3"] == pytest.approx(39.9, rel=0.01)
+    np.testing.assert_allclose(p["J_a"], NOMINAL.drives.J_a, rtol=0.05)
 
 
 def test_end_of_period_acceleration_against_the_integrated_servo():

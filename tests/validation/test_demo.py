@@ -22,7 +22,10 @@ def test_demo_writes_everything_into_one_folder(tmp_path, capsys):
     assert loop.truth == "mismatch" and loop.identification is not None
     assert loop.identification.fit_ok
     rows = loop.rows()
-    assert [r["trajectory"] for r in rows][-1] == "phase space, identified model"
+    assert [r["trajectory"] for r in rows][-2:] == ["phase space, identified model",
+                                                    "phase space, truth model"]
+    # the regret of the identified plan: planned on the truth itself, both measured
+    assert loop.regret_pct() is not None and abs(loop.regret_pct()) < 10.0
     assert [r["setpoints"] for r in rows[:4]] == [r["setpoints"] for r in report.rows()]
     for r in rows:
         assert r["measured_energy_J"] > 0 and r["identified_model_energy_J"] > 0
