@@ -27,7 +27,6 @@ it. Reported as medians over the repeats:
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import statistics
 import sys
@@ -35,6 +34,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from common import finish  # noqa: E402
 
 from planner.validation.execute import execute  # noqa: E402
 from planner.validation.plan_rows import plan_rows  # noqa: E402
@@ -44,6 +45,7 @@ from v15base.out_folder import default_out  # noqa: E402
 TARGET_AGREE_PCT = 5.0
 TARGET_SAVING_PCT = 76.0
 TARGET_IDENTIFY_S = 60.0
+TARGET_REGRET_PCT = 2.0
 
 
 def main(argv=None) -> int:
@@ -78,6 +80,7 @@ def main(argv=None) -> int:
                                        "measured_saving_pct": x["measured_reduction_pct"]}
                      for x in rows},
             "identify_wall_s": ident.wall_s, "identify_runs_s": ident.runs_wall_s,
+            "regret_pct": r.regret_pct(), "fit_ok": ident.fit_ok,
             "baseline_execution_s": base.wall_s,
             "parameters": ident.as_dict()["parameters"]})
         say(f"round {k + 1}: identify {ident.wall_s:.1f} s, replanned phase saving "
@@ -91,6 +94,8 @@ def main(argv=None) -> int:
         "identify_wall_s": med([r["identify_wall_s"] for r in reps]),
         "identify_runs_s": med([r["identify_runs_s"] for r in reps]),
         "baseline_execution_s": med([r["baseline_execution_s"] for r in reps]),
+        "regret_pct": med([r["regret_pct"] for r in reps]),
+        "fit_ok": all(r["fit_ok"] for r in reps),
         "rounds": reps,
     }
     summary["identify_vs_baseline"] = summary["identify_wall_s"] / summary["baseline_execution_s"]
@@ -100,7 +105,8 @@ def main(argv=None) -> int:
         "agree_within_5pct": worst <= TARGET_AGREE_PCT, "worst_identified_vs_measured_pct": worst,
         "replanned_saving_ge_76pct": saving >= TARGET_SAVING_PCT, "replanned_saving_pct": saving,
         "nominal_phase_saving_pct": summary["rows"]["phase space"]["measured_saving_pct"],
-        "identify_le_60s": summary["identify_wall_s"] <= TARGET_IDENTIFY_S}
+        "identify_le_60s": summary["identify_wall_s"] <= TARGET_IDENTIFY_S,
+        "regret_le_2pct": summary["regret_pct"] <= TARGET_REGRET_PCT}
     print("| row | nominal model (J) | identified model (J) | measured (J) | nominal vs measured (%) "
           "| identified vs measured (%) | measured saving (%) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
@@ -111,10 +117,9 @@ def main(argv=None) -> int:
     print(f"identification: median {summary['identify_wall_s']:.1f} s (excitation runs "
           f"{summary['identify_runs_s']:.1f} s); one 20 s execution in one process "
           f"{summary['baseline_execution_s']:.2f} s; ratio {summary['identify_vs_baseline']:.1f}")
-    print("targets:", json.dumps(summary["targets"]))
-    if args.json:
-        Path(args.json).write_text(json.dumps(summary, indent=1))
-    return 0
+    print(f"regret of the identified plan: median {summary['regret_pct']:+.2f} % (the fit held in "
+          f"every round: {summary['fit_ok']})")
+    return finish(summary, args.json)
 
 
 if __name__ == "__main__":

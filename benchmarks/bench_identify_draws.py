@@ -25,17 +25,17 @@ initial row (joint 2 held in stiction) within 10 %.
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing
 import statistics
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+
+from common import finish  # noqa: E402
 
 from planner.identify.base_parameters import standard_vector  # noqa: E402
 from planner.identify.drawn_truth import drawn_truth, truth_text  # noqa: E402
@@ -134,10 +134,7 @@ def main(argv=None) -> int:
     print(f"  identification median {summary['identify_wall_s_median']:.1f} s ({args.workers} at a "
           f"time on this machine); one 20 s execution in one process {base.wall_s:.2f} s; ratio "
           f"{summary['identify_vs_baseline']:.1f}")
-    print("targets:", json.dumps(summary["targets"]))
-    if args.json:
-        Path(args.json).write_text(json.dumps(summary, indent=1))
-    return 0
+    return finish(summary, args.json)
 
 
 if __name__ == "__main__":

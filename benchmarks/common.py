@@ -7,7 +7,7 @@ import statistics
 import time
 from typing import Callable
 
-__all__ = ["median_time", "report"]
+__all__ = ["finish", "median_time", "report"]
 
 
 def median_time(fn: Callable[[], object], runs: int = 7, warmup: int = 1) -> dict:
@@ -35,3 +35,13 @@ def report(title: str, results: dict, as_json: bool) -> None:
                   f"{value['runs']} runs)")
         else:
             print(f"  {key:<40} {value}")
+
+
+def finish(summary: dict, json_path: str | None) -> int:
+    """Print the targets line, write the summary as JSON when asked; exit status 0."""
+    print("targets:", json.dumps(summary["targets"]))
+    if json_path:
+        from pathlib import Path
+
+        Path(json_path).write_text(json.dumps(summary, indent=1))
+    return 0

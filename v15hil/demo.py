@@ -15,8 +15,9 @@ minutes on two cores (docs/validation.md says what it trims).
 Then the loop of a model that the robot does not obey: the same
 trajectories executed on the mismatch truth (link 3 of 28.5 kg, the improved
 friction model), the robot identified there from excitation runs
-(``v15 identify``), the phase-space row planned again on the identified
-model and executed: the before/after table.
+(``v15 identify``, checked on a held-out run), the phase-space row planned
+again on the identified model and on the truth itself, both executed: the
+before/after table and the regret of the identified plan.
 """
 
 from __future__ import annotations

@@ -78,13 +78,15 @@ def register(sub) -> None:
     from planner.identify.identify import ADC_NOISE_V
 
     p = sub.add_parser(
-        "identify", help="identify friction and link-3 mass from measured currents and motion",
-        description="Run excitation trajectories (single-joint moves at several speeds, both "
-                    "directions) on the emulated robot, or take existing recordings (--from), "
-                    "fit the drives' friction (tau_mu, K_f, K_f2) and link 3's mass and mass "
-                    "centre from the RTI-600 current monitors and tachometers and the "
-                    "encoders, and write a robot file (base v15, the identified keys) for "
-                    "--robot. docs/identification.md.")
+        "identify", help="identify the arm's dynamics from measured currents and motion",
+        description="Run excitation trajectories (single-joint moves at several speeds and "
+                    "postures, both directions, joints together) on the emulated robot, or "
+                    "take existing recordings (--from), fit every base parameter of the arm's "
+                    "dynamics (link masses, first moments and inertias, rotor inertias, "
+                    "friction) from the RTI-600 current monitors and tachometers and the "
+                    "encoders, check the fit on a held-out run, and write a robot file (base "
+                    "v15, the identified keys) for --robot. Exit status 3 when the fit does "
+                    "not hold. docs/identification.md.")
     p.add_argument("--truth", default=None, metavar="nominal|mismatch|FILE",
                    help="the plant the excitations run on (default nominal)")
     p.add_argument("--from", dest="from_", nargs="+", metavar="RECORDING",

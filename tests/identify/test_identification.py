@@ -256,7 +256,7 @@ def test_drawn_truths_across_the_whole_structure(seed, tmp_path):
     """Every link's mass, mass centre and inertia, the rotors and the
     friction of either model drawn (planner/identify/drawn_truth.py): the
     base parameters come back, inside their 95 % intervals but for a few
-    (benchmarks/bench_identify.py --draws 50 measures the coverage); the
+    (benchmarks/bench_identify_draws.py --draws 50 measures the coverage); the
     fit holds on the held-out run."""
     truth = tmp_path / "truth.toml"
     truth.write_text(truth_text(drawn_truth(seed)))
