@@ -113,7 +113,7 @@ class FitResult:
     beta: np.ndarray
     covariance: np.ndarray = field(repr=False)
     theta: np.ndarray = field(repr=False)
-    theta_se: np.ndarray = field(repr=False)
+    theta_covariance: np.ndarray = field(repr=False)   # (42, 42), through the projection
     residual_rms_A: np.ndarray = None
     equations: np.ndarray = None              # per joint
     iterations: int = 0
@@ -149,20 +149,15 @@ class FitResult:
 
     @property
     def stderr(self) -> dict:
-        """Standard errors of :meth:`parameters` (through the consistent
-        set: a value the currents cannot tell has its prior's)."""
-        return _physical_se(self.theta, self.theta_se_matrix)
-
-    theta_se_matrix: np.ndarray = field(default=None, repr=False)   # (42, 42) covariance
+        """Standard errors of :meth:`parameters`: the base parameters'
+        covariance through the consistent set, so conditional on the prior's
+        choice of what the currents cannot tell (those figures show none)."""
+        return _physical_se(self.theta, self.theta_covariance)
 
     def base_parameters(self) -> list[dict]:
         se = self.beta_se
         return [{"name": n, "value": float(v), "stderr": float(s)}
                 for n, v, s in zip(self.structure.base_names(), self.beta, se)]
-
-    def interval(self, k: int):
-        """95 % interval of base parameter k."""
-        return self.beta[k] - Z95 * self.beta_se[k], self.beta[k] + Z95 * self.beta_se[k]
 
 
 def _physical_se(theta: np.ndarray, cov: np.ndarray | None) -> dict:
@@ -291,12 +286,20 @@ def _sliding(omega: np.ndarray, on: np.ndarray, current: np.ndarray, i_max: floa
 
 
 def _clusters(eq: "_Samples") -> np.ndarray:
-    """Cluster id per equation: one move of one joint (a run of consecutive
-    samples of one joint's equations; a gap of more than GAP samples starts
-    the next)."""
-    new = np.ones(len(eq.y), bool)
-    new[1:] = (eq.group[1:] != eq.group[:-1]) | (np.diff(eq.sample) > GAP)
-    return np.cumsum(new)
+    """Cluster id per equation: one move of a run, every joint's equations
+    in it together (a run of samples with equations; a gap of more than GAP
+    samples starts the next). The joints of a sweep share their errors at
+    each instant (one acceleration model couples them), so they are one
+    cluster, not three."""
+    out = np.zeros(len(eq.y), int)
+    next_id = 1
+    for r in np.unique(eq.run):
+        mine = np.flatnonzero(eq.run == r)
+        samples = np.unique(eq.sample[mine])
+        seg = np.cumsum(np.concatenate([[1], np.diff(samples) > GAP]))
+        out[mine] = next_id + seg[np.searchsorted(samples, eq.sample[mine])] - 1
+        next_id += int(seg[-1])
+    return out
 
 
 def _cluster_meat(X: np.ndarray, e: np.ndarray, cluster: np.ndarray) -> np.ndarray:
@@ -647,9 +650,8 @@ def fit_measured(runs, robot="v15", iterations: int = 8) -> FitResult:
     measured = eq.y / eq.K_m
     samples = {"run": eq.run, "sample": eq.sample, "joint": eq.joint, "current_A": measured,
                "model_after_A": measured - e / eq.K_m, "model_before_A": measured - before / eq.K_m}
-    return FitResult(st, beta, cov, theta, np.sqrt(np.diag(cov_theta)), resid, counts, n_iter,
-                     cond, misfit, tuple(getattr(r, "name", "") for r in runs), before_rms,
-                     samples, theta_se_matrix=cov_theta)
+    return FitResult(st, beta, cov, theta, cov_theta, resid, counts, n_iter, cond, misfit,
+                     tuple(getattr(r, "name", "") for r in runs), before_rms, samples)
 
 
 def predicted_residuals(fit: FitResult, run, robot="v15") -> tuple[list[np.ndarray], dict]:
