@@ -43,25 +43,31 @@ def test_external_needs_real_time(config):
         config(external=("hardware",))
 
 
-def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(config, tmp_path):
+ATTEMPTS = 2    # a Python program on a shared machine may miss the watchdog's 20 ms once
+
+
+def _example_run(config, folder: Path):
+    """One run with the example in CPU_2's place, killed at t >= 6 s: (run,
+    summary, t_kill, early power cuts, the watchdog's cuts)."""
     from station.external import endpoints
     from station.run import Run
 
+    folder.mkdir(parents=True, exist_ok=True)
     cfg = config(mode="realtime", planner="sinewave", planner_params=WAVE, external=("cpu2",))
     ep = endpoints(cfg, "cpu2")
     prog = subprocess.Popen([sys.executable, str(EXAMPLE), "--can", ep["can"],
-                             "--listen", ep["listen"]], stderr=open(tmp_path / "prog.err", "w"))
-    run = Run(cfg, record=tmp_path / "byo.mcap")
+                             "--listen", ep["listen"]], stderr=open(folder / "prog.err", "w"))
+    run = Run(cfg, record=folder / "byo.mcap")
+
+    def cut():
+        return [e for e in run.events if e.get("kind") == "power"
+                and not e.get("servo_powered") and "watchdog" in e.get("text", "")]
     try:
         run.start(timeout_s=120.0, external_timeout_s=60.0)
         wait_until(lambda: run.t_ms >= 6000, 60, "t >= 6 s")
         t_kill = run.t_ms
         prog.send_signal(signal.SIGKILL)
         prog.wait(10)
-
-        def cut():
-            return [e for e in run.events if e.get("kind") == "power"
-                    and not e.get("servo_powered") and "watchdog" in e.get("text", "")]
         try:
             wait_until(lambda: cut() or any(e.get("kind") == "power" and not e.get("servo_powered")
                                             and e["t_ms"] < t_kill for e in run.events), 20,
@@ -78,15 +84,27 @@ def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(confi
             prog.wait(10)
     early = [e for e in run.events if e.get("kind") == "power" and not e.get("servo_powered")
              and e["t_ms"] < t_kill]
-    if early:           # a Python program not scheduled for 20 ms trips the watchdog, as it should
+    return run, summary, t_kill, early, cut()
+
+
+def test_the_example_controller_tracks_the_sinewave_and_the_watchdog_trips(config, tmp_path):
+    """A power cut before the program is stopped is the watchdog doing its
+    job for a program not scheduled within 20 ms (a Python process on a
+    shared machine): the run is tried again, on ports of its own; a
+    controller that cannot keep up fails every attempt."""
+    for attempt in range(1, ATTEMPTS + 1):
+        folder = tmp_path / f"attempt-{attempt}"
+        run, summary, t_kill, early, cuts = _example_run(config, folder)
+        if not early:
+            break
         why = overloaded(summary) or overloaded()
         if why:
             pytest.skip(f"{why}: servo power went off at {early[0]['t_ms']} ms "
                         f"({early[0]['text']}), before the program was stopped")
-    assert not early, (early, (tmp_path / "prog.err").read_text()[-2000:])
-    trip = cut()[0]
+    assert not early, (f"{ATTEMPTS} attempts", early, (folder / "prog.err").read_text()[-2000:])
+    trip = cuts[0]
     assert t_kill <= trip["t_ms"] <= t_kill + 1000
-    rec = read(tmp_path / "byo.mcap")
+    rec = read(folder / "byo.mcap")
     sp = rec.of("cpu1/setpoint")
     t_sp = np.array([m["t_ms"] for m in sp])
     q_sp = np.array([m["q"] for m in sp])
