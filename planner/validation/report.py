@@ -198,7 +198,8 @@ class Report:
             lines += ["", f"Identified on truth {i.truth} from {len(i.recordings)} excitation "
                           f"runs ({', '.join(i.excitations)}; {i.wall_s:.1f} s): robot file "
                           f"{i.robot_file}. The identified-model column is each trajectory "
-                          "predicted on it; the last row was planned on it. "
+                          "predicted on it; the row \"phase space, identified model\" was "
+                          "planned on it, \"phase space, truth model\" on the truth itself. "
                           + i.held_out.verdict() + "."]
             regret = self.regret_pct()
             if regret is not None:
