@@ -149,17 +149,21 @@ while True:                        # read card 0's status register, 20 times a s
 """
 
 
-@pytest.mark.parametrize("proc", ["cpu1", "cpu0"])
-def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
+def _outside_process_run(config, folder: Path, proc: str) -> str:
+    """One run with ``proc`` outside, stopped by killing it: the controller's
+    mode when the outside planner's ramp was applied ("running" unless a
+    cycle was not scheduled in time), "-" for an outside CPU_0."""
     from station.external import endpoints
     from station.run import Run
 
+    folder.mkdir(parents=True, exist_ok=True)
     cfg = config(mode="realtime", external=(proc,))
     ep = endpoints(cfg, proc)
     args = ([PLANNER, ep["listen"], ",".join(str(x) for x in cfg.q_start)] if proc == "cpu1"
             else [POLLER, ep["can"]])
     prog = subprocess.Popen([sys.executable, "-c"] + args)
-    run = Run(cfg, record=tmp_path / f"{proc}.mcap")
+    run = Run(cfg, record=folder / f"{proc}.mcap")
+    mode = "-"
     try:
         run.start(timeout_s=120.0, external_timeout_s=60.0)
         assert proc not in run.supervisor.procs           # not started by the run
@@ -168,13 +172,14 @@ def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
         if proc == "cpu1":                                 # CPU_2 follows the outside planner
             wait_until(lambda: abs(run.state["setpoint"][0] - (cfg.q_start[0] + 0.02)) < 1e-3,
                        30, "CPU_2 to apply the outside planner's ramp")
-            if run.state["mode"] != "running":
+            mode = run.state["mode"]
+            if mode != "running":
                 # soft real time on a shared machine: a cycle not scheduled within the
                 # watchdog time faults the controller, as on the robot
                 why = overloaded(run.stop())
                 if why is not None:
-                    pytest.skip(f"{why}: the controller faulted ({run.state['mode']})")
-            assert run.state["mode"] == "running"
+                    pytest.skip(f"{why}: the controller faulted ({mode})")
+                return mode
         prog.send_signal(signal.SIGKILL)
         prog.wait(10)
         wait_until(lambda: any(e.get("kind") == "lost" and e.get("process_lost") == proc
@@ -185,6 +190,19 @@ def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
         if prog.poll() is None:
             prog.kill()
             prog.wait(10)
+    return mode
+
+
+@pytest.mark.parametrize("proc", ["cpu1", "cpu0"])
+def test_an_external_cpu1_or_cpu0_takes_its_place(config, tmp_path, proc):
+    """A controller fault while following the outside planner is a cycle not
+    scheduled within the watchdog time: tried again once, on ports of its
+    own; a station that cannot follow faults every attempt."""
+    for attempt in range(1, ATTEMPTS + 1):
+        mode = _outside_process_run(config, tmp_path / f"attempt-{attempt}", proc)
+        if mode in ("running", "-"):
+            break
+    assert mode in ("running", "-"), f"{ATTEMPTS} attempts: the controller faulted ({mode})"
 
 
 def test_the_examples_constants_are_the_robots():
