@@ -238,17 +238,27 @@ def end_of_period_acceleration(Mm: np.ndarray, D: np.ndarray, d_omega: np.ndarra
     >>> lam = 0.7 / 2e-3                        # 350 /s: settled in 3 ms
     >>> bool(abs(a[0] - lam / np.expm1(lam * 0.01)) < 1e-9), round(float(a[0]), 1)
     (True, 10.9)
+
+    Batched too: ``Mm`` (r, m, m), ``D``, ``d_omega``, ``load_rate`` (r, m),
+    ``h`` (r,) - how the fit evaluates every sample at once.
     """
+    Mm = np.asarray(Mm, float)
+    single = Mm.ndim == 2
+    if single:
+        Mm, D, d_omega = Mm[None], np.asarray(D, float)[None], np.asarray(d_omega, float)[None]
+        load_rate = None if load_rate is None else np.asarray(load_rate, float)[None]
+    hh = np.broadcast_to(np.asarray(h, float), (len(Mm),))[:, None]
     d = np.sqrt(D)
-    S = (d[:, None] * np.linalg.inv(Mm)) * d[None, :]
-    lam, V = np.linalg.eigh(0.5 * (S + S.T))
-    g = lam / np.expm1(lam * h)
-    Gs = (V * g) @ V.T                       # g(A) = D^-1/2 Gs D^1/2
-    acc = (Gs @ (d * d_omega)) / d
+    S = d[:, :, None] * np.linalg.inv(Mm) * d[:, None, :]
+    lam, V = np.linalg.eigh(0.5 * (S + np.swapaxes(S, 1, 2)))
+    lam = np.maximum(lam, 1e-9)
+    g = lam / np.expm1(np.minimum(lam * hh, 700.0))
+    Gs = np.einsum("rik,rk,rjk->rij", V, g, V)          # g(A) = D^-1/2 Gs D^1/2
+    acc = np.einsum("rij,rj->ri", Gs, d * d_omega) / d
     if load_rate is not None:
-        u = -np.asarray(load_rate, float) / D
-        acc += u - h * (Gs @ (d * u)) / d
-    return acc
+        u = -load_rate / D
+        acc += u - hh * np.einsum("rij,rj->ri", Gs, d * u) / d
+    return acc[0] if single else acc
 
 
 def _smoothed(x: np.ndarray, half: int = 4) -> np.ndarray:
@@ -444,18 +454,9 @@ class _Samples:
         D = np.maximum(D, 1e-6)
         acc = np.zeros_like(self.w)
         for rows, idx in self.groups:
-            sub = np.ix_(rows, idx, idx)
-            d = np.sqrt(D[np.ix_(rows, idx)])
-            S = d[:, :, None] * np.linalg.inv(Mm[sub]) * d[:, None, :]
-            lam, Vec = np.linalg.eigh(0.5 * (S + np.swapaxes(S, 1, 2)))
-            lam = np.maximum(lam, 1e-9)
-            hh = self.h[rows, None]
-            g = lam / np.expm1(np.minimum(lam * hh, 700.0))
-            Gs = np.einsum("rik,rk,rjk->rij", Vec, g, Vec)
-            a = np.einsum("rij,rj->ri", Gs, d * self.dw[np.ix_(rows, idx)]) / d
-            u = -rate[np.ix_(rows, idx)] / D[np.ix_(rows, idx)]
-            a += u - hh * np.einsum("rij,rj->ri", Gs, d * u) / d
-            acc[rows[:, None], idx[None, :]] = a
+            pick = np.ix_(rows, idx)
+            acc[rows[:, None], idx[None, :]] = end_of_period_acceleration(
+                Mm[np.ix_(rows, idx, idx)], D[pick], self.dw[pick], self.h[rows], rate[pick])
         tau = np.einsum("nij,nj->ni", Mm, acc) + np.einsum("nip,p->ni", self.V, beta)
         return tau[self.where, self.joint]
 
