@@ -21,7 +21,7 @@ import numpy as np
 
 from robot_model.parameters import load_robot
 
-__all__ = ["drawn_truth", "truth_text"]
+__all__ = ["drawn_truth", "robot_figures", "truth_text"]
 
 
 def _consistent(six) -> bool:
@@ -56,6 +56,17 @@ def drawn_truth(seed: int, base: str = "v15", motor_constants: bool = False) -> 
             "improved": improved}
 
 
+def robot_figures(robot, description: str = "") -> dict:
+    """A robot's own figures in :func:`drawn_truth`'s form (its active
+    friction model), to write it as a truth file."""
+    r = load_robot(robot) if isinstance(robot, str) else robot
+    tau_mu, K_f, K_f2 = r.friction.active()
+    return {"description": description or f"the figures of robot {r.name}",
+            "mass": r.links.mass, "com": r.links.com, "inertia": r.links.inertia,
+            "K_m": r.drives.K_m, "J_a": r.drives.J_a, "tau_mu": tau_mu, "K_f": K_f,
+            "K_f2": K_f2, "improved": bool(r.friction.use_improved)}
+
+
 def _arr(v) -> str:
     v = np.asarray(v, float)
     if v.ndim == 2:
@@ -67,13 +78,14 @@ def truth_text(t: dict, base: str = "v15") -> str:
     """The truth file of a drawn truth. The base friction model takes the
     drawn figures as its own (tau_mu, K_f; K_f2 too), the improved one as
     improved_*."""
+    description = t.get("description") or f"drawn truth, seed {t['seed']}"
     fr = (["use_improved = true", f"improved_tau_mu = {_arr(t['tau_mu'])}",
            f"improved_K_f = {_arr(t['K_f'])}", f"improved_K_f2 = {_arr(t['K_f2'])}"]
           if t["improved"] else
           ["use_improved = false", f"tau_mu = {_arr(t['tau_mu'])}", f"K_f = {_arr(t['K_f'])}",
            f"K_f2 = {_arr(t['K_f2'])}"])
     return "\n".join([
-        f'base = "{base}"', f'description = "drawn truth, seed {t["seed"]}"', "",
+        f'base = "{base}"', f'description = "{description}"', "",
         "[links]", f"mass = {_arr(t['mass'])}", f"com = {_arr(t['com'])}",
         f"inertia = {_arr(t['inertia'])}", "",
         "[drives]", f"K_m = {_arr(t['K_m'])}", f"J_a = {_arr(t['J_a'])}", "",

@@ -20,10 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from planner.identify.fit import Z95
-from robot_model.parameters import robot_table
 from v15base.errors import UserError
 
-__all__ = ["robot_toml", "truth_toml", "write_robot_file"]
+__all__ = ["robot_toml", "write_robot_file"]
 
 
 def _arr(v) -> str:
@@ -98,19 +97,3 @@ def write_robot_file(fit, path, base: str = "v15", description: str = "",
     except OSError as exc:
         raise UserError(f"{path}: cannot write the robot file ({exc.strerror})") from None
     return path
-
-
-def truth_toml(tau_mu, K_f, K_f2, mass_3: float, com_3: float, base: str = "v15",
-               description: str = "") -> str:
-    """A truth file with the improved friction model's figures and link 3's
-    mass and mass centre (for studies and tests of the identification)."""
-    b = robot_table(base)
-    mass = list(b["links"]["mass"])
-    com = [list(c) for c in b["links"]["com"]]
-    mass[2] = float(mass_3)
-    com[2][0] = float(com_3)
-    return "\n".join([
-        f'base = "{base}"', f'description = "{description or "drawn truth"}"', "",
-        "[links]", f"mass = {_arr(mass)}", f"com = {_rows(com)}", "",
-        "[friction]", "use_improved = true", f"improved_tau_mu = {_arr(tau_mu)}",
-        f"improved_K_f = {_arr(K_f)}", f"improved_K_f2 = {_arr(K_f2)}", ""])

@@ -18,8 +18,7 @@ from robot_model.parameters import load_robot
 from planner.identify.fit import Z95
 from planner.identify.identify import ADC_NOISE_V, identify
 from planner.identify.base_parameters import standard_vector
-from planner.identify.drawn_truth import drawn_truth, truth_text
-from planner.identify.robot_file import truth_toml
+from planner.identify.drawn_truth import drawn_truth, robot_figures, truth_text
 from planner.validation.truth import load_truth
 from v15hil.cli import main as v15
 
@@ -49,8 +48,7 @@ def mismatch_file(tmp_path_factory):
     """The mismatch truth written as a truth file, identified from it."""
     d = tmp_path_factory.mktemp("mismatch")
     truth = d / "truth.toml"
-    t = _truth_values(MISMATCH)
-    truth.write_text(truth_toml(t["tau_mu"], t["K_f"], t["K_f2"], t["mass_3"], t["com_3"]))
+    truth.write_text(truth_text(robot_figures(MISMATCH, "the mismatch truth as a file")))
     ident = identify(str(truth), folder=d / "run", adc_noise_V=ADC_NOISE_V)
     return ident, truth, d
 
