@@ -11,7 +11,9 @@ One cycle, in this order (docs/controller.md, "the control cycle"):
    last cycle is seen.
 2. software encoder counts (rollover handled, jumps checked), joint angles.
 3. fatal errors: emergency stop, power fail, status bit 0 or 3 on either
-   card, an encoder jump, a refused register access; the acknowledge input.
+   card, an encoder jump, a refused register access; the drive's
+   supervision (servo power read back against the relays' command, the
+   following error, a homed joint outside its range); the acknowledge input.
 4. the master sequence decides servo power and where the setpoint comes from
    (start-up, homing, the setpoint buffer, a controller switch hold).
 5. the selected controller law: servo counts (0 while the servos are off).
@@ -32,7 +34,7 @@ import numpy as np
 
 from controller.calibration import calibration
 from controller.fault_codes import Fault, FaultLatch
-from controller.follow_limits import follow_limits
+from controller.follow_limits import RANGE_SLACK, follow_limits
 from controller.homing import HomingSpeeds
 from controller.joint_angles import JointAngles
 from controller.law import make_law
@@ -54,6 +56,10 @@ __all__ = ["CycleResult", "ControlCycle", "period_bounds_ms"]
 WATCHDOG_RELOAD = A.WATCHDOG_FULL
 _ZERO_COUNTS = np.zeros(3, dtype=np.int64)
 _FATAL_FROM_IO = (Fault.EMERGENCY_STOP, Fault.POWER_FAIL, Fault.INTERFACE_FAILURE, Fault.WATCHDOG)
+_POWER_CUT_BY_CARD = int(Fault.INTERFACE_FAILURE | Fault.WATCHDOG)   # the card opens its relays
+# a setpoint late by a few cycles may step that many cycles' worth (real time:
+# a planner period missed), never more
+MAX_STEP_CYCLES = 3
 
 
 def period_bounds_ms(robot="v15") -> tuple[int, int]:
@@ -95,11 +101,22 @@ class ControlCycle:
         cycle (counted in ``lost_transactions``); still lost, it is a fatal
         error like a refused access.
     :param step_guard: refuse a new setpoint that steps further from the
-        last one than the joints can follow in one cycle (controller.follow_limits):
-        the SETPOINT_STEP fault, the last good setpoint held. Always on in
+        last one (or from the held posture, the first after a hold) than the
+        loop can follow (controller.follow_limits): the SETPOINT_STEP fault,
+        the last good setpoint held; and latch FOLLOWING_ERROR when a joint is
+        further from its setpoint than the loop can explain. Always on in
         CPU_2; off only for a bench characterisation of the bare loop's step
         response. Laws whose command passes through their own target dynamics
         (``filters_setpoint``: the impedance law) are not guarded.
+
+    The drive's supervision, always on: a new setpoint outside the joint
+    range less the loop's margin is refused (SETPOINT_RANGE); a homed joint
+    measured leaving the robot's range latches JOINT_RANGE; servo power, read
+    back every cycle from the relays' feedback input, must follow the relays'
+    command (SERVO_POWER: lost while commanded on, or on while commanded off -
+    the relays are then written open again). A fault opens the relays; power
+    returns only through error acknowledge and a fresh hold of the present
+    posture (the law reset, the integral preset).
     """
 
     def __init__(self, client, robot="v15", law: ControllerLaw | None = None, period_ms: int = 10,
@@ -154,7 +171,11 @@ class ControlCycle:
         self.lost_transactions = 0     # register accesses lost on the bus (each attempt)
         self.refused_steps = 0         # new setpoints refused by the step rule
         self.step_guard = bool(step_guard)
-        self._step_ref: np.ndarray | None = None   # the last fresh setpoint applied
+        self._step_ref: np.ndarray | None = None   # the last fresh setpoint applied (or the hold)
+        self._ref_age = 0                          # cycles since it was set
+        self._outside = [False, False, False]      # homed joints measured outside their range
+        self.hard_min = tuple(float(x) for x in self.robot.joint_min)
+        self.hard_max = tuple(float(x) for x in self.robot.joint_max)
         self._set_follow_limits()
         self._build_ops()
 
@@ -167,28 +188,95 @@ class ControlCycle:
         self.follow = lim
         self._step_bound = None if lim is None else tuple(
             float(x) * (1 + 1e-6) + 1e-12 for x in lim.step)
+        self._range = None if lim is None else (
+            tuple(float(x) - RANGE_SLACK for x in lim.joint_min),
+            tuple(float(x) + RANGE_SLACK for x in lim.joint_max))
+        self._following = None if lim is None or lim.following_error is None else tuple(
+            float(x) for x in lim.following_error)
+
+    def _refuse(self, last, fault: Fault, detail: str, t: int) -> None:
+        """A new setpoint refused: the fault latched (servo power off), the
+        last good setpoint held."""
+        self.refused_steps += 1
+        self.buffer.hold(last, drop_pending=True)
+        self.faults.trip(fault, f"{detail}; the last good setpoint is held", t)
+        self.messages.post(t, "status", f"setpoint refused: {detail}")
+
+    def _outside_range(self, setpoint) -> int | None:
+        """The first joint of a new setpoint outside the range less the margin."""
+        if self._range is None:
+            return None
+        lo, hi = self._range
+        a = setpoint.tolist() if isinstance(setpoint, np.ndarray) else list(setpoint)
+        if lo[0] <= a[0] <= hi[0] and lo[1] <= a[1] <= hi[1] and lo[2] <= a[2] <= hi[2]:
+            return None
+        return next(k for k in range(3) if not lo[k] <= a[k] <= hi[k])
 
     def _step_refused(self, last, setpoint, t: int) -> bool:
-        """A new setpoint further from the last applied one than the joints
-        can follow in one cycle, whatever its source: the fault is latched
-        (servo power off), the last good setpoint is held."""
+        """A new setpoint further from the last applied one (or the held
+        posture) than the loop can follow in the cycles since, whatever its
+        source (at most MAX_STEP_CYCLES cycles' worth)."""
         b = self._step_bound
         if b is None:
             return False
+        n = max(1, min(self._ref_age, MAX_STEP_CYCLES))
         a = setpoint.tolist() if isinstance(setpoint, np.ndarray) else list(setpoint)
         c = last.tolist()
-        if abs(a[0] - c[0]) <= b[0] and abs(a[1] - c[1]) <= b[1] and abs(a[2] - c[2]) <= b[2]:
+        if abs(a[0] - c[0]) <= n * b[0] and abs(a[1] - c[1]) <= n * b[1] \
+                and abs(a[2] - c[2]) <= n * b[2]:
             return False
-        j = next(k for k in range(3) if not abs(a[k] - c[k]) <= b[k])
-        self.refused_steps += 1
-        self.buffer.hold(last, drop_pending=True)
-        self.faults.trip(Fault.SETPOINT_STEP, f"joint {j + 1}: setpoint steps "
-                         f"{abs(a[j] - c[j]):.4g} rad in one cycle, more than it can follow "
-                         f"({self.follow.step[j]:.4g} rad in {self.period_ms} ms); the last "
-                         "good setpoint is held", t)
-        self.messages.post(t, "status", f"setpoint refused: joint {j + 1} steps "
-                           f"{abs(a[j] - c[j]):.4g} rad in one cycle")
+        j = next(k for k in range(3) if not abs(a[k] - c[k]) <= n * b[k])
+        self._refuse(last, Fault.SETPOINT_STEP,
+                     f"joint {j + 1}: setpoint steps {abs(a[j] - c[j]):.4g} rad in {n} "
+                     f"cycle{'s' if n > 1 else ''}, more than the loop can follow "
+                     f"({n * self.follow.step[j]:.4g} rad in {n * self.period_ms} ms)", t)
         return True
+
+    def _hold_reference(self, q) -> None:
+        """The first new setpoint after a hold is judged from the held posture."""
+        self._step_ref = np.array(q, dtype=float)
+        self._ref_age = 0
+
+    def _supervise(self, bits: IoBits, q, t: int) -> int:
+        """The drive's supervision of one cycle: Fault bits still present."""
+        present = 0
+        latch = self.faults
+        # servo power read back against the relays' last command
+        commanded = self._written.get(A.SERVO_ENABLE_CARD0) == 1
+        powered = bits.inputs["servo_power"]
+        if commanded and not powered and not bits.fatal & _POWER_CUT_BY_CARD:
+            latch.trip(Fault.SERVO_POWER, "servo power lost with the relays commanded closed", t)
+        elif powered and not commanded and self._initialised:
+            text = "servo power on with the relays commanded open; they are written open again"
+            latch.trip(Fault.SERVO_POWER, text, t)
+            self.messages.post(t, "status", text)
+            self._written.pop(A.SERVO_ENABLE_CARD0, None)     # rewritten this cycle
+            present |= int(Fault.SERVO_POWER)
+        if q is None:
+            return present
+        a = q.tolist()
+        # a homed joint outside the robot's range with the servos on: once per
+        # excursion (re-enabled there, it may be driven back in)
+        homed = self.angles.homed
+        for j in range(3):
+            if not (homed[j] and not self.hard_min[j] <= a[j] <= self.hard_max[j]):
+                self._outside[j] = False
+            elif self._servo_on and not self._outside[j]:
+                self._outside[j] = True
+                latch.trip(Fault.JOINT_RANGE, f"joint {j + 1} measured at {a[j]:.4f} rad, "
+                           f"outside its range [{self.hard_min[j]:g}, {self.hard_max[j]:g}]", t)
+        # the following error of the setpoint applied last cycle
+        f = self._following
+        if (f is not None and self._servo_on and self.step_guard
+                and not getattr(self.law, "filters_setpoint", False)):
+            s = self.setpoint.tolist()
+            for j in range(3):
+                if not abs(s[j] - a[j]) <= f[j]:
+                    latch.trip(Fault.FOLLOWING_ERROR, f"joint {j + 1} is {abs(s[j] - a[j]):.4g} "
+                               f"rad from its setpoint, more than the loop can explain "
+                               f"({f[j]:.4g} rad)", t)
+                    break
+        return present
 
     def _check_period_ms(self, period_ms) -> int:
         lo, hi = period_bounds_ms(self.robot)
@@ -304,11 +392,13 @@ class ControlCycle:
     def step(self, now_ms: int) -> CycleResult:
         """One control cycle at virtual (or wall) time ``now_ms``."""
         t = int(now_ms)
+        self._ref_age += 1          # cycles since the step rule's reference was set
         if not self._initialised:
             self.initialise(t)
         self._apply_pending()
         bits, raw, home_status, present = self._read(t)
         q = self._measure(raw, t)
+        present |= self._supervise(bits, q, t)
         if q is None:
             q = self.q
         else:
@@ -340,7 +430,7 @@ class ControlCycle:
         if servo_on and (not self._servo_on or m.start_hold):
             self.law.reset(HoldState(q=q, servo_counts=None))
             self.buffer.hold(q, drop_pending=False)
-            self._step_ref = None       # the first new setpoint after a hold: the planner's start
+            self._hold_reference(q)
         elif not servo_on:
             self._step_ref = None
         if servo_on and m.mode is Mode.RUNNING:
@@ -463,7 +553,7 @@ class ControlCycle:
             self.messages.post(t, "dialogue", f"switching controller {self.law.name} -> "
                                f"{sw.pending.name}: holding the arm")
         if sw.holding:
-            self._step_ref = None
+            self._hold_reference(sw.q_hold)
             self.buffer.take()          # planner setpoints during the hold are not applied
             hold = sw.q_hold.copy()
             if sw.tick():
@@ -472,13 +562,24 @@ class ControlCycle:
             return hold, False
         setpoint, fresh = self.buffer.take()
         if frozen is not None:
-            self._step_ref = None
+            self._hold_reference(frozen)
             return frozen, fresh
-        if fresh and self.step_guard and not getattr(self.law, "filters_setpoint", False):
-            ref = self._step_ref
+        ref = self._step_ref
+        if not fresh:
+            return setpoint, fresh
+        j = self._outside_range(setpoint)
+        last = ref if ref is not None else self.setpoint
+        if j is not None:
+            self._refuse(last, Fault.SETPOINT_RANGE,
+                         f"joint {j + 1}: setpoint {float(setpoint[j]):.4g} rad is outside its "
+                         f"range less the loop's margin [{self.follow.joint_min[j]:.4g}, "
+                         f"{self.follow.joint_max[j]:.4g}] rad", t)
+            return last.copy(), False
+        if self.step_guard and not getattr(self.law, "filters_setpoint", False):
             if ref is not None and self._step_refused(ref, setpoint, t):
                 return ref.copy(), False
-            self._step_ref = setpoint
+        self._step_ref = setpoint
+        self._ref_age = 0
         return setpoint, fresh
 
     def _apply_pending(self) -> None:

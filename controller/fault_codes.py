@@ -39,6 +39,10 @@ class Fault(enum.IntFlag):
     BUS_ERROR = 1 << 5              # a register access was refused
     HOMING_FAILED = 1 << 6          # a joint's home edge or reference pulse not found
     SETPOINT_STEP = 1 << 7          # a new setpoint steps further than the joints can follow
+    SETPOINT_RANGE = 1 << 8         # a new setpoint outside the joint range less the loop's margin
+    FOLLOWING_ERROR = 1 << 9        # a joint further from its setpoint than the loop can explain
+    SERVO_POWER = 1 << 10           # servo power read back differs from the relays' command
+    JOINT_RANGE = 1 << 11           # a homed joint measured outside the robot's joint range
 
     @property
     def label(self) -> str:

@@ -138,11 +138,9 @@ def _key(k: str) -> str:
 
 
 def joint_step_limits(robot_name: str, period: float) -> np.ndarray | None:
-    """Largest joint-angle change per period the joints can follow: the
-    motor speed limit through the transmission (controller.follow_limits: the
-    amplifier's full-scale motor speed v_in_max / K_tach, about 4000 rpm, or
-    a linear amplifier's no-load speed), times the period. None for a robot
-    without drives in robots.toml (no bound known)."""
+    """Largest joint-angle change per period the loop can follow
+    (controller.follow_limits), times the period. None for a robot without
+    drives in robots.toml (no bound known)."""
     lim = follow_limits(robot_name, period)
     return None if lim is None else lim.step
 
@@ -156,7 +154,8 @@ def write_setpoints(path, t, q, qd=None, header: dict | None = None,
 
     A trajectory the reader would refuse is not written (SetpointFileError
     naming the row): a value not finite, a posture outside the robot's joint
-    range, a step beyond the rule of :mod:`controller.follow_limits`.
+    range less the loop's margin or a step beyond the rule of
+    :mod:`controller.follow_limits`.
 
     ``header`` must name the ``robot`` and may give ``period_s`` (default the
     spacing of t); anything else (problem, energy estimate, method, command)
@@ -215,14 +214,6 @@ def _check_written(path, q, qd, robot: str, period: float, controller_period_s) 
             else int(np.nonzero(~np.isfinite(qd).all(axis=1))[0][0])
         raise SetpointFileError(f"{path}: not written: row {k + 1} holds a NaN or infinite value")
     r = load_robot(robot)
-    if isinstance(r, Robot) and q.shape[1] == r.n_joints:
-        lo, hi = np.asarray(r.joint_min, float), np.asarray(r.joint_max, float)
-        out = np.nonzero((q < lo - 1e-9) | (q > hi + 1e-9))
-        if out[0].size:
-            k, j = int(out[0][0]), int(out[1][0])
-            raise SetpointFileError(f"{path}: not written: row {k + 1}: joint {j + 1} = "
-                                    f"{q[k, j]:.6g} rad is outside its range [{lo[j]:g}, "
-                                    f"{hi[j]:g}] rad")
     cp = CONTROLLER_PERIOD_S if controller_period_s is None else float(controller_period_s)
     rule = follow_limits(r, min(period, cp)) if isinstance(r, Robot) \
         and q.shape[1] == r.n_joints else None

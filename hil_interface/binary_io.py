@@ -18,7 +18,7 @@ from __future__ import annotations
 from hil_interface.addresses import BINARY_INPUTS, BINARY_OUTPUTS
 from v15base.errors import UserError
 
-__all__ = ["BinaryInputs", "BinaryOutputs", "INPUT_BITS", "OUTPUT_BITS"]
+__all__ = ["BinaryInputs", "BinaryOutputs", "FEEDBACK_INPUTS", "INPUT_BITS", "OUTPUT_BITS"]
 
 # name -> (byte address, bit in the byte)
 INPUT_BITS = {
@@ -30,6 +30,7 @@ INPUT_BITS = {
     "program_start": (0x00FC0201, 5),
     "error_acknowledge": (0x00FC0201, 6),
     "power_fail": (0x00FC0202, 4),      # system bit 12
+    "servo_power": (0x00FC0202, 5),     # system bit 13: the relays' feedback contact (card 0's servo power)
     "cycle_enable": (0x00FC0203, 0),    # peripheral bit 16
 }
 OUTPUT_BITS = {
@@ -41,6 +42,8 @@ OUTPUT_BITS = {
     "brake": (0x00FC0202, 3),           # system bit 11
     "gripper": (0x00FC0203, 0),         # peripheral bit 16: gripper line 1
 }
+# inputs the hardware drives itself (not the operator's or the world's to set)
+FEEDBACK_INPUTS = ("servo_power",)
 # the input bytes each card's latch captures
 LATCHED_BYTES = (BINARY_INPUTS[:4], BINARY_INPUTS[4:])
 OUTPUT_BYTES = (BINARY_OUTPUTS[:3], BINARY_OUTPUTS[3:])

@@ -34,7 +34,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from hil_interface import addresses as A
-from hil_interface.binary_io import BinaryInputs, BinaryOutputs
+from hil_interface.binary_io import FEEDBACK_INPUTS, BinaryInputs, BinaryOutputs
 from io_emulator.fault_injection import FaultSchedule, FaultSpec, parse_faults
 from io_emulator.force_board import ForceBoard
 from io_emulator.io_parameters import IoParameters, load_io
@@ -246,11 +246,18 @@ class HardwareEmulator:
 
     def set_input(self, name: str, level: bool) -> None:
         """Set a binary input's live level (latched into the input bytes by the
-        software's latch write)."""
+        software's latch write). The feedback inputs are the hardware's own."""
+        if name in FEEDBACK_INPUTS:
+            raise UserError(f"binary input {name!r} is the hardware's feedback (card 0's servo "
+                            "power), not an input to set; a binary_input fault can hold it")
         self.inputs.set(name, level)
 
     def _forced_inputs(self) -> dict[str, bool]:
-        return {s.params["name"]: s.params["value"] for s in self.faults.of("binary_input")}
+        """Inputs at a level the hardware sets: the servo power feedback contact
+        (card 0's power at the latch), then what a binary_input fault holds."""
+        forced = {"servo_power": self.cards[0].powered}
+        forced.update((s.params["name"], s.params["value"]) for s in self.faults.of("binary_input"))
+        return forced
 
     def set_tool_force(self, force: Sequence[float]) -> None:
         """External force on the tool point (N, base frame): the plant's

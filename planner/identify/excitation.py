@@ -112,13 +112,13 @@ class JointSweep:
 
 EXCITATIONS = {
     "joint1": Excitation("joint1", 0, (0.0, -1.5708, -0.524), -1.2, 1.2,
-                         (0.25, 0.7, 1.4, 2.4),
+                         (0.25, 0.7, 1.4, 1.8),
                          "joint 1 alone (the original's first test trajectory), link 2 upright"),
-    "joint2": Excitation("joint2", 1, (0.0, -1.5708, -0.524), -2.2, -0.9,
+    "joint2": Excitation("joint2", 1, (0.0, -1.5708, -0.524), -2.1, -0.9,
                          (0.15, 0.35, 0.6, 0.9, 1.3),
                          "joint 2 alone through the upright posture (second test trajectory)"),
     "joint3": Excitation("joint3", 2, (0.0, -0.7853, 0.0), -1.6, 1.0,
-                         (0.25, 0.7, 1.4, 2.2),
+                         (0.25, 0.7, 1.4, 1.8),
                          "joint 3 alone, link 2 at 45 degrees (third test trajectory)"),
     "joint3-upright": Excitation("joint3-upright", 2, (0.0, -1.5708, 0.0), -1.6, 1.0,
                                  (0.4, 1.2),
@@ -130,7 +130,7 @@ EXCITATIONS = {
                                (0.25, 0.7, 1.4), "joint 1 alone, the arm reaching out"),
     "joint1-folded": Excitation("joint1-folded", 0, (0.0, -1.9, 1.2), -1.2, 1.2,
                                 (0.25, 0.7, 1.4), "joint 1 alone, link 3 folded back"),
-    "joint1-low": Excitation("joint1-low", 0, (0.0, -2.2, -1.4), -1.2, 1.2,
+    "joint1-low": Excitation("joint1-low", 0, (0.0, -2.1, -1.4), -1.2, 1.2,
                              (0.25, 0.7, 1.4), "joint 1 alone, link 2 back, link 3 down"),
     # joints 2 and 3 together (both motors sliding: the rotor inertia of
     # motor 3 apart from link 3's inertia about its axis), same and opposite senses

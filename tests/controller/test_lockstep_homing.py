@@ -27,9 +27,12 @@ def test_homing_from_either_side_of_the_edges(runner, side):
     assert sum(word in t for t in homing) == 3
     assert [t for t in homing if t.endswith(": homed")] == [f"joint {j}: homed" for j in (1, 2, 3)]
     assert homing[-1] == "all joints homed"
-    # the arm is then held and follows setpoints in the homed coordinates
+    # the arm is then held and follows setpoints in the homed coordinates: a
+    # ramp from the held posture (its first step is judged from there)
     target = np.asarray(IO.home_q) + np.array([0.05, -0.05, 0.05])
-    after = run.run(np.tile(target, (200, 1)))
+    ramp = rec.q_measured[-1] + np.linspace(0, 1, 21)[1:, None] * (target - rec.q_measured[-1])
+    after = run.run(np.vstack([ramp, np.tile(target, (180, 1))]))
+    assert not after.faults.any()
     assert np.abs(after.q_true[-1] - target).max() < 0.02 * 0.05     # settled to 2 %
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from robot_model.parameters import load_robot
+from controller.calibration import calibration
 from controller.setpoint_file import (SetpointFileError, joint_step_limits, read_setpoints,
                                    write_setpoints)
 from v15base.errors import UserError
@@ -104,13 +105,16 @@ def test_not_a_setpoint_file(tmp_path):
         read_setpoints(tmp_path / "missing.txt")
 
 
-def test_step_bound_comes_from_the_motor_speed_limit(tmp_path):
+def test_step_bound_comes_from_the_loop_speed_limit(tmp_path):
+    # the PI law's output clip (1000 counts, 4.9 V) commands at most 204 rad/s
+    # motor speed through the velocity servo, half its ~4000 rpm full scale;
+    # the rule keeps a 10 % reserve
     robot = load_robot("v15")
-    omega_max = robot.amplifier.v_in_max / robot.amplifier.K_tach      # ~4000 rpm
-    assert omega_max * 60 / (2 * math.pi) == pytest.approx(4000, rel=0.01)
+    omega_full = robot.amplifier.v_in_max / robot.amplifier.K_tach
+    assert omega_full * 60 / (2 * math.pi) == pytest.approx(4000, rel=0.01)
+    omega_max = 1000 * calibration("v15").K_DAC / robot.amplifier.K_tach
     limit = joint_step_limits("v15", 0.01)
-    np.testing.assert_allclose(limit, [0.01 * 0.01 * omega_max, 0.01 * 0.01 * omega_max,
-                                       0.0101 * 0.01 * omega_max])
+    np.testing.assert_allclose(limit, 0.9 * 0.01 * omega_max * np.array([0.01, 0.01, 0.0101]))
     for step, ok in ((0.999 * limit[0], True), (1.001 * limit[0], False)):
         path = tmp_path / "s.txt"
         q = np.array([Q0, Q0 + [step, 0, 0]])
@@ -125,7 +129,7 @@ def test_step_bound_comes_from_the_motor_speed_limit(tmp_path):
             text = path.read_text().splitlines()
             text[-1] = " ".join(f"{x:.9g}" for x in [0.01, *q[1]])
             path.write_text("\n".join(text) + "\n")
-            with pytest.raises(SetpointFileError, match="line .*more than it can follow"):
+            with pytest.raises(SetpointFileError, match="line .*more than the loop can follow"):
                 read_setpoints(path)
 
 

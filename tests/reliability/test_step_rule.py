@@ -38,7 +38,7 @@ def test_a_long_period_does_not_widen_the_step_bound(tmp_path):
         read_setpoints(path)
     with pytest.raises(SetpointFileError, match="jump.sp: line 12"):
         load_setpoint_file(path)
-    # the bound is the controller's: the same 0.0417 rad whatever the file's period
+    # the bound is the controller's: the same 0.0184 rad whatever the file's period
     lim = follow_limits("v15", 0.01)
     for period in (0.01, 0.1, 1.0):
         ok = [Q0 + [0.9 * lim.step_change[0] * min(k, 1), 0, 0] for k in range(3)]
@@ -51,8 +51,8 @@ def test_a_long_period_does_not_widen_the_step_bound(tmp_path):
 def test_acceleration_bound(tmp_path):
     lim = follow_limits("v15", 0.01)
     # a step change within the speed bound but beyond the current limit's acceleration
-    rows = [Q0, Q0, Q0 + [0.03, 0, 0], Q0 + [0.06, 0, 0]]
-    assert 0.03 < lim.step[0] and 0.03 > lim.step_change[0]
+    rows = [Q0, Q0, Q0 + [0.01, 0, 0], Q0 + [0.02, 0, 0]]
+    assert 0.01 < lim.step[0] and 0.01 > lim.step_change[0]
     with pytest.raises(SetpointFileError, match="line 12: joint 1 changes its step"):
         read_setpoints(_hand_written(tmp_path / "acc.sp", 0.01, rows))
     with pytest.raises(SetpointFileError, match="not written: row 3: joint 1 changes its step"):

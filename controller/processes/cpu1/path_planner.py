@@ -38,14 +38,20 @@ class Setpoint:
 
 
 class PlannerLimits:
-    """Joint range and per-period step limit of a robot at a planner period."""
+    """Joint range (the robot's range less the loop's margin, as CPU_2 checks
+    it) and per-period step limit of a robot at a planner period: the rule
+    of controller.follow_limits."""
 
     def __init__(self, robot: str = "v15", period_ms: int = 10,
                  controller_period_ms: int = 10) -> None:
         r = load_robot(robot)
         self.robot = r.name
-        self.joint_min = np.asarray(r.postures.get("joint_min", [-np.inf] * 3), float)
-        self.joint_max = np.asarray(r.postures.get("joint_max", [np.inf] * 3), float)
+        lim = follow_limits(r)
+        if lim is None:
+            self.joint_min = np.asarray(r.postures.get("joint_min", [-np.inf] * 3), float)
+            self.joint_max = np.asarray(r.postures.get("joint_max", [np.inf] * 3), float)
+        else:
+            self.joint_min, self.joint_max = lim.joint_min.copy(), lim.joint_max.copy()
         self.controller_period_ms = int(controller_period_ms)
         self.set_period(period_ms)
 
@@ -68,10 +74,10 @@ class PlannerLimits:
         for j in range(3):
             if v[j] < self.joint_min[j]:
                 raise UserError(f"{name}: joint {j + 1} = {v[j]:g} rad is below its limit "
-                                f"{self.joint_min[j]:g} rad")
+                                f"{self.joint_min[j]:g} rad (the range less the loop's margin)")
             if v[j] > self.joint_max[j]:
                 raise UserError(f"{name}: joint {j + 1} = {v[j]:g} rad is above its limit "
-                                f"{self.joint_max[j]:g} rad")
+                                f"{self.joint_max[j]:g} rad (the range less the loop's margin)")
         return v
 
     def check_step(self, q_from, q_to, what: str = "setpoint") -> None:
@@ -83,7 +89,7 @@ class PlannerLimits:
             j = int(over[0])
             raise UserError(f"{what}: joint {j + 1} would step {d[j]:.4g} rad in one period, "
                             f"more than it can follow ({self.step[j]:.4g} rad in "
-                            f"{self.period_ms} ms at the motor speed limit)")
+                            f"{self.period_ms} ms at the loop's speed limit)")
 
     def clamp_step(self, q_from, q_to) -> np.ndarray:
         """q_to moved towards q_from until no joint steps beyond its limit,

@@ -54,6 +54,7 @@ class Cpu1Process:
                                           synchronous=cfg.lockstep)
         self.user = UserTask(self.switcher, self.make_planner, cfg.planner_period_ms,
                              set_period=self.set_period)
+        self._followed = False     # CPU_2 has followed the planner (RUNNING, servo on)
         self.setpoint_pub = node.counted(lay.setpoint, "realtime")
         # the state is kept whole (the upload area's records): checked, as a dict
         node.subscribe(lay.state, self.on_state, consumed=True, schema=State, raw=True)
@@ -78,6 +79,13 @@ class Cpu1Process:
 
     def on_state(self, msg: dict) -> None:
         self.upload.add("state", msg)
+        following = msg.get("mode") == "running" and bool(msg.get("servo_on"))
+        if following:
+            self._followed = True
+        elif self._followed:
+            # the controller holds the arm after it had followed: the planner stops
+            self.switcher.controller_holds(msg["setpoint"], f"mode {msg.get('mode')}, servo "
+                                           f"{'on' if msg.get('servo_on') else 'off'}")
 
     def on_hand(self, msg: HandSample) -> None:
         self.hand_axes = msg.axes

@@ -74,6 +74,19 @@ class SwitchPathPlanner:
         finally:
             job["done"] = True
 
+    def controller_holds(self, q, why: str) -> None:
+        """CPU_2 stopped following the planner (a fault, servo off): the
+        active planner is stopped and hold keeps the posture the controller
+        holds, so that the first setpoint after the re-enable is no step; the
+        operator starts a planner again."""
+        with self._lock:
+            if self.active is not self.hold:
+                self.event("planner", f"the controller holds the arm ({why}): path planner "
+                           f"{self.active.name} stopped, holding", planner="hold")
+                self.active = self.hold
+            self.hold.follow_controller(q)
+            self.last_q = np.asarray(self.hold.q, float).copy()
+
     def step(self, t_ms: int) -> Setpoint:
         """The setpoint of this period (one switch stage per period)."""
         with self._lock:
