@@ -135,11 +135,10 @@ class HardwareProcess:
         state = self.emu.safe_stop(settle_ms=5 if was or not braked else 0)
         state["cut_by_hardware"] = bool(was)
         self.final_state = state
-        # real time: also when only the brakes had to settle (the controller cut the
-        # power just before the stop), so that the recording ends showing them on;
-        # lockstep keeps its recording as it was (its clock has stopped: nothing
-        # moved since the last sample)
-        settled = not braked and not self.config.lockstep
+        # also when only the brakes had to settle (the controller cut the power
+        # just before the stop, or at the end of a lockstep run), so that the
+        # recording ends showing the safe state, in real time and lockstep alike
+        settled = not braked
         if was or settled:
             try:
                 if was:

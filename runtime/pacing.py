@@ -32,11 +32,15 @@ from typing import Callable
 
 from v15base import log
 
-__all__ = ["JitterStats", "RealtimeScheduler", "Task", "set_priority"]
+__all__ = ["DEFAULT_RT_PRIORITY", "JitterStats", "RealtimeScheduler", "Task", "fifo_permitted",
+           "scheduling", "set_priority"]
 
 _log = log.logger("runtime")
 
 _BIN_S = 10e-6          # histogram resolution of the jitter percentiles
+# real time: the SCHED_FIFO priority a run uses where it may (a loaded 2-core
+# machine latched the watchdog within 100 ms at normal priority, not at 20)
+DEFAULT_RT_PRIORITY = 20
 _BINS = 10_000          # 0 .. 100 ms; later goes to the last bin (max kept exactly)
 
 
@@ -250,6 +254,24 @@ def _threads() -> list[int]:
         return [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         return [0]
+
+
+def fifo_permitted() -> bool:
+    """This process may put its threads under SCHED_FIFO (root, the
+    CAP_SYS_NICE capability or an RLIMIT_RTPRIO): tried on the calling thread
+    at priority 1 and put back at once."""
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, policy, param)
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
+def scheduling(rt_priority: int) -> str:
+    """The scheduler of a real-time run at ``rt_priority`` in words."""
+    return f"SCHED_FIFO priority {rt_priority}" if rt_priority else "normal priority"
 
 
 def set_priority(nice: int = 0, rt_priority: int = 0) -> str | None:

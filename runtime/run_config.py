@@ -35,6 +35,7 @@ from msgspec import Meta
 from hil_interface.zenoh_config import free_port, loopback_endpoint
 from robot_model.parameters import load_robot
 from runtime.messages import field_of
+from runtime.pacing import DEFAULT_RT_PRIORITY, fifo_permitted
 from v15base.errors import UserError
 
 __all__ = ["MODES", "PLANNERS", "Ports", "RunConfig"]
@@ -130,8 +131,9 @@ class RunConfig:
     task_timeout_s: float = 30.0
     process_image: bool = True     # lockstep: the per-cycle process image (docs/runtime.md)
     nice: Annotated[int, Meta(ge=-20, le=19)] = 0
-    # real time: SCHED_FIFO priority 1..99 of every process (0: off)
-    rt_priority: Annotated[int, Meta(ge=0, le=99)] = 0
+    # real time: SCHED_FIFO priority 1..99 of every process (0: off; -1, the
+    # default: DEFAULT_RT_PRIORITY where the machine permits it, else 0)
+    rt_priority: Annotated[int, Meta(ge=-1, le=99)] = -1
 
     def __post_init__(self) -> None:
         q = self.q_start
@@ -152,6 +154,8 @@ class RunConfig:
         self.loopread = checked.loopread
         self.expect = checked.expect
         self.external = checked.external
+        if self.rt_priority == -1:
+            self.rt_priority = DEFAULT_RT_PRIORITY if not self.lockstep and fifo_permitted() else 0
         if self.planner == "file" and not self.setpoints:
             raise UserError("the file planner needs a setpoint file (--setpoints FILE)")
         if self.external and self.lockstep:
@@ -210,7 +214,7 @@ REFUSALS = {
     "homing": lambda v: f"homing {v!r}: expected 'skip' or 'run'",
     "nice": lambda v: f"nice {v!r}: an integer in -20..19",
     "rt_priority": lambda v: f"real-time priority {v!r}: an integer in 0..99 "
-                             "(0: the normal scheduler)",
+                             "(0: the normal scheduler; -1: SCHED_FIFO where permitted)",
     "controller_params": lambda v: f"controller parameters {v!r}: expected NAME: value pairs",
     "duration_s": lambda v: f"duration {v!r} s: must be positive and at most {MAX_DURATION_S:g} s",
     "q_start": lambda v: f"start posture: expected 3 joint angles, got {v!r}",

@@ -81,9 +81,10 @@ def add_run_options(p: argparse.ArgumentParser, process: bool) -> None:
     p.add_argument("--nice", type=int, default=0, metavar="N",
                    help="real time: change the processes' niceness by N (e.g. -10 for a "
                         "higher priority; needs the privilege)")
-    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+    p.add_argument("--rt-priority", type=int, default=-1, metavar="N",
                    help="real time: run the processes under the SCHED_FIFO scheduler at "
-                        "priority N (1..99; needs the privilege; default 0: not)")
+                        "priority N (1..99; needs root or CAP_SYS_NICE; 0: the normal "
+                        "scheduler; default: 20 where permitted, else 0)")
     p.add_argument("--base-port", type=int, metavar="N",
                    help="loopback ports N..N+6" + (" (default 7447)" if process else
                                                    " (default: free ports)"))

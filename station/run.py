@@ -40,6 +40,7 @@ from controller.processes.cpu1.file_planner import load_setpoint_file
 from controller.processes.cpu1.process import check_planner
 from hil_interface.zenoh_config import loopback_config
 from runtime.messages import MessageRefused, Start, Stats, check, parse
+from runtime.pacing import scheduling
 from runtime.run_config import Ports, RunConfig
 from station.external import ExternalWatch, endpoints
 from station.recording.mcap_writer import RecordingWriter
@@ -268,6 +269,8 @@ class Run:
             self.recorder = RunRecorder(self.session, lay, self.writer, cfg.lockstep,
                                         on_message=self._on_message)
             self.spawned_at = time.monotonic()
+            if not cfg.lockstep:
+                self._tell_scheduling()
             for name in START_ORDER:
                 if name not in cfg.external:
                     self.supervisor.spawn(name)
@@ -307,6 +310,18 @@ class Run:
             self._supervisor_event("start", "run started", epoch_monotonic=self.epoch,
                                    wall_clock=datetime.datetime.now().isoformat(timespec="milliseconds"))
         return self
+
+    def _tell_scheduling(self) -> None:
+        """Real time: which scheduler the processes run under, and what a
+        normal priority risks."""
+        cfg = self.config
+        if cfg.rt_priority:
+            _log.info("real time under %s (--rt-priority 0: the normal scheduler)",
+                      scheduling(cfg.rt_priority), extra=log.SHOWN)
+        else:
+            _log.warning("real time at normal priority: on a loaded machine a late controller "
+                         "can trip the watchdog; run as root or with CAP_SYS_NICE (SCHED_FIFO, "
+                         "used by default where permitted) or use --lockstep")
 
     def _tell_external(self) -> None:
         for name in self.config.external:
@@ -507,6 +522,7 @@ class Run:
             "tasks": tasks,
             "exit_codes": codes,
             "recording_failed": self.recording_failed,
+            **({} if cfg.lockstep else {"scheduling": scheduling(cfg.rt_priority)}),
         }
 
     def summary_for_recording(self) -> dict:

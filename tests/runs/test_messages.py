@@ -131,6 +131,7 @@ def test_run_configuration_checked_by_the_schema():
             ({"loop_period_ms": 10001}, "loop period ms = 10001: whole milliseconds in 1..10000"),
             ({"nice": 20}, "nice 20: an integer in -20..19"),
             ({"rt_priority": 100}, "real-time priority 100: an integer in 0..99"),
+            ({"rt_priority": -2}, "real-time priority -2: an integer in 0..99"),
             ({"duration_s": 0}, "duration 0 s: must be positive"),
             ({"q_start": [0.0, 0.0]}, r"start posture: expected 3 joint angles, got \(0.0, 0.0\)"),
             ({"external": ("cpu1", "gpu")}, "--external 'gpu': expected cpu0, cpu1 or cpu2"),

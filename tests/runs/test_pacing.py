@@ -3,6 +3,7 @@ with skip-ahead (no burst), jitter percentiles."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -135,3 +136,20 @@ def test_set_priority_changes_every_thread_of_the_process():
     assert failed is None
     assert len(before) >= 2                            # the main thread and the second one
     assert after == [min(n + 2, 19) for n in before]
+
+
+def test_real_time_runs_use_sched_fifo_where_the_machine_permits_it():
+    from runtime.pacing import DEFAULT_RT_PRIORITY, fifo_permitted, scheduling
+    from runtime.run_config import Ports, RunConfig
+
+    p = Ports.free()
+    auto = RunConfig(ports=p, mode="realtime").rt_priority
+    assert auto == (DEFAULT_RT_PRIORITY if fifo_permitted() else 0)
+    assert RunConfig(ports=p, mode="lockstep").rt_priority == 0     # no deadlines to keep
+    assert RunConfig(ports=p, mode="realtime", rt_priority=0).rt_priority == 0
+    assert RunConfig(ports=p, mode="realtime", rt_priority=7).rt_priority == 7
+    # the probe leaves the calling thread as it was
+    before = os.sched_getscheduler(0)
+    fifo_permitted()
+    assert os.sched_getscheduler(0) == before
+    assert scheduling(20) == "SCHED_FIFO priority 20" and scheduling(0) == "normal priority"

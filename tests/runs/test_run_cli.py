@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from controller.setpoint_file import write_setpoints
+from runtime.pacing import DEFAULT_RT_PRIORITY, fifo_permitted, scheduling
 
 from .conftest import Q_START, overloaded, read
 
@@ -59,6 +60,7 @@ def _realtime_5s(out: Path) -> dict:
 
 def _check_realtime(s: dict, out: Path) -> None:
     assert s["faults"] == [] and s["servo_off_confirmed"], s["faults"]
+    assert s["scheduling"] == scheduling(DEFAULT_RT_PRIORITY if fifo_permitted() else 0)
     # 500 controller cycles; generous bounds for a machine shared with other
     # work (on an idle machine none is missed, see benchmarks/bench_runtime.py)
     assert 495 <= s["cycles"] <= 502
