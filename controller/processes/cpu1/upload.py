@@ -1,6 +1,13 @@
 """The upload task of CPU_1: the time-stamped setpoints sent and the state
-the controller returned, kept in an upload area (bounded: the most recent
-``capacity`` of each), and answered on request to the workstation.
+the controller returned, kept in an upload area, and answered on request to
+the workstation.
+
+The area is bounded: the most recent ``CAPACITY`` records of each (12 000:
+two minutes at the 100 Hz planner and controller periods, longer than any
+planned trajectory), each kept as its compact JSON (about 120 bytes for a
+setpoint, 400 for a state) and decoded only when asked for. CPU_1's memory
+therefore stops growing after two minutes, at about 9 MB for the area
+(tests/runs/test_upload_bound.py measures it).
 
 Request ``{"what": "setpoints" | "state", "since_ms": t, "n": N}``: the
 records with ``t_ms >= since_ms``, at most N (the most recent ones), sent as
@@ -13,22 +20,26 @@ from __future__ import annotations
 import collections
 import threading
 
+from runtime.zenoh_layout import decode, encode
 from v15base.errors import UserError
 
-__all__ = ["UploadArea"]
+__all__ = ["CAPACITY", "UploadArea"]
 
 CHUNK = 500
+CAPACITY = 12_000
 
 
 class UploadArea:
-    def __init__(self, capacity: int = 100_000) -> None:
+    def __init__(self, capacity: int = CAPACITY) -> None:
         self._areas = {"setpoints": collections.deque(maxlen=capacity),
                        "state": collections.deque(maxlen=capacity)}
         self._lock = threading.Lock()
 
     def add(self, what: str, record: dict) -> None:
+        """Keep a record (its time stamp and its compact JSON)."""
+        item = (record.get("t_ms", 0), encode(record))
         with self._lock:
-            self._areas[what].append(record)
+            self._areas[what].append(item)
 
     def __len__(self) -> int:
         return sum(len(a) for a in self._areas.values())
@@ -37,8 +48,10 @@ class UploadArea:
         if what not in self._areas:
             raise UserError(f"upload: what = {what!r}: expected 'setpoints' or 'state'")
         with self._lock:
-            out = [r for r in self._areas[what] if r.get("t_ms", 0) >= since_ms]
-        return out if n is None else out[-int(n):] if n > 0 else []
+            kept = [raw for t, raw in self._areas[what] if t >= since_ms]
+        if n is not None:
+            kept = kept[-int(n):] if n > 0 else []
+        return [decode(raw) for raw in kept]
 
     def handle(self, msg: dict) -> list[dict]:
         what = msg.get("what", "setpoints")
