@@ -13,6 +13,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from v15base.child_process import die_with_parent
 from v15base.errors import UserError
 from v15base.json_text import json_text
 from v15base.out_folder import default_out
@@ -95,8 +96,10 @@ def _run(args) -> int:
     if jobs > 1:
         # each scenario is a whole run of its own (its ports, its recording) in
         # a worker process: the runs are lockstep, so their results do not
-        # depend on how many share the machine
-        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+        # depend on how many share the machine. A worker dies with `v15 faults`
+        # (killed, even by SIGKILL), its run's processes with it.
+        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=die_with_parent)
         futures = [pool.submit(_one, s, out) for s in scenarios]
     results = []
     try:
