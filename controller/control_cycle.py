@@ -419,9 +419,16 @@ class ControlCycle:
         if m.failure:
             latch.trip(Fault.HOMING_FAILED, m.failure, t)
             self.messages.post(t, "homing", f"homing failed: {m.failure}")
+        held = m.setpoint
         if m.zero is not None:
-            self._zero(m.zero[0], m.zero[1], t)
+            shift = self._zero(m.zero[0], m.zero[1], t)
             q = self.angles.angles(self.encoder.counts)
+            if held is not None:            # this cycle's hold, re-based with the angle
+                held = held.copy()
+                held[m.zero[0]] += shift
+            # setpoints in flight were made in the old coordinates of that joint
+            self.buffer.hold(q, drop_pending=True)
+            self.buffer.outdate(t)
         self._want_home_status = m.want_home_status
         servo_on = m.servo_on and not latch.active
 
@@ -434,9 +441,11 @@ class ControlCycle:
         elif not servo_on:
             self._step_ref = None
         if servo_on and m.mode is Mode.RUNNING:
-            setpoint, fresh = self._running_setpoint(q, m.setpoint, t)
+            setpoint, fresh = self._running_setpoint(q, held, t)
         else:
-            setpoint = m.setpoint if m.setpoint is not None else (q if not servo_on else self.setpoint)
+            setpoint = held if held is not None else (q if not servo_on else self.setpoint)
+            if servo_on:
+                self._hold_reference(setpoint)      # enabling, homing: the held posture
             if not servo_on and self.switch.pending is not None:
                 self.law = self.switch.complete(self.law, None, q)
                 self.messages.post(t, "dialogue", f"controller switched to {self.law.name}")
@@ -597,9 +606,10 @@ class ControlCycle:
             if self.encoder is not None:
                 self.encoder.max_step = self.jump_limit
 
-    def _zero(self, joint: int, pulse_q: float, t: int) -> None:
+    def _zero(self, joint: int, pulse_q: float, t: int) -> float:
         """Homing found joint's reference pulse at angle pulse_q (cycle
-        coordinates): zero its software count there and re-base the angle."""
+        coordinates): zero its software count there and re-base the angle;
+        returns the angle's shift."""
         j = joint
         counts = self.encoder.counts
         before = float(self.angles.angles(counts)[j])
@@ -613,6 +623,7 @@ class ControlCycle:
         self.master.home_offset_changed(j, after - before)
         self.messages.post(t, "homing", f"joint {j + 1}: software encoder zeroed at "
                            f"home ({self.calibration.home_q[j]:+.4f} rad)")
+        return after - before
 
     def _unhome_motor(self, motor: int) -> None:
         """An encoder jump on a motor invalidates every joint angle it enters."""

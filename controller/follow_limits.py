@@ -53,10 +53,10 @@ is known.
 [0.001346, 0.000523, 0.003604]
 >>> [round(float(x), 3) for x in lim.margin], [round(float(x), 3) for x in lim.following_error]
 ([0.174, 0.16, 0.178], [0.43, 0.395, 0.434])
->>> lim.first_violation([[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]]) is None
-False
->>> lim.first_violation([[0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]]) is None
+>>> lim.first_violation([[0, 0, 0], [0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]]) is None
 True
+>>> lim.first_violation([[0, 0, 0], [0, 0, 0], [0.01, 0, 0]])[:3]      # from rest at once
+(2, 0, 'acceleration')
 >>> lim.first_violation([[0, 0, 0], [2.9, 0, 0]])[:3]
 (1, 0, 'range')
 """

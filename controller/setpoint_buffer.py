@@ -68,6 +68,9 @@ class SetpointBuffer:
         self._lock = threading.Lock()
         self._last = check_setpoint(hold)
         self._pending: np.ndarray | None = None
+        self._pending_made: int | None = None
+        self._made_after: int | None = None    # setpoints made until then are out of date
+        self.outdated = 0
         self.joint_min = None if joint_min is None else tuple(float(x) for x in joint_min)
         self.joint_max = None if joint_max is None else tuple(float(x) for x in joint_max)
         self.stale_count = 0
@@ -77,13 +80,15 @@ class SetpointBuffer:
 
     # ---- planner side ----
 
-    def put(self, setpoint: Sequence[float]) -> None:
-        """Hand a new setpoint to the controller (validated; a bad one changes nothing)."""
+    def put(self, setpoint: Sequence[float], made_ms: int | None = None) -> None:
+        """Hand a new setpoint to the controller (validated; a bad one changes
+        nothing). ``made_ms``: when the planner made it (its time stamp)."""
         s = check_setpoint(setpoint, self.joint_min, self.joint_max)
         with self._lock:
             if self._pending is not None:
                 self.overwritten += 1
             self._pending = s
+            self._pending_made = made_ms
 
     def state(self):
         """The last state the controller passed back (or None)."""
@@ -96,8 +101,13 @@ class SetpointBuffer:
         if self._lock.acquire(blocking=False):
             try:
                 s, self._pending = self._pending, None
+                made = self._pending_made
             finally:
                 self._lock.release()
+            if s is not None and made is not None and self._made_after is not None \
+                    and made <= self._made_after:
+                self.outdated += 1          # planned before the controller's angles changed
+                s = None
         else:
             s = None
         if s is None:
@@ -118,6 +128,12 @@ class SetpointBuffer:
                 self._pending = None
             finally:
                 self._lock.release()
+
+    def outdate(self, t_ms: int) -> None:
+        """Controller side: setpoints made at ``t_ms`` or before were planned
+        against joint angles that have since changed (homing re-based them);
+        they are dropped when they arrive."""
+        self._made_after = int(t_ms)
 
     @property
     def last(self) -> np.ndarray:

@@ -321,7 +321,7 @@ class Cpu2Process:
 
     def _put(self, msg: Setpoint) -> None:
         try:
-            self.cycle.buffer.put(msg.q)
+            self.cycle.buffer.put(msg.q, made_ms=msg.t_ms)
         except UserError as exc:
             self._refuse_setpoint(exc, msg.seq)
 

@@ -131,8 +131,8 @@ def _table_file(path, q0, x_c, hold_s: float, ramp_s: float, total_s: float) -> 
 def test_impedance_contact_in_four_processes_settles_like_the_scenario(config, start_run,
                                                                       tmp_path):
     """The arm, under impedance control from the first cycle, is commanded
-    (a 0.3 s ramp) to 0.1 m below a table 0.05 m under the tool. The law's
-    equilibrium on the table is F = k (surface - command) = k depth. Held in
+    (a 0.35 s ramp, within the step rule's acceleration) to 0.1 m below a
+    table 0.05 m under the tool. The law's equilibrium on the table is F = k (surface - command) = k depth. Held in
     contact, the force does not settle to a value: the joints stick and slip
     (about 2.3 counts of stiction, about 2 N per count at the tool), and the
     force sample the law uses is one period old (CPU_0's LOOPREAD sample of
@@ -154,7 +154,7 @@ def test_impedance_contact_in_four_processes_settles_like_the_scenario(config, s
     x_c = x0.copy()
     x_c[2] = surface - depth
     path = tmp_path / "table.sp"
-    _table_file(path, q0, x_c, hold_s=0.5, ramp_s=0.3, total_s=6.0)
+    _table_file(path, q0, x_c, hold_s=0.5, ramp_s=0.35, total_s=6.0)
     cfg = config(mode="lockstep", duration_s=6.0, planner="file", setpoints=str(path),
                  controller="impedance", controller_params=law,
                  plant_overrides={"surface_enabled": True, "surface_height": surface})

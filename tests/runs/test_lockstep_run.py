@@ -101,7 +101,9 @@ def test_file_planner_replays_the_file_line_for_line(config, start_run, tmp_path
     np.testing.assert_array_equal(measured, base.q_measured)
     counts = np.array([s["servo_counts"] for s in state])
     np.testing.assert_array_equal(counts, base.servo_counts)
-    plant = rec.of("hardware/plant")
-    assert plant[-1]["t_ms"] == 10 * n
+    # the run's plant samples, then the hardware's safe stop 5 ms on (as in real time)
+    *plant, final = rec.of("hardware/plant")
+    assert plant[-1]["t_ms"] == 10 * n and final["t_ms"] == 10 * n + 5
+    assert not final["servo_powered"] and final["brake_engaged"]
     assert plant[-1]["energy_J"] - plant[0]["energy_J"] == pytest.approx(base.energy, rel=1e-12)
     assert summary["energy_J"] == pytest.approx(base.energy, abs=1e-5)

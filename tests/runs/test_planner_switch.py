@@ -58,9 +58,9 @@ def test_switch_sinewave_to_hand_controller_through_hold(config, start_run):
     assert np.abs(tips[:, :2] - tips[0, :2]).max() < 1e-3
     # and the arm follows: the plant's own tool point (FMU output), a few
     # controller periods behind
-    plant = rec.of("hardware/plant")
+    *plant, final = rec.of("hardware/plant")       # the last: the hardware's safe stop
     end = plant[-1]
-    assert end["t_ms"] == 4000
+    assert end["t_ms"] == 4000 and final["t_ms"] == 4005 and not final["servo_powered"]
     arm_z = arm.tip_position(end["q"])[2]
     assert arm_z == pytest.approx(tips[-1, 2], abs=0.01)
 

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from controller.follow_limits import follow_limits
 from controller.processes.cpu1.file_planner import FilePlanner
 from controller.processes.cpu1.hand_controller import HandControllerPlanner
 from controller.processes.cpu1.hold import HoldPlanner
@@ -21,15 +22,20 @@ from controller.signals import sinewave
 from robot_model.pinocchio_model import PinocchioArm
 from v15base.errors import UserError
 
-from .conftest import Q_START
+from .conftest import Q_START, ROBOT
 
 LIM = PlannerLimits("v15", 10)
 
 
-def test_limits_come_from_the_motor_speed_limit():
-    # 10 V / K_tach = 416.7 rad/s at the motor, 1/100 through the gear
-    assert LIM.step[0] == pytest.approx(10.0 / 0.024 / 100 * 0.01, rel=1e-6)
-    assert LIM.speed[0] == pytest.approx(4.1667, rel=1e-4)
+def test_limits_come_from_the_loop_speed_limit():
+    # the law's clip, 1000 counts = 4.9 V, over K_tach: 204.2 rad/s at the motor,
+    # 1/100 through the gear, 90 % of it (the rule's reserve)
+    assert LIM.step[0] == pytest.approx(0.9 * 1000 * 0.0049 / 0.024 / 100 * 0.01, rel=1e-6)
+    assert LIM.speed[0] == pytest.approx(1.8375, rel=1e-4)
+    # the joint range less the loop's margin, as CPU_2 checks it
+    lim = follow_limits("v15")
+    np.testing.assert_array_equal(LIM.joint_max, lim.joint_max)
+    assert LIM.joint_max[1] < ROBOT.joint_max[1]
 
 
 def test_sinewave_follows_its_formula_and_changes_live():

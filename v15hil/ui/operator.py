@@ -15,7 +15,7 @@ leaves, with the processes' own validation (nothing is re-implemented here):
   :class:`~io_emulator.fault_injection.FaultSpec`; the hand controller's axes -1..1.
 
 Only what passes goes to the processes, which check again: a refusal there
-(a sinewave change that would jump, a switch in progress) comes back as the
+(a switch in progress, a file the planner cannot start) comes back as the
 command's error. Each command answers ``{"ok": true, ...}`` or
 ``{"ok": false, "error": reason}``.
 

@@ -1,8 +1,8 @@
 """What every path planner of CPU_1 is: one setpoint per planner period,
 parameters settable while it runs, the devices it needs on CPU_0, and the
-limits every setpoint must respect (joint range, and the largest step per
-period the joints can follow - the motor speed limit through the gears, the
-bound the setpoint files are checked against).
+limits every setpoint must respect (the joint range less the loop's margin,
+and the largest step per period the loop can follow: the rule of
+controller.follow_limits, the one the setpoint files are checked against).
 
 >>> lim = PlannerLimits("v15", period_ms=10)
 >>> lim.check([0.0, 0.0, 0.0], "q")
@@ -10,7 +10,7 @@ bound the setpoint files are checked against).
 >>> lim.check([0.0, 1.0, 0.0], "q")
 Traceback (most recent call last):
 ...
-v15base.errors.UserError: q: joint 2 = 1 rad is above its limit 0.6 rad
+v15base.errors.UserError: q: joint 2 = 1 rad is above its limit 0.440134 rad (the range less the loop's margin)
 """
 
 from __future__ import annotations

@@ -29,6 +29,8 @@ from v15base.errors import UserError
 __all__ = ["Cpu1Process", "check_planner", "main", "make_planner"]
 
 TASK = "cpu1.planner"
+# CPU_2's modes in which it holds the arm where it stands, whatever CPU_1 sends
+HELD_MODES = ("homing", "fault", "servo_off")
 
 
 class Cpu1Process:
@@ -82,10 +84,14 @@ class Cpu1Process:
         following = msg.get("mode") == "running" and bool(msg.get("servo_on"))
         if following:
             self._followed = True
-        elif self._followed:
-            # the controller holds the arm after it had followed: the planner stops
-            self.switcher.controller_holds(msg["setpoint"], f"mode {msg.get('mode')}, servo "
-                                           f"{'on' if msg.get('servo_on') else 'off'}")
+        elif self._followed or msg.get("mode") in HELD_MODES:
+            # the controller holds the arm (homing, a fault, servo off): hold
+            # tracks where it stands (its measured angles, in the homed
+            # coordinates once homing zeroed a joint); a planner it had
+            # followed is stopped
+            self.switcher.controller_holds(
+                msg["q"], f"mode {msg.get('mode')}, servo "
+                f"{'on' if msg.get('servo_on') else 'off'}", stop_planner=self._followed)
 
     def on_hand(self, msg: HandSample) -> None:
         self.hand_axes = msg.axes

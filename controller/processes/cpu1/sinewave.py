@@ -4,8 +4,11 @@ joint a centre, an amplitude, a frequency and a phase, each settable live,
     q_j(t) = centre_j + amplitude_j sin(2 pi frequency_j (t - t_start) + phase_j).
 
 A new parameter set is refused, with the reason, if the wave would leave a
-joint's range, ask for more than the joint speed limit, or jump at the next
-period by more than the joints can follow.
+joint's range or ask for more than the loop's speed limit. One that would
+jump at the next period by more than the loop can follow (a larger amplitude
+mid-wave) is taken, and the setpoints slew to the new wave at the speed
+limit (at most one step of the rule per period) until they are on it; the
+start of the wave must be a step the loop can follow from the held posture.
 
 >>> from controller.processes.cpu1.path_planner import PlannerLimits
 >>> p = SinewavePlanner(PlannerLimits("v15"), {"amplitude": [0.1, 0, 0], "frequency": 0.25})
@@ -41,12 +44,12 @@ class SinewavePlanner(Planner):
         self._given_centre = "centre" in params
         self.p = {"centre": np.zeros(3), "amplitude": np.zeros(3), "frequency": np.zeros(3),
                   "phase": np.zeros(3)}
-        self.p = self._merged(params, check_jump=False)
+        self.p = self._merged(params)
         self.t0 = 0
         self._last_t: int | None = None
         self._last_q: np.ndarray | None = None
 
-    def _merged(self, params: dict, check_jump: bool) -> dict:
+    def _merged(self, params: dict) -> dict:
         unknown = set(params) - set(PARAMS)
         if unknown:
             raise UserError(f"sinewave: unknown parameter(s) {', '.join(sorted(unknown))} "
@@ -69,9 +72,6 @@ class SinewavePlanner(Planner):
             j = int(over[0])
             raise UserError(f"sinewave joint {j + 1}: peak speed {speed[j]:.3g} rad/s is more than "
                             f"the joint can follow ({lim.speed[j]:.3g} rad/s)")
-        if check_jump and self._last_q is not None:
-            t_next = self._last_t + lim.period_ms
-            lim.check_step(self._last_q, self._wave(p, t_next)[0], "sinewave change")
         return p
 
     def _wave(self, p: dict, t_ms: int) -> tuple[np.ndarray, np.ndarray]:
@@ -92,12 +92,16 @@ class SinewavePlanner(Planner):
     def setpoint(self, t_ms: int) -> Setpoint:
         with self._lock:
             q, qd = self._wave(self.p, t_ms)
+            if self._last_q is not None:            # slewing to a changed wave
+                on = self.limits.clamp_step(self._last_q, q)
+                if np.any(on != q):
+                    q, qd = on, None
             self._last_t, self._last_q = int(t_ms), q
             return Setpoint(q, qd)
 
     def set(self, params: dict) -> None:
         with self._lock:
-            self.p = self._merged(params, check_jump=True)
+            self.p = self._merged(params)
             if "centre" in params:
                 self._given_centre = True
 

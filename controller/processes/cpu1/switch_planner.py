@@ -74,18 +74,21 @@ class SwitchPathPlanner:
         finally:
             job["done"] = True
 
-    def controller_holds(self, q, why: str) -> None:
-        """CPU_2 stopped following the planner (a fault, servo off): the
-        active planner is stopped and hold keeps the posture the controller
-        holds, so that the first setpoint after the re-enable is no step; the
-        operator starts a planner again."""
+    def controller_holds(self, q, why: str, stop_planner: bool = True) -> None:
+        """CPU_2 is not following the planner (start-up, homing, a fault,
+        servo off): hold keeps the posture the controller holds, so that the
+        first setpoint after the (re-)enable is no step. With
+        ``stop_planner`` (the controller had followed it) the active planner
+        is stopped for hold; the operator starts a planner again."""
         with self._lock:
-            if self.active is not self.hold:
+            if not isinstance(self.active, HoldPlanner):
+                if not stop_planner:
+                    return
                 self.event("planner", f"the controller holds the arm ({why}): path planner "
                            f"{self.active.name} stopped, holding", planner="hold")
                 self.active = self.hold
-            self.hold.follow_controller(q)
-            self.last_q = np.asarray(self.hold.q, float).copy()
+            self.active.follow_controller(q)
+            self.last_q = np.asarray(self.active.q, float).copy()
 
     def step(self, t_ms: int) -> Setpoint:
         """The setpoint of this period (one switch stage per period)."""
