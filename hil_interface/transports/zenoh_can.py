@@ -31,7 +31,9 @@ other), or all of them through a *hub*: a bus opened with ``relay=True``
 forwards every frame it receives from one peer to its other peers, so that
 the buses connected to it in a star - a client, the emulator, a logger -
 each see the frames of all the others. A Zenoh router
-(``V15_ZENOH_ROUTER``) gives the same.
+(``V15_ZENOH_ROUTER``) gives the same. A bus of a run has the run's
+credentials (``credentials``, or ``V15_ZENOH_CREDENTIALS``): a bus without
+them is not admitted.
 
 Configuration errors (a bad channel or endpoint, a session that cannot be
 opened, no peer within ``wait_for_peer_s``) raise
@@ -194,12 +196,15 @@ class ZenohCanBus(BusABC):
     :param connect_wait_ms: how long opening the bus waits for the peers of
         ``connect`` not up yet (default Zenoh's 500 ms; 0 for a bus whose
         user retries until the other side answers).
+    :param credentials: the run's credentials file (default: the one
+        ``V15_ZENOH_CREDENTIALS`` names): the bus joins with them and
+        admits only peers that have them (docs/zenoh_layout.md, Trust boundary).
     """
 
     def __init__(self, channel: Any = "v15/can0", can_filters=None, listen=(), connect=(),
                  receive_own_messages: bool = False, wait_for_peer_s: float = 0.0,
                  relay: bool = False, connect_wait_ms: int | None = None,
-                 **kwargs: object) -> None:
+                 credentials: str | None = None, **kwargs: object) -> None:
         channel = str(channel)
         if not channel or any(c in channel for c in "*$?#") or channel.startswith("/") \
                 or channel.endswith("/"):
@@ -230,7 +235,10 @@ class ZenohCanBus(BusABC):
         self._receiver = None
         self._can_protocol = CanProtocol.CAN_20
         try:
-            self._session = zenoh.open(loopback_config(listen, connect, connect_wait_ms))
+            self._session = zenoh.open(loopback_config(listen, connect, connect_wait_ms,
+                                                       credentials or None))
+        except UserError as exc:      # bad credentials: the one line naming the file
+            raise ZenohCanConfigError(f"zenoh CAN bus {channel}: {exc}") from None
         except Exception as exc:  # noqa: BLE001 - e.g. the listen port is taken
             raise ZenohCanConfigError(f"zenoh CAN bus {channel}: cannot open its session on "
                                       f"{', '.join(listen + connect) or 'no endpoint'} "

@@ -59,21 +59,36 @@ def test_ports_and_config():
             RunConfig(ports=p, **bad)
 
 
-def test_router_opt_in(monkeypatch):
+def test_router_opt_in(monkeypatch, tmp_path):
+    from hil_interface.zenoh_auth import CREDENTIALS_ENV, TLS_ENV, write_credentials
+
     monkeypatch.delenv(ROUTER_ENV, raising=False)
+    monkeypatch.delenv(CREDENTIALS_ENV, raising=False)
+    monkeypatch.delenv(TLS_ENV, raising=False)
     cfg = loopback_config(listen=["tcp/127.0.0.1:7447"])
     assert json.loads(cfg.get_json("mode")) == "peer"
     assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
-    monkeypatch.setenv(ROUTER_ENV, "tcp/controller-pc:7446")
+    monkeypatch.setenv(ROUTER_ENV, "tcp/127.0.0.1:7446")
+    with pytest.raises(UserError, match="admits only sessions with credentials"):
+        loopback_config(listen=["tcp/127.0.0.1:7447"])
+    monkeypatch.setenv(CREDENTIALS_ENV, write_credentials(tmp_path / "credentials").path)
     cfg = loopback_config(listen=["tcp/127.0.0.1:7447"])
     assert json.loads(cfg.get_json("mode")) == "client"
-    assert json.loads(cfg.get_json("connect/endpoints")) == ["tcp/controller-pc:7446"]
+    assert json.loads(cfg.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7446"]
     assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
+    monkeypatch.setenv(ROUTER_ENV, "tcp/controller-pc:7446")      # another host: TLS only
+    with pytest.raises(UserError, match="TLS only: tls/controller-pc:7446"):
+        loopback_config()
+    monkeypatch.setenv(ROUTER_ENV, "tls/controller-pc:7446")
+    with pytest.raises(UserError, match="needs the TLS keys: set V15_ZENOH_TLS"):
+        loopback_config()
     monkeypatch.setenv(ROUTER_ENV, "udp/x")
-    with pytest.raises(UserError, match="expected tcp/HOST:PORT"):
+    with pytest.raises(UserError, match="expected tls/HOST:PORT"):
         loopback_config()
     with pytest.raises(UserError, match="loopback"):
         router_config(["tcp/0.0.0.0:7446"])           # remote listening needs the opt-in
-    cfg = router_config(["tcp/0.0.0.0:7446"], allow_remote=True)
+    with pytest.raises(UserError, match="TLS only"):
+        router_config(["tcp/0.0.0.0:7446"], allow_remote=True)
+    cfg = router_config(["tcp/127.0.0.1:7446"])
     assert json.loads(cfg.get_json("mode")) == "router"
     assert check_router_endpoint("tcp/[::1]:7446") == "tcp/[::1]:7446"
