@@ -117,7 +117,8 @@ class Node:
         listen, connect = config.ports.session(name)
         # no 0.5 s wait for peers not up yet: the others are found by their
         # liveliness tokens (the supervisor's is waited for below)
-        self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0))
+        self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0,
+                                                  credentials=config.credentials))
         startup.mark("session")
         self._events = self.counted(self.layout.events(name), "event")
         self._stats_pub = self.session.declare_publisher(self.layout.stats(name),

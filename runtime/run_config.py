@@ -132,6 +132,9 @@ class RunConfig:
     nice: Annotated[int, Meta(ge=-20, le=19)] = 0
     # real time: SCHED_FIFO priority 1..99 of every process (0: off)
     rt_priority: Annotated[int, Meta(ge=0, le=99)] = 0
+    # the file of the run's Zenoh credentials (a path: the password is only in the file,
+    # mode 0600; docs/zenoh_layout.md, Trust boundary); None: v15 run makes one per run
+    credentials: str | None = None
 
     def __post_init__(self) -> None:
         q = self.q_start
@@ -187,10 +190,11 @@ class RunConfig:
         """The settings that define the run's behaviour (no ports: two runs of
         the same settings describe themselves alike; nor the process image,
         which changes how the register accesses travel, never what they do:
-        a run with it and without it records the same bytes)."""
+        a run with it and without it records the same bytes; nor where the
+        credentials are)."""
         d = dataclasses.asdict(self)
         for k in ("ports", "supervised", "stats_interval_s", "start_lead_s", "task_timeout_s",
-                  "expect", "process_image"):
+                  "expect", "process_image", "credentials"):
             d.pop(k, None)
         d["controller_phase_ms"] = self.controller_phase
         d["can_timeout_ms"] = self.can_timeout_s * 1000.0

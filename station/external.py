@@ -9,6 +9,10 @@ wait for:
   response means a request of the program);
 - cpu1: the program publishes setpoints on ``<p>/cpu1/setpoint``.
 
+The program joins with the run's credentials (the file that
+:func:`endpoints` names and the supervisor prints): a session without them
+is not admitted (docs/zenoh_layout.md, Trust boundary).
+
 When the program is first seen, the supervisor declares ``<p>/alive/<proc>``
 for it (the hardware then starts the run); when it has been silent for
 ``silence_s`` (0.5 s), the token is withdrawn, so the run records the loss
@@ -35,7 +39,7 @@ log = logging.getLogger("v15.station")  # v15base.log names the loggers
 def endpoints(config, name: str) -> dict:
     """Where the outside program playing ``name`` joins the run."""
     listen, connect = config.ports.session(name)
-    out = {"listen": listen[0], "connect": connect}
+    out = {"listen": listen[0], "connect": connect, "credentials": config.credentials}
     if name in ("cpu0", "cpu2"):
         out["can"] = config.ports.can(name)
         out["can_channel"] = Layout(config.prefix).can_channel(name)
@@ -57,7 +61,8 @@ class ExternalWatch:
         self._lock = threading.Lock()
         for name in config.external:
             if name in ("cpu0", "cpu2"):
-                s = zenoh.open(loopback_config([], [config.ports.can(name)]))
+                s = zenoh.open(loopback_config([], [config.ports.can(name)],
+                                               credentials=config.credentials))
                 self._sessions.append(s)
                 key = f"{self.layout.can_channel(name)}/frames"
                 self._entities.append(s.declare_subscriber(

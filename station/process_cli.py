@@ -7,8 +7,10 @@ The processes of one run must agree on ``--base-port`` (ports N .. N+6, see
 ``--robot`` and ``--q-start``. The hardware starts the run when the
 processes of ``--expect`` are ready; in lockstep it also needs
 ``--duration``. ``--param NAME=VALUE`` sets CPU_2's law parameters as in
-``v15 run`` (read by the same :func:`config_from_args`). docs/runtime.md
-shows whole sessions.
+``v15 run`` (read by the same :func:`config_from_args`). Every process, and
+the router, is given the same ``--credentials FILE`` (``v15 credentials
+FILE`` makes one): a session without it is not admitted (docs/zenoh_layout.md,
+Trust boundary). docs/runtime.md shows whole sessions.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from v15base import log
 from v15base.errors import UserError
 
 __all__ = ["add_law_param_option", "add_run_options", "config_from_args", "parse_params",
-           "register_process"]
+           "register_process", "zenoh_access_from_args"]
 
 
 def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -87,9 +89,17 @@ def add_run_options(p: argparse.ArgumentParser, process: bool) -> None:
     p.add_argument("--base-port", type=int, metavar="N",
                    help="loopback ports N..N+6" + (" (default 7447)" if process else
                                                    " (default: free ports)"))
-    p.add_argument("--zenoh-router", metavar="tcp/HOST:PORT",
+    p.add_argument("--zenoh-router", metavar="tls/HOST:PORT",
                    help="several hosts: every session is a client of this Zenoh router "
                         "(sets V15_ZENOH_ROUTER; see docs/runtime.md)")
+    p.add_argument("--credentials", metavar="FILE",
+                   help="the run's Zenoh credentials (USER:PASSWORD, mode 0600; sets "
+                        "V15_ZENOH_CREDENTIALS; `v15 credentials FILE` makes one)"
+                        + ("; required" if process else "; default: new ones for this run")
+                        + " (docs/zenoh_layout.md, Trust boundary)")
+    p.add_argument("--zenoh-tls", metavar="DIR",
+                   help="several hosts: the TLS keys (ca.pem, cert.pem, key.pem) of the "
+                        "router's tls/ endpoint (sets V15_ZENOH_TLS)")
 
 
 def add_law_param_option(p: argparse.ArgumentParser) -> None:
@@ -118,15 +128,35 @@ def parse_params(items) -> dict:
     return out
 
 
+def zenoh_access_from_args(args) -> str | None:
+    """``--zenoh-router``, ``--zenoh-tls`` and ``--credentials`` checked and
+    set in this process's environment (the sessions it opens, its CAN buses
+    among them, read them there); the credentials file (or the one
+    ``V15_ZENOH_CREDENTIALS`` names), or None."""
+
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from hil_interface.zenoh_auth import (CREDENTIALS_ENV, TLS_ENV, credentials_from_env,
+                                          read_credentials, read_tls)
+    from hil_interface.zenoh_config import ROUTER_ENV, check_router_endpoint
+
+    if args.zenoh_router:
+        os.environ[ROUTER_ENV] = check_router_endpoint(args.zenoh_router)
+    if args.zenoh_tls:
+        read_tls(args.zenoh_tls)
+        os.environ[TLS_ENV] = os.path.abspath(args.zenoh_tls)
+    if args.credentials:
+        path = read_credentials(os.path.abspath(args.credentials)).path
+        os.environ[CREDENTIALS_ENV] = path
+        return path
+    given = credentials_from_env()
+    return None if given is None else given.path
+
+
 def config_from_args(args, supervised: bool) -> RunConfig:
     """The RunConfig of ``v15 run`` / ``v15 process`` arguments; ``--param``
     (``impedance_params``, when the parser has it) gives the law's
     parameters, checked here (a UserError naming a bad one)."""
-    if args.zenoh_router:
-        # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-        from hil_interface.zenoh_config import ROUTER_ENV, check_router_endpoint
-
-        os.environ[ROUTER_ENV] = check_router_endpoint(args.zenoh_router)
+    credentials = zenoh_access_from_args(args)
     if args.base_port is not None:
         ports = Ports.from_base(args.base_port)
     else:
@@ -143,7 +173,7 @@ def config_from_args(args, supervised: bool) -> RunConfig:
         planner_period_ms=args.planner_period_ms, loopread=loop,
         expect=tuple(x for x in expect.split(",") if x), supervised=supervised, nice=args.nice,
         rt_priority=args.rt_priority, external=tuple(getattr(args, "external", None) or ()),
-        process_image=args.process_image)
+        process_image=args.process_image, credentials=credentials)
     # deferred: start-up cost (the laws import scipy and pinocchio; `v15` builds this parser)
     from controller.law import check_law
 
@@ -159,6 +189,10 @@ def _process(args) -> int:
     from station.run import prepare
 
     cfg = prepare(config_from_args(args, supervised=False), need_end=args.name == "hardware")
+    if cfg.credentials is None:
+        raise UserError("v15 process: give the run's --credentials FILE (the same file to "
+                        "every process; `v15 credentials FILE` makes one; "
+                        "docs/zenoh_layout.md, Trust boundary)")
     log.configure(args.name)      # its records name the process it plays
     return int(process_main(args.name)(cfg) or 0)
 
@@ -172,7 +206,9 @@ def _router(args) -> int:
     from hil_interface.zenoh_config import router_config
 
     listen = args.listen or ["tcp/127.0.0.1:7446"]
-    session = zenoh.open(router_config(listen, allow_remote=args.allow_remote))
+    credentials = zenoh_access_from_args(args)
+    session = zenoh.open(router_config(listen, allow_remote=args.allow_remote,
+                                       credentials=credentials))
     stopped = []      # set by the handler: no lock there
     signal.signal(signal.SIGTERM, lambda *_: stopped.append(True))
     print(f"zenoh router listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
@@ -194,8 +230,9 @@ def register_process(sub) -> None:
     add_law_param_option(p)
     p.add_argument("--expect", default="cpu0,cpu1,cpu2",
                    help="hardware: start the run when these processes are ready")
-    p.add_argument("--listen", action="append", default=[], metavar="tcp/HOST:PORT",
-                   help="router: listen endpoint (default tcp/127.0.0.1:7446)")
+    p.add_argument("--listen", action="append", default=[], metavar="tls/HOST:PORT",
+                   help="router: listen endpoint (default tcp/127.0.0.1:7446; off this host "
+                        "tls/ only, with --zenoh-tls)")
     p.add_argument("--allow-remote", action="store_true",
                    help="router: allow a non-loopback listen endpoint (several hosts)")
     p.set_defaults(func=_process)

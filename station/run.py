@@ -38,7 +38,9 @@ import zenoh
 from controller.law import check_law
 from controller.processes.cpu1.file_planner import load_setpoint_file
 from controller.processes.cpu1.process import check_planner
-from hil_interface.zenoh_config import loopback_config
+from hil_interface.zenoh_auth import (create_run_credentials, credentials_from_env,
+                                      remove_run_credentials)
+from hil_interface.zenoh_config import loopback_config, router_from_env
 from runtime.messages import MessageRefused, Start, Stats, check, parse
 from runtime.run_config import Ports, RunConfig
 from station.external import ExternalWatch, endpoints
@@ -138,7 +140,21 @@ class Run:
     """
 
     def __init__(self, config: RunConfig, record=None, overwrite: bool = False) -> None:
-        self.config = prepare(config).replace(supervised=True)
+        config = prepare(config).replace(supervised=True)
+        # who may join: the run's own credentials, made here unless given (a router's
+        # sessions are the router's: given); removed by close()
+        self._own_credentials = None
+        given = credentials_from_env() if config.credentials is None else None
+        if given is not None:
+            config = config.replace(credentials=given.path)
+        elif config.credentials is None:
+            if router_from_env() is not None:
+                raise UserError(f"a run through the Zenoh router {router_from_env()} needs "
+                                "the router's credentials: --credentials FILE "
+                                "(docs/zenoh_layout.md, Trust boundary)")
+            self._own_credentials = create_run_credentials()
+            config = config.replace(credentials=self._own_credentials.path)
+        self.config = config
         self.layout = Layout(self.config.prefix)
         self.record_path = Path(record) if record is not None else default_recording_path()
         self.overwrite = overwrite
@@ -259,7 +275,8 @@ class Run:
         try:
             listen, connect = cfg.ports.session("supervisor")
             # the children are not up yet: no wait for them (they connect to it)
-            self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0))
+            self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0,
+                                                      credentials=cfg.credentials))
             self._entities.append(self.session.liveliness().declare_token(lay.alive("supervisor")))
             self._entities.append(self.session.liveliness().declare_subscriber(
                 lay.all_alive, self._on_alive, history=True))
@@ -314,7 +331,8 @@ class Run:
             can_part = (f"CAN bus {ep['can']} (channel {ep['can_channel']}), "
                         if "can" in ep else "")
             print(f"v15 run: waiting for the external {name}: {can_part}Zenoh listen "
-                  f"{ep['listen']} (docs/byo_controller.md)", file=sys.stderr, flush=True)
+                  f"{ep['listen']}, credentials {ep['credentials']} (docs/byo_controller.md)",
+                  file=sys.stderr, flush=True)
 
     # ---- running ----
 
@@ -539,6 +557,9 @@ class Run:
         self.session = None
         if self.writer is not None and not self.writer.closed:
             self.writer.close()
+        if self._own_credentials is not None:
+            remove_run_credentials(self._own_credentials)
+            self._own_credentials = None
 
     def __enter__(self) -> "Run":
         return self.start()

@@ -6,7 +6,9 @@
 - a child's environment has ``CHILD_ENVIRONMENT`` where the supervisor's
   leaves it unset, applied in the child before it imports numpy (so the
   supervisor's own environment, which what it starts later inherits, stays
-  as it is);
+  as it is); ``V15_ZENOH_CREDENTIALS`` is the run's credentials file, so
+  that every session it opens joins the run (docs/zenoh_layout.md, Trust
+  boundary);
 - a child ignores SIGINT (the terminal's Ctrl-C reaches the whole process
   group; the supervisor orders the shutdown), stops cleanly on SIGTERM and
   on its parent's death (PR_SET_PDEATHSIG, a parent-pid watch and the
@@ -28,6 +30,7 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
+from hil_interface.zenoh_auth import CREDENTIALS_ENV
 from station.processes import process_main
 from runtime import startup
 from v15base import log
@@ -90,6 +93,9 @@ def child_main(name: str, environment: dict[str, str], config: RunConfig,
     except OSError as exc:
         log.logger(name).debug("stdout not redirected to stderr (%s)", exc)
     sys.stdout = sys.stderr
+    if config.credentials:
+        # every session of the child (its CAN buses too) joins with the run's credentials
+        os.environ[CREDENTIALS_ENV] = config.credentials
     code = 1
     try:
         main = process_main(name)

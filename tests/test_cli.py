@@ -36,7 +36,7 @@ def test_one_command_gets_the_same_parser_as_from_the_whole_table():
     argv = ["run", "--lockstep", "--duration", "2", "--planner", "sinewave"]
     assert vars(build_parser("run").parse_args(argv)) == vars(build_parser().parse_args(argv))
     assert set(build_parser("run")._subparsers._group_actions[0].choices) == {
-        "run", "process", "export"}
+        "run", "process", "export", "credentials"}
     every = {c for commands in COMMAND_MODULES.values() for c in commands}
     assert set(build_parser("nosuch")._subparsers._group_actions[0].choices) == every
 

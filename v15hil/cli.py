@@ -23,7 +23,7 @@ COMMAND_MODULES = {
     "plant_fmu.cli": ("fmu", "urdf"),
     "io_emulator.cli": ("io",),
     "station.control_cli": ("control",),
-    "v15hil.run_cli": ("run", "process", "export"),
+    "v15hil.run_cli": ("run", "process", "export", "credentials"),
     "planner.cli": ("evaluate", "plan", "study"),
     "planner.validation.cli": ("validate", "report"),
     "planner.identify.cli": ("identify",),

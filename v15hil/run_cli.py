@@ -1,6 +1,8 @@
 """The runtime's commands: ``v15 run`` (the four processes of a run),
-``v15 process NAME`` (one of them on its own) and ``v15 export RECORDING``
-(read a recording - also a killed run's - and export it as CSV)."""
+``v15 process NAME`` (one of them on its own), ``v15 export RECORDING``
+(read a recording - also a killed run's - and export it as CSV) and
+``v15 credentials FILE`` (the Zenoh credentials of processes started by
+hand)."""
 
 from __future__ import annotations
 
@@ -87,6 +89,15 @@ def _export(args) -> int:
     return 0
 
 
+def _credentials(args) -> int:
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from hil_interface.zenoh_auth import write_credentials
+
+    print(f"credentials {write_credentials(args.file).path} (mode 0600): give it to every "
+          "process of the run with --credentials")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("run", help="run the four processes (hardware, CPU_0, CPU_1, CPU_2)",
                        description="Start the hardware, CPU_0, CPU_1 and CPU_2 processes, record "
@@ -120,3 +131,11 @@ def register(sub) -> None:
     e.add_argument("--out", metavar="DIR", help="folder of the CSV files (default "
                                                 "RECORDING without .mcap + _csv)")
     e.set_defaults(func=_export)
+    c = sub.add_parser("credentials", help="make a Zenoh credentials file for processes "
+                                           "started by hand, a router, several hosts",
+                       description="Write a new file of Zenoh credentials (user v15, a random "
+                                   "password, mode 0600); every session of a run started with "
+                                   "--credentials FILE admits only sessions that have it "
+                                   "(docs/zenoh_layout.md, Trust boundary).")
+    c.add_argument("file", help="the file to write (refused if it exists)")
+    c.set_defaults(func=_credentials)

@@ -112,7 +112,8 @@ def test_received_messages_carry_the_receivers_clock():
         assert m is not None and before <= m.timestamp <= after
 
 
-def test_io_serve_through_a_router_needs_no_listen_and_every_bus_sees_every_frame(monkeypatch):
+def test_io_serve_through_a_router_needs_no_listen_and_every_bus_sees_every_frame(monkeypatch,
+                                                                                   tmp_path):
     import json
     import signal
     import subprocess
@@ -122,10 +123,13 @@ def test_io_serve_through_a_router_needs_no_listen_and_every_bus_sees_every_fram
     from hil_interface import addresses as A
     from hil_interface.client import RegisterClient
     from hil_interface.transports.can_bus import CanTransport
+    from hil_interface.zenoh_auth import CREDENTIALS_ENV, write_credentials
     from hil_interface.zenoh_config import ROUTER_ENV, loopback_endpoint
 
     v15 = [str(Path(sys.executable).with_name("v15"))]
     port = free_port()
+    # a router admits only sessions with credentials: the router's, the server's, the buses'
+    monkeypatch.setenv(CREDENTIALS_ENV, write_credentials(tmp_path / "credentials").path)
     router = subprocess.Popen(v15 + ["process", "router", "--listen", loopback_endpoint(port)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     server = None

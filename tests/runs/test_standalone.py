@@ -5,14 +5,18 @@ multi-host set-up, here on loopback)."""
 from __future__ import annotations
 
 import contextlib
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
-from runtime.run_config import Ports
+from hil_interface.zenoh_auth import CREDENTIALS_ENV, write_credentials
 from hil_interface.zenoh_config import ROUTER_ENV, free_port, loopback_config, loopback_endpoint
+from runtime.run_config import Ports
 
 from .conftest import read
 
@@ -49,11 +53,14 @@ def processes_on_their_own(argv: dict[str, list[str]], common: list[str]):
     from runtime.zenoh_layout import Layout, RequestFailed, request
 
     base = int(common[common.index("--base-port") + 1])
+    folder = Path(tempfile.mkdtemp())
+    credentials = write_credentials(folder / "credentials").path     # one file, every process
+    common = common + ["--credentials", credentials]
     procs = {name: subprocess.Popen(V15 + ["process", name] + common + extra,
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for name, extra in argv.items()}
     listen, connect = Ports.from_base(base).session("supervisor")   # join the mesh
-    session = zenoh.open(loopback_config(listen, connect))
+    session = zenoh.open(loopback_config(listen, connect, credentials=credentials))
     lay = Layout("v15")
     try:
         deadline = time.monotonic() + 120
@@ -79,6 +86,7 @@ def processes_on_their_own(argv: dict[str, list[str]], common: list[str]):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+        shutil.rmtree(folder)
     assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0)
 
 
@@ -95,13 +103,16 @@ def test_each_process_starts_on_its_own():
         assert planner["planner"] == "hold" and planner["period_ms"] == 10
 
 
-def test_a_run_through_a_zenoh_router(config, start_run, monkeypatch):
+def test_a_run_through_a_zenoh_router(config, start_run, monkeypatch, tmp_path):
     port = free_port()
-    router = subprocess.Popen(V15 + ["process", "router", "--listen", loopback_endpoint(port)],
+    credentials = write_credentials(tmp_path / "credentials").path   # the router's and the run's
+    router = subprocess.Popen(V15 + ["process", "router", "--listen", loopback_endpoint(port),
+                                     "--credentials", credentials],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert "listening" in router.stdout.readline()
         monkeypatch.setenv(ROUTER_ENV, loopback_endpoint(port))
+        monkeypatch.setenv(CREDENTIALS_ENV, credentials)
         run = start_run(config(mode="lockstep", duration_s=1.0, planner="sinewave",
                                planner_params={"amplitude": 0.05, "frequency": 1.0}))
         assert list(run.session.info.routers_zid())          # a client of the router

@@ -50,10 +50,12 @@ MAX_ROWS = 4000     # samples of each kind in one telemetry message
 POLL_S = 0.5
 
 
-def probe(ports, prefix: str, timeout_s: float = 1.5):
+def probe(ports, prefix: str, timeout_s: float = 1.5, credentials: str | None = None):
     """An open session on a running system at ``ports`` (its hardware
-    answered), or None (the session closed)."""
-    session = zenoh.open(loopback_config([], ports.session("supervisor")[1]))
+    answered: the session has the system's ``credentials``), or None (the
+    session closed)."""
+    session = zenoh.open(loopback_config([], ports.session("supervisor")[1],
+                                         credentials=credentials))
     deadline = time.monotonic() + timeout_s
     while True:
         try:

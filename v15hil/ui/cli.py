@@ -26,18 +26,20 @@ DEFAULT_PORT = 8047
 def _bridge(args):
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from runtime.run_config import Ports
-    from station.process_cli import config_from_args
+    from station.process_cli import config_from_args, zenoh_access_from_args
     from v15hil.ui.bridge import Bridge, probe
 
     if args.system != "new":
         ports = Ports.from_base(args.base_port if args.base_port is not None else 7447)
-        session = probe(ports, args.prefix, timeout_s=args.probe_s)
+        session = probe(ports, args.prefix, timeout_s=args.probe_s,
+                        credentials=zenoh_access_from_args(args))
         if session is not None:
             return Bridge.attach(session, args.prefix, args.robot)
         if args.system == "attach":
             raise UserError(f"no system answers on ports {ports.hardware}..{ports.cpu2} (prefix "
-                            f"{args.prefix!r}): start one with `v15 run --base-port "
-                            f"{ports.supervisor}`, or leave out --attach")
+                            f"{args.prefix!r}) to these credentials: start one with `v15 run "
+                            f"--base-port {ports.supervisor} --credentials FILE` and give the "
+                            "same --credentials FILE here, or leave out --attach")
     cfg = config_from_args(args, supervised=True)
     if args.base_port is None:
         cfg = cfg.replace(ports=Ports.free())
