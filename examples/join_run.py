@@ -2,11 +2,14 @@
 import json, sys, threading
 import zenoh
 
-args = [int(a) for a in sys.argv[1:]] or [7447]     # v15 run --base-port N (or the five ports)
-ports = args if len(args) > 1 else range(args[0], args[0] + 5)   # N .. N+4: every session
-conf = zenoh.Config()
+creds, *args = sys.argv[1:]          # the run's credentials file (v15 run --credentials FILE)
+ports = [int(a) for a in args] if len(args) > 1 else range(int(args[0]), int(args[0]) + 5)
+user, password = open(creds).read().strip().split(":", 1)      # USER:PASSWORD, mode 0600
+conf = zenoh.Config()                # every session of the run, N .. N+4 (or the five ports)
 conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{p}" for p in ports]))
 conf.insert_json5("scouting/multicast/enabled", "false")
+conf.insert_json5("transport/auth/usrpwd", json.dumps(
+    {"user": user, "password": password, "dictionary_file": creds}))
 with zenoh.open(conf) as session:
     states, done = [], threading.Event()
 

@@ -6,7 +6,8 @@ python-can's "zenoh" interface, and the setpoints of CPU_1 over Zenoh
 docs/byo_controller.md.
 
     v15 run --external cpu2 --planner sinewave --set frequency=0.25 ...
-    python examples/pi_controller.py --can tcp/127.0.0.1:7453 --listen tcp/127.0.0.1:7451
+    python examples/pi_controller.py --can tcp/127.0.0.1:7453 --listen tcp/127.0.0.1:7451 \
+        --credentials /run/user/1000/v15-run-.../credentials     # as v15 run prints them
 """
 import argparse, json, math, struct, threading, time
 import can, zenoh
@@ -64,13 +65,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--can", required=True, help="the hardware's CAN endpoint for CPU_2")
     ap.add_argument("--listen", required=True, help="CPU_2's Zenoh endpoint (the run connects)")
+    ap.add_argument("--credentials", required=True, help="the run's credentials file")
     ap.add_argument("--prefix", default="v15")
     a = ap.parse_args()
-    bus = can.Bus(interface="zenoh", channel=f"{a.prefix}/can/cpu2", connect=[a.can])
+    bus = can.Bus(interface="zenoh", channel=f"{a.prefix}/can/cpu2", connect=[a.can],
+                  credentials=a.credentials)
     regs = Registers(bus)
+    user, password = open(a.credentials).read().strip().split(":", 1)   # USER:PASSWORD
     conf = zenoh.Config()
     conf.insert_json5("listen/endpoints", json.dumps([a.listen]))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("transport/auth/usrpwd", json.dumps(
+        {"user": user, "password": password, "dictionary_file": a.credentials}))
     session = zenoh.open(conf)
     latest, got = {}, threading.Event()
 

@@ -54,10 +54,11 @@ def _example_run(config, folder: Path):
 
     folder.mkdir(parents=True, exist_ok=True)
     cfg = config(mode="realtime", planner="sinewave", planner_params=WAVE, external=("cpu2",))
-    ep = endpoints(cfg, "cpu2")
+    run = Run(cfg, record=folder / "byo.mcap")       # it makes the run's credentials
+    ep = endpoints(run.config, "cpu2")
     prog = subprocess.Popen([sys.executable, str(EXAMPLE), "--can", ep["can"],
-                             "--listen", ep["listen"]], stderr=open(folder / "prog.err", "w"))
-    run = Run(cfg, record=folder / "byo.mcap")
+                             "--listen", ep["listen"], "--credentials", ep["credentials"]],
+                            stderr=open(folder / "prog.err", "w"))
 
     def cut():
         return [e for e in run.events if e.get("kind") == "power"
@@ -129,6 +130,9 @@ import json, sys, time, zenoh
 conf = zenoh.Config()
 conf.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
 conf.insert_json5("scouting/multicast/enabled", "false")
+user, password = open(sys.argv[3]).read().strip().split(":", 1)
+conf.insert_json5("transport/auth/usrpwd", json.dumps(
+    {"user": user, "password": password, "dictionary_file": sys.argv[3]}))
 q0 = [float(x) for x in sys.argv[2].split(",")]
 with zenoh.open(conf) as s:
     pub = s.declare_publisher("v15/cpu1/setpoint")
@@ -142,7 +146,8 @@ with zenoh.open(conf) as s:
 
 POLLER = """
 import sys, time, can
-bus = can.Bus(interface="zenoh", channel="v15/can/cpu0", connect=sys.argv[1])
+bus = can.Bus(interface="zenoh", channel="v15/can/cpu0", connect=sys.argv[1],
+              credentials=sys.argv[2])
 while True:                        # read card 0's status register, 20 times a second
     bus.send(can.Message(arbitration_id=0x0A010000, data=bytes([0x11, 0, 0xFC, 3, 1, 0, 0, 0])))
     time.sleep(0.05)
@@ -158,11 +163,11 @@ def _outside_process_run(config, folder: Path, proc: str) -> str:
 
     folder.mkdir(parents=True, exist_ok=True)
     cfg = config(mode="realtime", external=(proc,))
-    ep = endpoints(cfg, proc)
-    args = ([PLANNER, ep["listen"], ",".join(str(x) for x in cfg.q_start)] if proc == "cpu1"
-            else [POLLER, ep["can"]])
+    run = Run(cfg, record=folder / f"{proc}.mcap")      # it makes the run's credentials
+    ep = endpoints(run.config, proc)
+    args = ([PLANNER, ep["listen"], ",".join(str(x) for x in cfg.q_start), ep["credentials"]]
+            if proc == "cpu1" else [POLLER, ep["can"], ep["credentials"]])
     prog = subprocess.Popen([sys.executable, "-c"] + args)
-    run = Run(cfg, record=folder / f"{proc}.mcap")
     mode = "-"
     try:
         run.start(timeout_s=120.0, external_timeout_s=60.0)

@@ -15,7 +15,7 @@ RECIPE = ROOT / "examples" / "join_run.py"
 def test_the_doc_quotes_the_recipe_and_it_is_about_20_lines():
     doc = (ROOT / "docs" / "zenoh_layout.md").read_text()
     assert RECIPE.read_text().strip() in doc
-    assert len(RECIPE.read_text().splitlines()) <= 25
+    assert len(RECIPE.read_text().splitlines()) <= 26      # with the run's credentials
 
 
 def test_the_recipe_joins_a_running_system(config, start_run):
@@ -27,7 +27,7 @@ def test_the_recipe_joins_a_running_system(config, start_run):
     sub = run.session.declare_subscriber(run.layout.all_stats,
                                          lambda sample: encodings.add(str(sample.encoding)))
     p = cfg.ports
-    out = subprocess.run([sys.executable, str(RECIPE)] + [str(x) for x in (
+    out = subprocess.run([sys.executable, str(RECIPE), run.config.credentials] + [str(x) for x in (
         p.supervisor, p.hardware, p.cpu0, p.cpu1, p.cpu2)], capture_output=True, text=True,
         timeout=120)
     deadline = time.monotonic() + 10
