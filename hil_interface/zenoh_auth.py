@@ -9,8 +9,9 @@ Trust boundary).
   0700 folder, removed when the run ends); ``v15 credentials FILE`` makes
   one for processes started by hand, a router or several hosts.
 - TLS keys (several hosts): a folder holding ``ca.pem`` (the certificate
-  authority every side trusts), ``cert.pem`` and ``key.pem`` (this host's
-  certificate, signed by it, and its private key, mode 0600).
+  authority every side trusts), ``cert.pem`` and ``key.pem`` (the run's
+  certificate, signed by it, and its private key, mode 0600), given or made
+  by :func:`write_tls_keys` (``v15 credentials FILE --tls DIR``).
 
 A process finds its credentials in the ``V15_ZENOH_CREDENTIALS`` environment
 variable (a path: the password is only ever in the file) and its TLS folder
@@ -30,6 +31,7 @@ import os
 import secrets
 import shutil
 import stat
+import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +40,7 @@ from v15base.errors import UserError
 
 __all__ = ["CREDENTIALS_ENV", "TLS_ENV", "TLS_FILES", "Credentials", "TlsKeys",
            "create_run_credentials", "credentials_from_env", "read_credentials", "read_tls",
-           "remove_run_credentials", "tls_from_env", "write_credentials"]
+           "remove_run_credentials", "tls_from_env", "write_credentials", "write_tls_keys"]
 
 CREDENTIALS_ENV = "V15_ZENOH_CREDENTIALS"
 TLS_ENV = "V15_ZENOH_TLS"
@@ -141,6 +143,43 @@ def read_tls(folder) -> TlsKeys:
                             f"{', '.join(TLS_FILES)}; docs/zenoh_layout.md, Trust boundary)")
     _owner_only(folder / "key.pem", "TLS key")
     return TlsKeys(*(str((folder / name).resolve()) for name in TLS_FILES))
+
+
+def write_tls_keys(folder, hosts=("localhost",)) -> TlsKeys:
+    """New TLS keys in ``folder`` (made 0700; refused if it holds keys
+    already), made with the ``openssl`` command: a certificate authority
+    (``ca.pem``; its private key is deleted once it has signed, so nobody can
+    sign another) and one certificate for ``hosts`` (names or IP addresses)
+    with its key. Copy the folder to every host of the run."""
+    folder = Path(folder)
+    if shutil.which("openssl") is None:
+        raise UserError("TLS keys: the openssl command is not installed (or give a folder of "
+                        f"{', '.join(TLS_FILES)} made elsewhere)")
+    if any((folder / name).exists() for name in TLS_FILES):
+        raise UserError(f"TLS folder {folder}: holds keys already (remove them first)")
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    san = ",".join(("IP:" if h.replace(".", "").isdigit() or ":" in h else "DNS:") + h
+                   for h in hosts)
+    curve = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes"]
+    steps = [["req", "-x509", *curve, "-keyout", "ca.key", "-out", "ca.pem", "-days", "365",
+              "-subj", "/CN=v15 run authority"],
+             ["req", *curve, "-keyout", "key.pem", "-out", "host.csr", "-subj",
+              f"/CN={hosts[0]}"],
+             ["x509", "-req", "-in", "host.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+              "-CAcreateserial", "-out", "cert.pem", "-days", "365", "-extfile", "san.ext"]]
+    old_umask = os.umask(0o077)                # the keys are private from their creation
+    try:
+        (folder / "san.ext").write_text(f"subjectAltName={san}\n")
+        for args in steps:
+            done = subprocess.run(["openssl", *args], cwd=folder, capture_output=True, text=True)
+            if done.returncode != 0:
+                raise UserError(f"TLS keys in {folder}: openssl {args[0]} failed: "
+                                f"{done.stderr.strip().splitlines()[-1:]}")
+    finally:
+        os.umask(old_umask)
+        for name in ("ca.key", "host.csr", "san.ext", "ca.srl"):
+            (folder / name).unlink(missing_ok=True)
+    return read_tls(folder)
 
 
 def tls_from_env() -> TlsKeys | None:

@@ -91,8 +91,12 @@ def _export(args) -> int:
 
 def _credentials(args) -> int:
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from hil_interface.zenoh_auth import write_credentials
+    from hil_interface.zenoh_auth import write_credentials, write_tls_keys
 
+    if args.tls:                   # first: a failure leaves no credentials file behind
+        keys = write_tls_keys(args.tls, tuple(args.host) or ("localhost",))
+        print(f"TLS keys {keys.ca}, {keys.cert}, {keys.key}: copy the folder to every host, "
+              "give it with --zenoh-tls")
     print(f"credentials {write_credentials(args.file).path} (mode 0600): give it to every "
           "process of the run with --credentials")
     return 0
@@ -138,4 +142,9 @@ def register(sub) -> None:
                                    "--credentials FILE admits only sessions that have it "
                                    "(docs/zenoh_layout.md, Trust boundary).")
     c.add_argument("file", help="the file to write (refused if it exists)")
+    c.add_argument("--tls", metavar="DIR", help="several hosts: also make TLS keys in DIR "
+                                                "(ca.pem, cert.pem, key.pem; needs openssl)")
+    c.add_argument("--host", action="append", default=[], metavar="NAME",
+                   help="with --tls: a name or address the router is reached by (repeat; "
+                        "default localhost)")
     c.set_defaults(func=_credentials)

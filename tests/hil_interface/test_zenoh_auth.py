@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -17,7 +16,7 @@ import zenoh
 
 from hil_interface.zenoh_auth import (CREDENTIALS_ENV, TLS_ENV, create_run_credentials,
                                       read_credentials, remove_run_credentials,
-                                      write_credentials)
+                                      write_credentials, write_tls_keys)
 from hil_interface.zenoh_config import (ROUTER_ENV, free_port, loopback_config, loopback_endpoint,
                                         router_config)
 from v15base.errors import UserError
@@ -120,29 +119,15 @@ def test_the_environment_names_the_credentials_of_every_session(tmp_path, monkey
 
 # ---- several hosts: a router, TLS ----
 
-def make_tls_keys(folder: Path, host: str = "localhost") -> Path:
-    """A certificate authority, and a certificate of ``host`` signed by it
-    (the openssl commands of docs/zenoh_layout.md, Trust boundary)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    ssl = ["openssl"]
-    run = lambda *args: subprocess.run(ssl + list(args), cwd=folder, check=True,    # noqa: E731
-                                       capture_output=True)
-    run("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes",
-        "-keyout", "ca.key", "-out", "ca.pem", "-days", "2", "-subj", "/CN=v15 run CA")
-    run("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes",
-        "-keyout", "key.pem", "-out", "host.csr", "-subj", f"/CN={host}")
-    (folder / "san.ext").write_text(f"subjectAltName=DNS:{host},IP:127.0.0.1\n")
-    run("x509", "-req", "-in", "host.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-        "-CAcreateserial", "-out", "cert.pem", "-days", "2", "-extfile", "san.ext")
-    os.chmod(folder / "key.pem", 0o600)
-    return folder
-
-
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
 def test_a_router_on_tls_admits_only_the_runs_hosts(tmp_path, monkeypatch):
     c = write_credentials(tmp_path / "credentials")
-    keys = make_tls_keys(tmp_path / "tls")
-    foreign = make_tls_keys(tmp_path / "foreign")           # a certificate of another authority
+    keys = tmp_path / "tls"
+    assert write_tls_keys(keys).ca == str(keys / "ca.pem")
+    assert sorted(f.name for f in keys.iterdir()) == ["ca.pem", "cert.pem", "key.pem"]
+    assert (keys / "key.pem").stat().st_mode & 0o777 == 0o600
+    foreign = tmp_path / "foreign"                          # a certificate of another authority
+    write_tls_keys(foreign)
     monkeypatch.setenv(TLS_ENV, str(keys))
     router_ep = f"tls/127.0.0.1:{free_port()}"
     with zenoh.open(router_config([router_ep], allow_remote=True, credentials=c.path)):

@@ -105,3 +105,33 @@ def test_an_outside_session_moves_nothing_and_one_with_the_credentials_is_admitt
     assert len(plant) >= 20, (t_from, t_to)
     assert all(m["servo_powered"] for m in plant)
     assert np.abs(np.array([m["q"] for m in plant]) - q0).max() < 2e-3     # the arm stood
+
+
+def test_the_supervisor_tells_an_external_program_where_the_credentials_are(config, capsys,
+                                                                             monkeypatch):
+    from station.external import endpoints
+    from station.run import Run
+
+    monkeypatch.delenv(CREDENTIALS_ENV, raising=False)
+    run = Run(config(mode="realtime", external=("cpu1",)), record=None)
+    try:
+        path = run.config.credentials
+        assert endpoints(run.config, "cpu1")["credentials"] == path
+        assert Path(path).stat().st_mode & 0o777 == 0o600
+        assert Path(path).parent.stat().st_mode & 0o777 == 0o700
+        run._tell_external()
+        assert f"credentials {path} (docs/byo_controller.md)" in capsys.readouterr().err
+    finally:
+        run.close()
+    assert not Path(path).parent.exists()
+
+
+def test_a_process_by_hand_needs_credentials_and_v15_credentials_makes_them(tmp_path,
+                                                                             monkeypatch):
+    from v15hil.cli import main
+
+    monkeypatch.delenv(CREDENTIALS_ENV, raising=False)
+    assert main(["process", "cpu1", "--base-port", "7447"]) == 2      # refused before it starts
+    assert main(["credentials", str(tmp_path / "run.key")]) == 0
+    assert (tmp_path / "run.key").stat().st_mode & 0o777 == 0o600
+    assert main(["credentials", str(tmp_path / "run.key")]) == 2      # never overwritten
