@@ -12,22 +12,35 @@ cycle, and of a baseline measured in the same run on the same link - a single
 transaction (one status read) round trip - with the ratios cycle / baseline.
 Target: cycle p99 <= 1 ms.
 
+``--access`` measures what the trust boundary costs (docs/zenoh_layout.md,
+Trust boundary) as an A/B of the same cycle, the variants taking turns in
+every round: ``open`` (no credentials: the baseline), ``credentials`` (the
+run's usrpwd credentials on both sessions: a run on one host), and through a
+Zenoh router with credentials, on plain TCP (``router-tcp``) and on mutual TLS
+(``router-tls``, the keys made by the ``openssl`` command: several hosts); each
+variant's medians over the rounds and its ratio to ``open``.
+
     .venv/bin/python benchmarks/bench_io_zenoh.py [--cycles 10000] [--runs 3] [--json]
+    .venv/bin/python benchmarks/bench_io_zenoh.py --access all [--cycles 3000 --runs 5]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing as mp
+import os
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 TARGET_P99_MS = 1.0
+ACCESS = ("open", "credentials", "router-tcp", "router-tls")
 
 
 def _server(channel: str, endpoint: str, ready, stop) -> None:
@@ -64,24 +77,61 @@ def cycle_ops():
             + [W(A.WATCHDOG_CARD0, 8, 0xFF)])
 
 
+@contextlib.contextmanager
+def access(variant: str, folder: Path):
+    """The environment of ``variant`` (see the module text), in this process
+    and the server it spawns; a router of it open meanwhile, in this process."""
+    import zenoh
+
+    from hil_interface.zenoh_auth import CREDENTIALS_ENV, TLS_ENV
+    from hil_interface.zenoh_config import ROUTER_ENV, free_port, router_config
+
+    env = {}
+    if variant != "open":
+        env[CREDENTIALS_ENV] = str(folder / "credentials")
+    if variant == "router-tls":
+        env[TLS_ENV] = str(folder / "tls")
+    saved = {k: os.environ.get(k) for k in (CREDENTIALS_ENV, TLS_ENV, ROUTER_ENV)}
+    os.environ.update(env)
+    router = None
+    try:
+        if variant.startswith("router-"):
+            scheme = variant.split("-", 1)[1]
+            endpoint = f"{scheme}/127.0.0.1:{free_port()}"
+            router = zenoh.open(router_config([endpoint], allow_remote=True))
+            os.environ[ROUTER_ENV] = endpoint.replace("127.0.0.1", "localhost")
+        yield
+    finally:
+        if router is not None:
+            router.close()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def one_run(cycles: int, warmup: int) -> dict:
     from hil_interface import addresses as A
     from hil_interface.client import RegisterClient
     from hil_interface.registers import RegisterRead
     from hil_interface.transports.can_bus import CanTransport
     from hil_interface.transports.zenoh_can import ZenohCanBus
-    from hil_interface.zenoh_config import free_port, loopback_endpoint
+    from hil_interface.zenoh_config import ROUTER_ENV, free_port, loopback_endpoint
 
     ctx = mp.get_context("spawn")
     endpoint = loopback_endpoint(free_port())
     channel = f"bench/can{endpoint.rsplit(':', 1)[1]}"
+    routed = bool(os.environ.get(ROUTER_ENV))           # --access router-*: no endpoints
     ready, stop = ctx.Event(), ctx.Event()
     proc = ctx.Process(target=_server, args=(channel, endpoint, ready, stop), daemon=True)
     proc.start()
     try:
         if not ready.wait(60):
             raise RuntimeError("server process did not start")
-        with ZenohCanBus(channel=channel, connect=[endpoint], wait_for_peer_s=10) as bus:
+        # (a client of a router has no peers: wait_ready below waits for the server)
+        with ZenohCanBus(channel=channel, connect=[] if routed else [endpoint],
+                         wait_for_peer_s=0 if routed else 10) as bus:
             client = RegisterClient(CanTransport(bus, timeout_s=0.1))
             client.wait_ready(10)
             ops = cycle_ops()
@@ -109,13 +159,61 @@ def inprocess_cycle(cycles: int) -> dict:
         return _measure(RegisterClient(InProcessTransport(hw)), cycle_ops(), cycles)
 
 
+def access_ab(variants: list[str], runs: int, cycles: int, warmup: int) -> dict:
+    """Each variant's cycle medians over ``runs`` rounds (the variants take
+    turns in a round) and their ratios to the first variant's."""
+    from hil_interface.zenoh_auth import write_credentials, write_tls_keys
+
+    per: dict[str, list[dict]] = {v: [] for v in variants}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        write_credentials(folder / "credentials")
+        if "router-tls" in variants:
+            write_tls_keys(folder / "tls")
+        for _ in range(runs):
+            for v in variants:
+                with access(v, folder):
+                    per[v].append(one_run(cycles, warmup)["cycle"])
+    med = {v: {k: statistics.median(r[k] for r in rs) for k in ("median_ms", "p99_ms")}
+           for v, rs in per.items()}
+    base = med[variants[0]]
+    out = {v: dict(m, ratio_median=m["median_ms"] / base["median_ms"],
+                   ratio_p99=m["p99_ms"] / base["p99_ms"], per_run=per[v])
+           for v, m in med.items()}
+    if "router-tcp" in med and "router-tls" in med:      # TLS's own share, router for router
+        out["router-tls"]["tls_over_tcp_median"] = (med["router-tls"]["median_ms"]
+                                                    / med["router-tcp"]["median_ms"])
+    return out
+
+
+def _access_main(args) -> int:
+    variants = list(ACCESS) if args.access == "all" else ["open", args.access]
+    result = access_ab(variants, args.runs, args.cycles, args.warmup)
+    if args.json:
+        print(json.dumps({"benchmark": "io_zenoh_access", "cycles_per_run": args.cycles,
+                          "runs": args.runs, "variants": result}, indent=2))
+        return 0
+    print(f"Zenoh CAN cycle by access, {args.cycles} cycles x {args.runs} rounds "
+          f"(medians of the rounds; ratio to {variants[0]})")
+    for v, r in result.items():
+        print(f"  {v:<12} median {r['median_ms']:.3f} ms (x{r['ratio_median']:.3f}), "
+              f"p99 {r['p99_ms']:.3f} ms (x{r['ratio_p99']:.3f})"
+              + (f"; TLS / tcp router x{r['tls_over_tcp_median']:.3f}"
+                 if "tls_over_tcp_median" in r else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=10_000)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--access", choices=ACCESS[1:] + ("all",),
+                    help="A/B of the trust boundary's cost against open sessions (see above)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.access:
+        return _access_main(args)
     runs = [one_run(args.cycles, args.warmup) for _ in range(args.runs)]
     med = lambda f: statistics.median(f(r) for r in runs)  # noqa: E731
     summary = {
