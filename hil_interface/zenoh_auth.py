@@ -23,6 +23,7 @@ in ``V15_ZENOH_TLS``; the supervisor hands both to the processes it starts.
 'v15'
 >>> oct(path.stat().st_mode & 0o777)
 '0o600'
+>>> import shutil; shutil.rmtree(path.parent)
 """
 
 from __future__ import annotations
