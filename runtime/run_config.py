@@ -125,6 +125,9 @@ class RunConfig:
     # processes an outside program plays (v15 run --external)
     external: tuple[Literal["cpu0", "cpu1", "cpu2"], ...] = ()
     supervised: bool = False
+    # the file of the run's Zenoh credentials (a path: the password is only in the file,
+    # mode 0600; docs/zenoh_layout.md, Trust boundary); None: v15 run makes one per run
+    credentials: str | None = None
     stats_interval_s: float = 1.0
     start_lead_s: float = 0.2
     task_timeout_s: float = 30.0
@@ -132,9 +135,6 @@ class RunConfig:
     nice: Annotated[int, Meta(ge=-20, le=19)] = 0
     # real time: SCHED_FIFO priority 1..99 of every process (0: off)
     rt_priority: Annotated[int, Meta(ge=0, le=99)] = 0
-    # the file of the run's Zenoh credentials (a path: the password is only in the file,
-    # mode 0600; docs/zenoh_layout.md, Trust boundary); None: v15 run makes one per run
-    credentials: str | None = None
 
     def __post_init__(self) -> None:
         q = self.q_start
