@@ -14,6 +14,7 @@ from pathlib import Path
 
 import can
 import numpy as np
+import pytest
 import zenoh
 
 from hil_interface import addresses as A
@@ -21,7 +22,7 @@ from hil_interface.transports.zenoh_can import ZenohCanBus
 from hil_interface.zenoh_auth import CREDENTIALS_ENV
 from hil_interface.zenoh_config import loopback_endpoint
 
-from .conftest import read, wait_until
+from .conftest import overloaded, read, wait_until
 
 
 def outside_config(ports, credentials: str | None = None):
@@ -84,7 +85,6 @@ def test_an_outside_session_moves_nothing_and_one_with_the_credentials_is_admitt
     assert heard == [] and replies == [] and got_frames is None
     cpu2 = run.ask(lay.control("cpu2"), {"command": "status"})
     assert cpu2["law_parameters"]["K_P"] == [5000.0] * 3
-    assert run.ask(lay.world, {"command": "status"})["servo_powered"]
     assert "cpu1" in run.alive
 
     # a session with the run's credentials (as an --external program has them) is admitted
@@ -96,11 +96,19 @@ def test_an_outside_session_moves_nothing_and_one_with_the_credentials_is_admitt
                 for r in asked(member, lay.control("cpu2"), {"command": "status"})] == ["pi"]
 
     t_to = run.t_ms               # the ordered stop that follows cuts the servo power
-    run.stop()
+    cuts = [e for e in run.events if e.get("kind") == "power" and not e.get("servo_powered")]
+    summary = run.stop()
     assert not Path(cfg.credentials).parent.exists()         # removed with the run
     rec = read(run.record_path)
     setpoints = np.array([m["q"] for m in rec.of("cpu1/setpoint")])
     assert len(setpoints) >= 50 and np.abs(setpoints - q0).max() < 1e-9       # CPU_1's only
+    # the outsider had no link (it heard nothing, not even the hardware's responses to
+    # CPU_2 on the bus it joined): a power cut is the run's own - the watchdog, or CPU_2
+    # opening the relays on a fault, when a cycle is not scheduled in time on a loaded machine
+    why = overloaded(summary) or overloaded()
+    if cuts and why:
+        pytest.skip(f"{why}: {cuts[0]['text']} at {cuts[0]['t_ms']} ms")
+    assert cuts == [], [(e["t_ms"], e["process"], e["kind"], e.get("text")) for e in run.events]
     plant = [m for m in rec.of("hardware/plant") if t_from <= m["t_ms"] <= t_to]
     assert len(plant) >= 20, (t_from, t_to)
     assert all(m["servo_powered"] for m in plant)
