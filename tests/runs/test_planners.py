@@ -58,8 +58,16 @@ def test_sinewave_follows_its_formula_and_changes_live():
         p.set({"centre": [0.0, -2.25, 0.0]})          # joint 2 would leave its range
     with pytest.raises(UserError, match="peak speed"):
         p.set({"frequency": 5.0})                       # 0.2 * 2 pi * 5 = 6.3 rad/s
-    with pytest.raises(UserError, match="would step"):
-        p.set({"centre": list(Q_START + [0.1, 0, 0])})  # a 0.1 rad jump in one period
+    # a 0.1 rad jump of the centre: taken, the setpoints slew to the new wave at the
+    # loop's speed limit, one step of the rule per period, until they are on it
+    last = p.setpoint(1730).q
+    p.set({"centre": list(Q_START + [0.1, 0, 0])})
+    q = np.array([p.setpoint(1730 + 10 * k).q for k in range(1, 11)])
+    steps = np.abs(np.diff(np.vstack([last, q]), axis=0))
+    assert (steps <= LIM.step + 1e-12).all() and steps[0, 0] == pytest.approx(LIM.step[0])
+    tau = (1830 - 1000) / 1000
+    assert q[-1][0] == pytest.approx(Q_START[0] + 0.1 + 0.2 * math.sin(math.pi * tau))
+    assert p.setpoint(1840).qd is not None                 # on the wave again
     p.set({"amplitude": [0.2, 0.1, 0.01]})            # joint 3 starts at phase 0: no jump
     assert p.parameters()["amplitude"] == [0.2, 0.1, 0.01]
     with pytest.raises(UserError, match="unknown parameter"):
