@@ -81,6 +81,7 @@ class CycleResult:
     servo_on: bool             # relays commanded closed
     faults: int                # latched Fault bits
     mode: Mode
+    holding: bool = False      # the setpoint is the controller's hold, not the planner's
 
 
 class ControlCycle:
@@ -174,6 +175,7 @@ class ControlCycle:
         self._step_ref: np.ndarray | None = None   # the last fresh setpoint applied (or the hold)
         self._ref_age = 0                          # cycles since it was set
         self._outside = [False, False, False]      # homed joints measured outside their range
+        self._followed = False                     # this cycle applied the planner's setpoint
         self.hard_min = tuple(float(x) for x in self.robot.joint_min)
         self.hard_max = tuple(float(x) for x in self.robot.joint_max)
         self._set_follow_limits()
@@ -429,6 +431,7 @@ class ControlCycle:
             # setpoints in flight were made in the old coordinates of that joint
             self.buffer.hold(q, drop_pending=True)
             self.buffer.outdate(t)
+        self._followed = False
         self._want_home_status = m.want_home_status
         servo_on = m.servo_on and not latch.active
 
@@ -460,7 +463,7 @@ class ControlCycle:
         self.q = q
         self.cycles += 1
         result = CycleResult(t, q, self.setpoint, fresh, counts, servo_on,
-                             int(self.faults.latched), m.mode)
+                             int(self.faults.latched), m.mode, not self._followed)
         self.buffer.publish_state(result)
         return result
 
@@ -563,6 +566,7 @@ class ControlCycle:
                                f"{sw.pending.name}: holding the arm")
         if sw.holding:
             self._hold_reference(sw.q_hold)
+            self.buffer.outdate(t)      # a planner's setpoint must know of the hold
             self.buffer.take()          # planner setpoints during the hold are not applied
             hold = sw.q_hold.copy()
             if sw.tick():
@@ -572,7 +576,9 @@ class ControlCycle:
         setpoint, fresh = self.buffer.take()
         if frozen is not None:
             self._hold_reference(frozen)
+            self.buffer.outdate(t)
             return frozen, fresh
+        self._followed = True
         ref = self._step_ref
         if not fresh:
             return setpoint, fresh

@@ -68,8 +68,8 @@ class SetpointBuffer:
         self._lock = threading.Lock()
         self._last = check_setpoint(hold)
         self._pending: np.ndarray | None = None
-        self._pending_made: int | None = None
-        self._made_after: int | None = None    # setpoints made until then are out of date
+        self._pending_based: int | None = None
+        self._based_from: int | None = None    # setpoints based on earlier states are out of date
         self.outdated = 0
         self.joint_min = None if joint_min is None else tuple(float(x) for x in joint_min)
         self.joint_max = None if joint_max is None else tuple(float(x) for x in joint_max)
@@ -80,15 +80,16 @@ class SetpointBuffer:
 
     # ---- planner side ----
 
-    def put(self, setpoint: Sequence[float], made_ms: int | None = None) -> None:
+    def put(self, setpoint: Sequence[float], based_ms: int | None = None) -> None:
         """Hand a new setpoint to the controller (validated; a bad one changes
-        nothing). ``made_ms``: when the planner made it (its time stamp)."""
+        nothing). ``based_ms``: the time of the controller state the planner
+        knew when it made it (None: not said)."""
         s = check_setpoint(setpoint, self.joint_min, self.joint_max)
         with self._lock:
             if self._pending is not None:
                 self.overwritten += 1
             self._pending = s
-            self._pending_made = made_ms
+            self._pending_based = based_ms
 
     def state(self):
         """The last state the controller passed back (or None)."""
@@ -101,12 +102,12 @@ class SetpointBuffer:
         if self._lock.acquire(blocking=False):
             try:
                 s, self._pending = self._pending, None
-                made = self._pending_made
+                based = self._pending_based
             finally:
                 self._lock.release()
-            if s is not None and made is not None and self._made_after is not None \
-                    and made <= self._made_after:
-                self.outdated += 1          # planned before the controller's angles changed
+            if s is not None and based is not None and self._based_from is not None \
+                    and based < self._based_from:
+                self.outdated += 1          # planned before the planner knew of the hold
                 s = None
         else:
             s = None
@@ -130,10 +131,11 @@ class SetpointBuffer:
                 self._lock.release()
 
     def outdate(self, t_ms: int) -> None:
-        """Controller side: setpoints made at ``t_ms`` or before were planned
-        against joint angles that have since changed (homing re-based them);
-        they are dropped when they arrive."""
-        self._made_after = int(t_ms)
+        """Controller side: the controller holds the arm, or homing re-based
+        its angles, at ``t_ms``: a setpoint planned on an earlier state (its
+        ``based_ms`` before ``t_ms``) does not know of it and is dropped when
+        it arrives (counted in ``outdated``; the cycle is stale)."""
+        self._based_from = int(t_ms)
 
     @property
     def last(self) -> np.ndarray:

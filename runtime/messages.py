@@ -146,6 +146,9 @@ class Setpoint(_Message, kw_only=True):
     t_ms: int = 0
     q: Joints
     qd: Joints | None = None
+    # the time of the last controller state the planner knew: a setpoint
+    # planned before a hold it did not know of is dropped (docs/zenoh_layout.md)
+    state_ms: int | None = None
     seq: int = 0
 
 
@@ -166,6 +169,7 @@ class State(_Message, kw_only=True):
     stale: int
     planner_alive: bool
     law: str
+    holding: bool = False      # the controller holds the arm (not the planner's setpoint)
     law_state: dict[str, Any] | UnsetType = UNSET
     seq: int = 0
 

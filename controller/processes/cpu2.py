@@ -321,7 +321,7 @@ class Cpu2Process:
 
     def _put(self, msg: Setpoint) -> None:
         try:
-            self.cycle.buffer.put(msg.q, made_ms=msg.t_ms)
+            self.cycle.buffer.put(msg.q, based_ms=msg.state_ms)
         except UserError as exc:
             self._refuse_setpoint(exc, msg.seq)
 
@@ -376,7 +376,7 @@ class Cpu2Process:
             "t_ms": r.t_ms, "cycle": cycle.cycles, "q": r.q, "setpoint": r.setpoint,
             "fresh": r.fresh, "servo_counts": r.servo_counts, "servo_on": r.servo_on,
             "faults": r.faults, "mode": r.mode.value, "homed": homed, "stale": stale,
-            "planner_alive": self.planner_alive, "law": law.name,
+            "planner_alive": self.planner_alive, "law": law.name, "holding": r.holding,
         }
         if law_state is not None:
             state["law_state"] = law_state

@@ -56,7 +56,8 @@ class Cpu1Process:
                                           synchronous=cfg.lockstep)
         self.user = UserTask(self.switcher, self.make_planner, cfg.planner_period_ms,
                              set_period=self.set_period)
-        self._followed = False     # CPU_2 has followed the planner (RUNNING, servo on)
+        self._followed = False     # CPU_2 has followed the planner (not holding)
+        self._state_ms = None      # the time of the last state received
         self.setpoint_pub = node.counted(lay.setpoint, "realtime")
         # the state is kept whole (the upload area's records): checked, as a dict
         node.subscribe(lay.state, self.on_state, consumed=True, schema=State, raw=True)
@@ -81,14 +82,14 @@ class Cpu1Process:
 
     def on_state(self, msg: dict) -> None:
         self.upload.add("state", msg)
-        following = msg.get("mode") == "running" and bool(msg.get("servo_on"))
-        if following:
+        self._state_ms = msg.get("t_ms")
+        if not msg.get("holding"):
             self._followed = True
         elif self._followed or msg.get("mode") in HELD_MODES:
-            # the controller holds the arm (homing, a fault, servo off): hold
-            # tracks where it stands (its measured angles, in the homed
-            # coordinates once homing zeroed a joint); a planner it had
-            # followed is stopped
+            # the controller holds the arm (homing, a fault, servo off, a
+            # controller switch, a program stop): hold tracks where it stands
+            # (its measured angles, in the homed coordinates once homing
+            # zeroed a joint); a planner it had followed is stopped
             self.switcher.controller_holds(
                 msg["q"], f"mode {msg.get('mode')}, servo "
                 f"{'on' if msg.get('servo_on') else 'off'}", stop_planner=self._followed)
@@ -99,7 +100,8 @@ class Cpu1Process:
     def tick(self, _t_nominal: int) -> None:
         sp = self.switcher.step(self.node.time.now_ms())
         msg = {"t_ms": self.node.time.now_ms(), "q": sp.q,
-               "qd": None if sp.qd is None else np.asarray(sp.qd, float)}
+               "qd": None if sp.qd is None else np.asarray(sp.qd, float),
+               "state_ms": self._state_ms}
         msg.update(sp.info)
         self.setpoint_pub.put(msg)
         self.upload.add("setpoints", msg)
