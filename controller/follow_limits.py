@@ -71,7 +71,7 @@ import numpy as np
 from robot_model.parameters import Robot, load_robot
 
 __all__ = ["CONTROLLER_PERIOD_S", "FOLLOWING_FACTOR", "FOLLOW_RESERVE", "RANGE_SLACK",
-           "FollowLimits", "follow_limits"]
+           "FollowLimits", "follow_limits", "trapezoid"]
 
 CONTROLLER_PERIOD_S = 0.01      # CPU_2's period unless a run says otherwise
 MARGIN = 1e-6                   # relative slack for rounding of written numbers
@@ -215,8 +215,8 @@ def _loop_response(r: Robot, gains, joint_speed_per_count, speed, accel):
     overshoot = np.zeros(len(speed))
     span = np.full(len(speed), 3.0)
     for share in np.linspace(0.1, 1.0, 10):
-        there = _trapezoid(-span / 2, span / 2, speed, share * accel, gains.period)
-        back = _trapezoid(span / 2, -span / 2, speed, share * accel, gains.period)
+        there = trapezoid(-span / 2, span / 2, speed, share * accel, gains.period)
+        back = trapezoid(span / 2, -span / 2, speed, share * accel, gains.period)
         for sp in (there, np.vstack([there, back[1:]])):
             sp = np.vstack([sp, np.tile(sp[-1], (int(1.0 / gains.period), 1))])
             law = PiLaw.for_robot(r, gains)
@@ -231,13 +231,19 @@ def _loop_response(r: Robot, gains, joint_speed_per_count, speed, accel):
     return lag, overshoot
 
 
-def _trapezoid(q0, q1, v, a, period):
-    """Setpoints every period from q0 to q1 (per joint) at cruise speed v and
-    acceleration a, every joint starting together."""
+def trapezoid(q0, q1, v, a, period: float = CONTROLLER_PERIOD_S) -> np.ndarray:
+    """Setpoints every ``period`` from q0 to q1 (per joint) at cruise speed v
+    and acceleration a (arrays), every joint starting together and holding
+    its end once there: the hardest motion of the rule when v and a are its
+    bounds."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
     cols = []
     for j in range(len(q0)):
         d = abs(q1[j] - q0[j])
         vj = min(v[j], np.sqrt(d * a[j]))
+        if vj <= 0.0:
+            cols.append(np.array([q0[j]]))
+            continue
         ta = vj / a[j]
         total = 2 * ta + (d - vj * ta) / vj
         t = np.minimum(np.arange(int(np.ceil(total / period)) + 1) * period, total)

@@ -6,9 +6,7 @@ scenario files. Every recording is kept and readable."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
-import time
 
 import pytest
 
@@ -175,24 +173,10 @@ def test_faults_jobs_run_scenarios_side_by_side_with_the_same_measures(tmp_path,
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 def test_no_process_outlives_a_killed_v15_faults(tmp_path):
-    from tests.runs.conftest import alive, descendants
+    from tests.runs.conftest import killed_leaves_nothing
 
-    p = subprocess.Popen([sys.executable, "-m", "v15hil.cli", "faults", "--jobs", "2", "--quiet",
-                          "--out", str(tmp_path / "out"), "emergency-stop", "power-fail"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 60
-        # the two workers and each one's run (a supervisor and its processes)
-        while len(procs := descendants(p.pid)) < 6:
-            assert time.monotonic() < deadline and p.poll() is None, "no runs came up"
-            time.sleep(0.1)
-        p.kill()                        # SIGKILL: v15 faults cleans nothing up itself
-        p.wait()
-        deadline = time.monotonic() + 15
-        while any(alive(w) for w in procs):
-            assert time.monotonic() < deadline, f"{sorted(procs)} outlived v15 faults"
-            time.sleep(0.1)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    # the two workers and each one's run (a supervisor and its processes)
+    killed_leaves_nothing([sys.executable, "-m", "v15hil.cli", "faults", "--jobs", "2",
+                           "--quiet", "--out", str(tmp_path / "out"), "emergency-stop",
+                           "power-fail"], children=6, what="the scenario runs", up_s=60.0,
+                          gone_s=15.0)

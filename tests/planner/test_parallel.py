@@ -2,9 +2,7 @@
 results of evaluation in this process; bad executor options are refused; the
 pool dies with a killed planner."""
 
-import subprocess
 import sys
-import time
 
 import pytest
 
@@ -13,7 +11,7 @@ from planner.mdp_phase import MdpPhase
 from planner.mdp_time import MdpTime
 from planner.parallel import ExecutorError, SerialExecutor, evaluate_all, open_executor
 from planner.problem import load_problem
-from tests.runs.conftest import alive, descendants
+from tests.runs.conftest import killed_leaves_nothing
 
 
 def fingerprint(result):
@@ -81,25 +79,6 @@ def test_bad_executor_options_name_what_is_wrong(kwargs, message):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 def test_the_worker_pool_dies_with_a_killed_planner():
-    p = subprocess.Popen([sys.executable, "-m", "v15hil.cli", "plan", "three-link", "--method",
-                          "mdp-time", "--workers", "2", "--executor", "local", "--quiet"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        workers: set[int] = set()
-        while len(workers) < 2:        # the pool's two workers
-            assert time.monotonic() < deadline and p.poll() is None, "no worker pool came up"
-            workers = descendants(p.pid)
-            time.sleep(0.1)
-        time.sleep(1.0)                # the pool is at work (not broken at start-up)
-        assert p.poll() is None and workers <= descendants(p.pid)
-        p.kill()                       # SIGKILL: the planner cleans nothing up itself
-        p.wait()
-        deadline = time.monotonic() + 20
-        while any(alive(w) for w in workers):
-            assert time.monotonic() < deadline, f"workers {sorted(workers)} outlived the planner"
-            time.sleep(0.1)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    killed_leaves_nothing([sys.executable, "-m", "v15hil.cli", "plan", "three-link", "--method",
+                           "mdp-time", "--workers", "2", "--executor", "local", "--quiet"],
+                          children=2, what="the worker pool", settle_s=1.0)

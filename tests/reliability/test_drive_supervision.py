@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controller.fault_codes import Fault
-from controller.follow_limits import follow_limits
+from controller.follow_limits import follow_limits, trapezoid
 from controller.pi_law import PiGains
 from controller.setpoint_file import SetpointFileError, read_setpoints, write_setpoints
 from hil_interface import addresses as A
@@ -22,27 +22,6 @@ LIM = follow_limits("v15", 0.01)
 RANGE_MIN = np.asarray(ROBOT.joint_min, float)
 RANGE_MAX = np.asarray(ROBOT.joint_max, float)
 Q0 = np.array([0.7853, -0.7853, -0.524])
-
-
-def _profile(q0, q1, v, a, period=0.01):
-    """A trapezoid per joint from q0 to q1, at most v and a (arrays), all joints
-    starting together, every sample inside the rule by construction."""
-    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
-    cols = []
-    for j in range(3):
-        d = abs(q1[j] - q0[j])
-        ta = v[j] / a[j]
-        vj = v[j] if d >= v[j] * ta else np.sqrt(d * a[j])
-        ta = vj / a[j] if vj > 0 else 0.0
-        total = 2 * ta + (d - vj * ta) / vj if vj > 0 else 0.0
-        t = np.arange(int(np.ceil(total / period)) + 1) * period
-        t = np.minimum(t, total)
-        x = np.where(t < ta, 0.5 * a[j] * t ** 2,
-                     np.where(t < total - ta, 0.5 * a[j] * ta ** 2 + vj * (t - ta),
-                              d - 0.5 * a[j] * (total - t) ** 2))
-        cols.append(q0[j] + np.sign(q1[j] - q0[j]) * np.clip(x, 0, d))
-    n = max(len(c) for c in cols)
-    return np.column_stack([np.concatenate([c, np.full(n - len(c), c[-1])]) for c in cols])
 
 
 def _fuzzed_trajectory(rng):
@@ -58,7 +37,7 @@ def _fuzzed_trajectory(rng):
                           rng.uniform(lo, hi))
         share_v = np.where(rng.random(3) < 0.5, 1.0, rng.uniform(0.3, 1.0, 3))
         share_a = np.where(rng.random(3) < 0.5, 1.0, rng.uniform(0.3, 1.0, 3))
-        move = _profile(q, target, 0.9999 * share_v * LIM.speed, 0.999 * share_a * LIM.acceleration)
+        move = trapezoid(q, target, 0.9999 * share_v * LIM.speed, 0.999 * share_a * LIM.acceleration)
         parts += [move, np.tile(move[-1], (rng.integers(0, 40), 1))]
         q = move[-1]
     parts.append(np.tile(q, (150, 1)))
@@ -109,7 +88,7 @@ def test_a_loop_that_cannot_follow_latches_the_following_error():
     # the operator lowered the law's output clip: an admissible ramp is then
     # more than the loop can follow; the lag grows past the limit and CPU_2 stops
     sp = np.vstack([np.tile(Q0, (10, 1)),
-                    _profile(Q0, Q0 + [-2.5, 0, 0], LIM.speed, LIM.acceleration),
+                    trapezoid(Q0, Q0 + [-2.5, 0, 0], LIM.speed, LIM.acceleration),
                     np.tile(Q0 + [-2.5, 0, 0], (50, 1))])
     with InProcessRunner(q_start=Q0) as run:
         run.cycle.request_parameters(PiGains(limit=300))
@@ -123,7 +102,7 @@ def test_a_loop_that_cannot_follow_latches_the_following_error():
 
 
 def test_a_setpoint_outside_the_range_less_the_margin_is_refused():
-    sp = np.vstack([np.tile(Q0, (20, 1)), _profile(Q0, [0.7853, 0.5, -0.524], LIM.speed,
+    sp = np.vstack([np.tile(Q0, (20, 1)), trapezoid(Q0, [0.7853, 0.5, -0.524], LIM.speed,
                                                     LIM.acceleration)])
     with InProcessRunner(q_start=Q0) as run:
         rec = run.run(sp)
@@ -150,7 +129,7 @@ def test_servo_power_read_back_latches_within_20_ms_and_power_from_outside_moves
     acts = {50: _relay(0), 80: _relay(1)}
     # the case of the report: power cut from outside, the planner's setpoints
     # move on (joint 1 by 0.5 rad), power switched on again from outside
-    move = _profile(Q0, Q0 + [0.5, 0, 0], 0.5 * LIM.speed, 0.5 * LIM.acceleration)
+    move = trapezoid(Q0, Q0 + [0.5, 0, 0], 0.5 * LIM.speed, 0.5 * LIM.acceleration)
     sp = np.vstack([np.tile(Q0, (55, 1)), move, np.tile(move[-1], (100, 1))])[:160]
     with InProcessRunner(q_start=Q0) as run:
         rec = run.run(sp, on_cycle=lambda r, k: acts[k](r) if k in acts else None)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -83,6 +84,32 @@ def started_by(nodeid: str) -> set[int]:
         if mark in env and "resource_tracker" not in _cmdline(pid):
             found.add(pid)
     return found
+
+
+def killed_leaves_nothing(argv: list[str], children: int, what: str, up_s: float = 120.0,
+                          gone_s: float = 20.0, settle_s: float = 0.0) -> None:
+    """Start ``argv``, wait until it has ``children`` live descendants (and
+    ``settle_s`` more: at work, not broken at start-up), SIGKILL it - it
+    cleans nothing up itself - and assert that every one of them is gone
+    within ``gone_s``."""
+    p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + up_s
+        while len(procs := descendants(p.pid)) < children:
+            assert time.monotonic() < deadline and p.poll() is None, f"no {what} came up"
+            time.sleep(0.1)
+        time.sleep(settle_s)
+        assert p.poll() is None and procs <= descendants(p.pid)
+        p.kill()
+        p.wait()
+        deadline = time.monotonic() + gone_s
+        while any(alive(w) for w in procs):
+            assert time.monotonic() < deadline, f"{what} {sorted(procs)} outlived its parent"
+            time.sleep(0.1)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
 
 
 @pytest.fixture(autouse=True)
