@@ -115,7 +115,7 @@ EXCITATIONS = {
                          (0.25, 0.7, 1.4, 1.8),
                          "joint 1 alone (the original's first test trajectory), link 2 upright"),
     "joint2": Excitation("joint2", 1, (0.0, -1.5708, -0.524), -2.1, -0.9,
-                         (0.15, 0.35, 0.6, 0.9, 1.3),
+                         (0.15, 0.35, 0.6, 0.9, 1.05),
                          "joint 2 alone through the upright posture (second test trajectory)"),
     "joint3": Excitation("joint3", 2, (0.0, -0.7853, 0.0), -1.6, 1.0,
                          (0.25, 0.7, 1.4, 1.8),

@@ -55,6 +55,8 @@ SETPOINT = _obj("v15hil.Setpoint", "CPU_1's setpoint for CPU_2's next control cy
     "q": _vec(3, "joint angle setpoint, joints 1-3 (rad)"),
     "qd": {"type": ["array", "null"], "items": {"type": "number"}, "minItems": 3, "maxItems": 3,
            "description": "joint velocity setpoint (rad/s), or null when the planner gives none"},
+    "state_ms": {"type": ["integer", "null"],
+                 "description": "t_ms of the last controller state the planner knew (ms), or null"},
     "planner": _str("the planner that made it (hold, sinewave, file, hand)"),
     "row": _int("file planner: the setpoint file's data row (1-based)"),
     "file_t": _num("file planner: the row's time in the file (s)"),
@@ -88,6 +90,7 @@ STATE = _obj("v15hil.State", "CPU_2's state after one control cycle", {
     "stale": _int("cycles so far without a fresh setpoint"),
     "planner_alive": _bool("CPU_1 is alive"),
     "law": _str("the controller law that ran (pi, impedance)"),
+    "holding": _bool("the controller holds the arm (not the planner's setpoint)"),
     "law_state": LAW_STATE,
     "seq": _SEQ,
 }, ("t_ms", "cycle", "q", "setpoint", "servo_counts", "mode", "seq"))

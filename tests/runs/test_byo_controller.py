@@ -134,12 +134,16 @@ user, password = open(sys.argv[3]).read().strip().split(":", 1)
 conf.insert_json5("transport/auth/usrpwd", json.dumps(
     {"user": user, "password": password, "dictionary_file": sys.argv[3]}))
 q0 = [float(x) for x in sys.argv[2].split(",")]
+running = []                       # the ramp starts from the held posture once CPU_2 runs
 with zenoh.open(conf) as s:
+    s.declare_subscriber("v15/cpu2/state", lambda m: running.append(1) if json.loads(
+        m.payload.to_bytes()).get("mode") == "running" else None)
     pub = s.declare_publisher("v15/cpu1/setpoint")
-    k = 0
+    k = n = 0
     while True:                    # a ramp on joint 1, 10 ms apart, stamped by count
         k += 1
-        q = [q0[0] + min(k, 200) * 1e-4, q0[1], q0[2]]
+        n += 1 if running else 0
+        q = [q0[0] + min(n, 200) * 1e-4, q0[1], q0[2]]
         pub.put(json.dumps({"t_ms": 10 * k, "q": q, "qd": None, "planner": "mine", "seq": k}))
         time.sleep(0.01)
 """
