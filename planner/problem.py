@@ -32,6 +32,7 @@ from planner.robot_choice import controller_robot, resolve_robot
 from planner.single_link import ACTUATORS, SingleLinkModel
 from planner.splines import KINDS, build_spline, c2_slopes
 from planner.trajectory import TimeDomainTrajectory
+from controller.follow_limits import CONTROLLER_PERIOD_S, follow_limits
 from robot_model.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
 from v15base.errors import UserError
 from v15base.text_file import parse_toml, read_text_file
@@ -244,6 +245,8 @@ class Problem:
         if not problems and (self.joint_range is not None or self.joint_speed is not None) \
                 and omega > 0:
             problems = self._range_problems(trajectory)
+        if not problems and omega > 0 and math.isfinite(omega):
+            problems = self._rule_problems(trajectory)
         if omega <= 0 or not math.isfinite(omega) or problems:
             reason = problems[0] if problems else f"motion time {omega} s is not positive"
             result = EnergyResult(None, False, omega, self.quantity, float("inf"), self.limit,
@@ -271,6 +274,24 @@ class Problem:
         if reason is None and not admissible:
             reason = f"outside a barrier ({', '.join(k for k, v in terms.items() if v == float('inf'))})"
         return Evaluation(cost, objective, result, terms, admissible, reason)
+
+    def _rule_problems(self, trajectory) -> list[str]:
+        """The step rule CPU_2 and the setpoint files hold a trajectory to
+        (controller.follow_limits: what the loop can follow), on the setpoints
+        the trajectory would be written as: a trajectory that breaks it is
+        inadmissible, so that every optimum can be written and executed. For
+        the robots CPU_2 drives (a velocity servo: the loop's rule); the
+        planners' generic arms keep their own constraints."""
+        if "rule" not in self._models:
+            lim = follow_limits(self.robot_name, min(self.energy.period, CONTROLLER_PERIOD_S))
+            self._models["rule"] = lim if lim is not None and lim.following_error is not None \
+                else None
+        rule = self._models["rule"]
+        if rule is None:
+            return []
+        bad = rule.first_violation(trajectory.setpoints(self.energy.period).q)
+        return [] if bad is None else [f"its setpoints break the step rule at row {bad[0] + 1}: "
+                                       f"{rule.describe(bad)}"]
 
     def _range_problems(self, trajectory, samples: int = 201) -> list[str]:
         s = trajectory.sample(np.linspace(0.0, trajectory.duration, samples))

@@ -137,3 +137,22 @@ def test_leaving_the_joint_range_is_inadmissible():
     ev = p.evaluate(TimeDomainTrajectory(c2_cubic(p.knots, values), 20.0))
     assert not ev.admissible and "joint 2 leaves its range" in ev.reason
     assert ev.cost >= p.penalties.inadmissible_cost
+
+
+def test_a_trajectory_the_loop_cannot_follow_is_inadmissible():
+    """The planner holds every trajectory to the step rule it will be written
+    and executed under (controller.follow_limits): an optimum is always
+    writable. The pick and place in 1.5 s needs 2.1 rad/s on joint 1, more
+    than the loop's 1.84 rad/s."""
+    from controller.follow_limits import follow_limits
+    from planner.trajectory import TimeDomainTrajectory
+
+    p = load_problem("v15-pick-place")
+    slow = p.initial_time_domain()
+    assert p.evaluate(slow).admissible
+    fast = TimeDomainTrajectory(slow.spline, 1.5)
+    speed = np.abs(np.diff(fast.setpoints(0.01).q, axis=0)).max(axis=0) / 0.01
+    assert speed[0] > follow_limits("v15").speed[0]
+    ev = p.evaluate(fast)
+    assert not ev.admissible and "break the step rule" in ev.reason
+    assert "joint 1 steps" in ev.reason
