@@ -29,16 +29,19 @@ the *loop* can follow, each with the reserve ``FOLLOW_RESERVE`` (90 %):
 - joint range: a setpoint lies inside the robot's range less ``margin``,
   ``MARGIN_FACTOR`` (1.3) times the largest overshoot of the loop's model;
 - following error: CPU_2 latches a fault when a joint is further from its
-  setpoint than ``FOLLOWING_FACTOR`` (2) times the model's largest lag.
+  setpoint than ``FOLLOWING_FACTOR`` (3) times the model's largest lag (room
+  for an arm heavier or stiffer in friction than the one commissioned: on
+  drawn truths of the identification, +-20 % masses and up to 3 times the
+  friction, joint 2 lagged up to 0.40 rad, twice the model's lag).
 
 The loop's model is the PI law itself (:class:`controller.pi_law.PiLaw`, the
 commissioning gains) on an ideal velocity servo, driven by the hardest
 setpoints the rule admits: every joint at once at full speed, at 10 % to
 100 % of the acceleration bound, stopping, or reversing at once (the lag of
 the stop and of the new move add up). For the V15: overshoot 0.13 rad, lag
-0.22 rad, so margin 0.17 rad and a following-error limit of 0.43 rad; on
+0.22 rad, so margin 0.17 rad and a following-error limit of 0.65 rad; on
 the emulated robot (the FMU with its drives and gravity) fuzzed trajectories
-of the rule stay 0.035 rad or more inside the range and within 61 % of the
+of the rule stay 0.035 rad or more inside the range and within 41 % of the
 limit (tests/reliability/test_drive_supervision.py).
 
 Without a velocity servo (the planners' generic arms, which CPU_2 does not
@@ -52,7 +55,7 @@ is known.
 >>> [round(float(x), 6) for x in lim.step_change]
 [0.001346, 0.000523, 0.003604]
 >>> [round(float(x), 3) for x in lim.margin], [round(float(x), 3) for x in lim.following_error]
-([0.174, 0.16, 0.178], [0.43, 0.395, 0.434])
+([0.174, 0.16, 0.178], [0.645, 0.593, 0.651])
 >>> lim.first_violation([[0, 0, 0], [0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]]) is None
 True
 >>> lim.first_violation([[0, 0, 0], [0, 0, 0], [0.01, 0, 0]])[:3]      # from rest at once
@@ -77,7 +80,7 @@ CONTROLLER_PERIOD_S = 0.01      # CPU_2's period unless a run says otherwise
 MARGIN = 1e-6                   # relative slack for rounding of written numbers
 RANGE_SLACK = 1e-6              # rad: the same for the range (a file's 9 digits)
 FOLLOW_RESERVE = 0.9            # the share of the loop's speed and acceleration a trajectory may use
-FOLLOWING_FACTOR = 2.0          # following-error limit over the loop model's largest lag
+FOLLOWING_FACTOR = 3.0          # following-error limit over the loop model's largest lag
 MARGIN_FACTOR = 1.3             # joint-range margin over the loop model's largest overshoot
 _GRID = 9                       # postures per joint of the worst-case inertia search
 
