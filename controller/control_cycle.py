@@ -148,8 +148,9 @@ class ControlCycle:
             raise UserError(f"homing_order = {homing_order!r}: an order of the joints 0, 1, 2")
         self.angles = JointAngles.for_robot(self.robot)
         self.encoder: SoftwareEncoder | None = None
-        self.buffer = SetpointBuffer(hold=[0.0, 0.0, 0.0], joint_min=self.robot.joint_min,
-                                     joint_max=self.robot.joint_max)
+        # the range is the cycle's to judge (SETPOINT_RANGE, whatever the source):
+        # the buffer checks only that a setpoint is three finite angles
+        self.buffer = SetpointBuffer(hold=[0.0, 0.0, 0.0])
         self.faults = FaultLatch()
         self.messages = messages or OperatorMessages()
         self.master = MasterSequence(self.messages, homing_speeds, self.period_ms / 1000.0,

@@ -33,8 +33,8 @@ class HoldPlanner(Planner):
             self.q = np.asarray(self.limits.check(q, "hold posture"), float)
 
     def follow_controller(self, q) -> None:
-        """Hold where the controller holds the arm (its setpoint while it is
-        not following the planner), moved into the joint range if it is
+        """Hold where the controller holds the arm (its measured angles while
+        it is not following the planner), moved into the joint range if it is
         outside: the first setpoint after its re-enable is then a step of
         nothing (controller.control_cycle judges it from the held posture)."""
         v = np.clip(np.asarray(q, float), self.limits.joint_min, self.limits.joint_max)

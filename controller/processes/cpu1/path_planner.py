@@ -91,11 +91,12 @@ class PlannerLimits:
                             f"more than it can follow ({self.step[j]:.4g} rad in "
                             f"{self.period_ms} ms at the loop's speed limit)")
 
-    def clamp_step(self, q_from, q_to) -> np.ndarray:
-        """q_to moved towards q_from until no joint steps beyond its limit,
-        and into the joint range."""
+    def clamp_step(self, q_from, q_to, periods: float = 1.0) -> np.ndarray:
+        """q_to moved towards q_from until no joint steps beyond its limit in
+        ``periods`` planner periods, and into the joint range."""
         a = np.asarray(q_from, float)
-        d = np.clip(np.asarray(q_to, float) - a, -self.step, self.step)
+        most = self.step * max(1.0, periods)
+        d = np.clip(np.asarray(q_to, float) - a, -most, most)
         return np.clip(a + d, self.joint_min, self.joint_max)
 
 

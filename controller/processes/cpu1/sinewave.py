@@ -94,9 +94,9 @@ class SinewavePlanner(Planner):
             q, qd = self._wave(self.p, t_ms)
             if self._last_q is not None:            # slewing to a changed wave
                 lim = self.limits
-                most = lim.step * max(1.0, (t_ms - self._last_t) / lim.period_ms)
-                if np.any(np.abs(q - self._last_q) > most):
-                    q, qd = self._last_q + np.clip(q - self._last_q, -most, most), None
+                periods = (t_ms - self._last_t) / lim.period_ms
+                if np.any(np.abs(q - self._last_q) > lim.step * max(1.0, periods)):
+                    q, qd = lim.clamp_step(self._last_q, q, periods), None
             self._last_t, self._last_q = int(t_ms), q
             return Setpoint(q, qd)
 
