@@ -1,7 +1,8 @@
 """``v15 evaluate``, ``v15 plan`` and ``v15 study``: the planner's command line.
 
-- ``v15 evaluate PROBLEM [--representation time|phase] [--json]``: the cost of
-  the problem's initial trajectory (one evaluation);
+- ``v15 evaluate PROBLEM [--representation time|phase | --setpoints FILE]
+  [--json]``: the cost of the problem's initial trajectory, or of a setpoint
+  file in the problem's model (one evaluation);
 - ``v15 plan PROBLEM --method METHOD [--representation c1|c2|quartic]
   [--workers N] [--executor local|dask|serial --scheduler ADDRESS]
   [--out SETPOINTS] [--plot DIR] [--json]``: optimise and optionally write
@@ -51,7 +52,13 @@ def _print_human(d: dict) -> None:
 def _evaluate(args) -> int:
     problem = _problem(args)
     try:
-        if args.representation == "phase":
+        if args.setpoints is not None:
+            # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+            from planner.setpoint_output import read_planned
+
+            traj = read_planned(args.setpoints, problem, samples=True)
+            rep = "setpoints"
+        elif args.representation == "phase":
             traj = problem.initial_phase()
             rep = "phase"
         else:
@@ -235,11 +242,15 @@ def register(sub) -> None:
 
     names = ", ".join(builtin_problems())
     ev = sub.add_parser(
-        "evaluate", help="cost of a planning problem's initial trajectory",
-        description=f"Evaluate a problem's initial trajectory. Built-in problems: {names}.")
+        "evaluate", help="cost of a planning problem's initial trajectory or of a setpoint file",
+        description=f"Evaluate a problem's initial trajectory, or a setpoint file (--setpoints) "
+                    f"in the problem's model. Built-in problems: {names}.")
     ev.add_argument("problem", metavar="PROBLEM", help="built-in problem name or TOML file")
     ev.add_argument("--representation", choices=("time", "phase"), default="time",
                     help="initial knots (time, default) or control vertices (phase)")
+    ev.add_argument("--setpoints", metavar="FILE", default=None,
+                    help="evaluate this setpoint file (v15 plan --out) instead, line by line "
+                         "(docs/setpoint_files.md)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     _add_robot_option(ev)
     ev.set_defaults(func=_evaluate)

@@ -51,17 +51,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from controller.setpoint_file import read_setpoints
 from planner.collocation_dynamics import SymbolicDrives, rnea_symbolic
 from planner.energy_inverse import InverseDynamicsModel
 from planner.evaluation import Evaluator
 from planner.optimizer import MethodError, Optimizer, Result
+from planner.setpoint_output import read_planned
 from planner.splines import c1_cubic
 from planner.trajectory import TimeDomainTrajectory
 from robot_model.parameters import SingleLinkArm
 
 __all__ = ["Collocation", "CollocationResult", "bump_trajectory", "snap_dwells",
-           "warm_start_trajectory", "warp_trajectory"]
+           "warp_trajectory"]
 
 log = logging.getLogger("v15.planner")  # v15base.log names the loggers
 
@@ -73,30 +73,26 @@ class CollocationResult(Result):
     """A collocation run: Result plus the NLP's own figures."""
 
     open_loop_energy_J: float | None = None
+    exact_open_loop_energy_J: float | None = None
     solver: dict | None = None
     refinements: list | None = None
 
     def summary(self) -> dict:
         out = super().summary()
         out["open_loop_energy_J"] = self.open_loop_energy_J
+        out["exact_open_loop_energy_J"] = self.exact_open_loop_energy_J
+        out["pricing_error"] = _relative(self.open_loop_energy_J, self.exact_open_loop_energy_J)
         out["solver"] = dict(self.solver or {})
         out["refinements"] = list(self.refinements or [])
         return out
 
 
-def warm_start_trajectory(path, problem) -> TimeDomainTrajectory:
-    """A setpoint file (any method's result) as a C1 cubic through its
-    samples, checked against the problem's robot and end states."""
-    sp = read_setpoints(path, problem.robot_name)
-    if sp.q.shape[1] != problem.n_joints:
-        raise MethodError(f"{path}: --warm-start has {sp.q.shape[1]} joints, the problem "
-                          f"{problem.n_joints}")
-    t = sp.t - sp.t[0]
-    T = float(t[-1])
-    if T <= 0:
-        raise MethodError(f"{path}: --warm-start spans no time")
-    qd = sp.qd if sp.qd is not None else np.gradient(sp.q, t, axis=0)
-    return TimeDomainTrajectory(c1_cubic(t / T, sp.q, qd * T), T)
+def _relative(nlp, exact):
+    """|nlp - exact| / |exact|, None when either is missing or not finite."""
+    if nlp is None or exact is None or not np.isfinite(nlp) or not np.isfinite(exact) \
+            or exact == 0:
+        return None
+    return abs(float(nlp) - float(exact)) / abs(float(exact))
 
 
 def snap_dwells(Q: np.ndarray, V: np.ndarray, tolerance, q_start, q_end):
@@ -145,6 +141,7 @@ class _Model:
         J = problem.n_joints
         q, qd, qdd = ca.SX.sym("q", J), ca.SX.sym("qd", J), ca.SX.sym("qdd", J)
         self.single = isinstance(robot, SingleLinkArm)
+        volts = []
         if self.single:
             tau = robot.inertia * qdd
             limited = tau
@@ -155,8 +152,10 @@ class _Model:
             omega, tau_m, i = drives.motor(qd, qdd, tau_j, eps)
             limited = tau_m if problem.quantity == "torque" else i
             pieces = drives.power_pieces(omega, i)
+            volts = drives.voltage_pieces(omega, i)
         self.n_pieces = len(pieces)
-        self.f = ca.Function("point", [q, qd, qdd], [limited] + pieces)
+        self.n_volts = len(volts)
+        self.f = ca.Function("point", [q, qd, qdd], [limited] + pieces + volts)
 
 
 class Collocation(Optimizer):
@@ -165,7 +164,10 @@ class Collocation(Optimizer):
     :param mesh: intervals of the first mesh (default 8; 16 for closed-loop
         problems, the setting measured there).
     :param max_mesh: largest mesh; refinement stops there.
-    :param rel_tol: refinement stops when the energy changes by less.
+    :param rel_tol: refinement stops when the energy changes by less ...
+    :param pricing_tol: ... and the NLP's energy is within this share of the
+        exact evaluation of the same (open-loop) model; else it goes on to
+        the mesh limit, and the JSON reports both figures.
     :param eps_schedule: smoothing of the friction sign, motor rad/s, one
         solve each on the first mesh (the last one on the finer meshes).
     :param margin: relative margin inside the limit of the limited quantity.
@@ -195,12 +197,13 @@ class Collocation(Optimizer):
                  polish_bumps: int = 5,
                  polish_step: float = 0.3, polish_warp_step: float = 0.2,
                  closed_loop_mesh: int = 32, closed_loop_eps: float = 0.3,
-                 max_evaluations: int | None = None) -> None:
+                 max_evaluations: int | None = None, pricing_tol: float = 0.01) -> None:
         if mesh is not None and (mesh < 2 or max_mesh < mesh):
             raise MethodError(f"collocation: mesh {mesh} .. {max_mesh} intervals is not a range")
         self.mesh = None if mesh is None else int(mesh)
         self.max_mesh = int(max_mesh)
         self.rel_tol = float(rel_tol)
+        self.pricing_tol = float(pricing_tol)
         self.eps_schedule = tuple(float(e) for e in eps_schedule)
         if not self.eps_schedule or any(e <= 0 for e in self.eps_schedule):
             raise MethodError("collocation: the friction smoothing must be positive")
@@ -252,18 +255,30 @@ class Collocation(Optimizer):
         accs = ca.horzcat(A, A, A)
         fm = model.f.map(3 * N)
         outs = fm.call([qs, vs, accs])
-        limited, pieces = outs[0], outs[1:]
-        lim = problem.limit * (1.0 - self.margin)
+        limited = outs[0]
+        pieces = outs[1:1 + model.n_pieces]
+        volts = outs[1 + model.n_pieces:]
+        bounds = problem.constraints
+        keep = 1.0 - self.margin
+        lim = bounds.limit * keep
         opti.subject_to(opti.bounded(-lim, ca.vec(limited), lim))
-        if problem.joint_range is not None:
-            lo, hi = problem.joint_range
+        if bounds.supply is not None:
+            # the supply voltage (planner.constraints), a margin inside it
+            top = bounds.supply.V_cc * keep
+            for v in volts:
+                opti.subject_to(ca.vec(v) <= top)
+        if bounds.joint_min is not None:
             for j in range(J):
-                opti.subject_to(opti.bounded(lo[j], qs[j, :], hi[j]))
-        speed = getattr(problem, "joint_speed", None)
-        if speed is not None:
+                opti.subject_to(opti.bounded(bounds.joint_min[j], qs[j, :], bounds.joint_max[j]))
+        if bounds.speed is not None:
             for j in range(J):
-                top = speed[j] * (1.0 - self.margin)
+                top = bounds.speed[j] * keep
                 opti.subject_to(opti.bounded(-top, vs[j, :], top))
+        if bounds.acceleration is not None:
+            # the step rule's second differences: the acceleration, constant on an interval
+            for j in range(J):
+                top = bounds.acceleration[j] * keep
+                opti.subject_to(opti.bounded(-top, A[j, :], top))
         objective = 0
         energy = 0
         S = None
@@ -359,7 +374,7 @@ class Collocation(Optimizer):
         t_run = time.perf_counter()
         start_evals = ev.evaluations
         if initial is None:
-            initial = (warm_start_trajectory(self.warm_start, problem)
+            initial = (read_planned(self.warm_start, problem)
                        if self.warm_start is not None else problem.initial_time_domain())
         init_eval = ev.evaluate(initial)
         self._scale = init_eval.result.energy_J
@@ -415,9 +430,11 @@ class Collocation(Optimizer):
                     e_other = ev.evaluate(other)
                     if e_other.admissible and e_other.cost < best[0].cost and fig["success"]:
                         best = (e_other, other)
-                        open_loop = fig["energy_J"]
+                        open_loop = (fig["energy_J"], self._open_loop_cost(problem, ev, other))
                 fig["evaluated_energy_J"] = evaluation.result.energy_J
                 fig["admissible"] = evaluation.admissible
+                exact = fig.get("open_loop_evaluated_J", fig["evaluated_energy_J"])
+                fig["pricing_error"] = _relative(fig["energy_J"], exact)
                 refinements.append(fig)
                 if not fig["success"]:
                     failures.append(f"IPOPT ended with {fig['status']} on {N} intervals "
@@ -438,17 +455,20 @@ class Collocation(Optimizer):
                 solved[eps] = traj
                 if evaluation.admissible and evaluation.cost < best[0].cost:
                     best = (evaluation, traj)
-                    open_loop = fig["energy_J"]
+                    open_loop = (fig["energy_J"], exact)
                 elif closed and (nearest is None or evaluation.cost < nearest[0].cost):
                     # not admissible in the closed loop (the open-loop optimum brakes
                     # late and leaves the loop behind, so its move does not end): the
                     # polish starts from the one nearest to admissible if none is
-                    nearest = (evaluation, traj, fig["energy_J"])
+                    nearest = (evaluation, traj, (fig["energy_J"], exact))
             if done_here is None:
                 break
             value = (done_here["duration_s"] if problem.objective == "time"
                      else done_here["energy_J"])
-            if previous is not None and abs(value - previous) <= self.rel_tol * abs(previous):
+            priced = done_here["pricing_error"] is None or \
+                done_here["pricing_error"] <= self.pricing_tol
+            if previous is not None and abs(value - previous) <= self.rel_tol * abs(previous) \
+                    and priced:
                 converged = True
                 break
             if 2 * N > max_mesh:
@@ -460,7 +480,8 @@ class Collocation(Optimizer):
         if not refinements[-1]["success"]:
             stopped = failures[-1]
         elif converged:
-            stopped = f"energy changed by < {100 * self.rel_tol:g} % on refinement"
+            stopped = (f"energy changed by < {100 * self.rel_tol:g} % on refinement, the NLP's "
+                       f"within {100 * self.pricing_tol:g} % of the exact evaluation")
         else:
             stopped = f"mesh limit {max_mesh} intervals reached"
         if failures and refinements[-1]["success"]:
@@ -480,7 +501,9 @@ class Collocation(Optimizer):
             self.name, getattr(trajectory, "kind", "c1"), problem.name, init_eval, evaluation,
             trajectory, ev.evaluations - start_evals, ev.calls, ev.cache_hits,
             time.perf_counter() - t_run, [], stopped, [], [], initial,
-            open_loop_energy_J=open_loop, solver=solver, refinements=refinements)
+            open_loop_energy_J=None if open_loop is None else open_loop[0],
+            exact_open_loop_energy_J=None if open_loop is None else open_loop[1],
+            solver=solver, refinements=refinements)
 
     def _open_loop_cost(self, problem, ev, trajectory) -> float:
         """The trajectory's cost in the problem's model, or for a closed-loop

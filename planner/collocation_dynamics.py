@@ -127,6 +127,17 @@ class SymbolicDrives(DriveModel):
         tau_m = ca.DM(self.J_a) * omegadot + ca.mtimes(ca.DM(self.T.T), tau_joint) + friction
         return omega, tau_m, tau_m / ca.DM(self.K_m)
 
+    def voltage_pieces(self, omega, i):
+        """Expressions each at most V_cc when the supply can drive the
+        sample: +-(R_a i + K_m omega) +- R_Tr i, the four signs of
+        :func:`planner.drive_model.voltage_headroom`'s absolute values (two
+        when the amplifier has no drop of its own)."""
+        arm = ca.DM(self.R_a) * i + ca.DM(self.K_m) * omega
+        if not np.any(self.R_Tr):
+            return [arm, -arm]
+        drop = ca.DM(self.R_Tr) * i
+        return [arm + drop, arm - drop, -arm + drop, -arm - drop]
+
     def power_pieces(self, omega, i):
         """Expressions whose maximum (with 0) is each drive's positive supply
         power: linear amplifier E |i| + K_m omega i as max(E i, -E i) + K_m

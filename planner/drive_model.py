@@ -38,7 +38,8 @@ import numpy as np
 
 from robot_model.parameters import Robot
 
-__all__ = ["DriveModel", "DriveRun", "MEASURES", "seed_power", "supply_power", "trapezoid"]
+__all__ = ["DriveModel", "DriveRun", "MEASURES", "seed_power", "supply_power", "trapezoid",
+           "voltage_headroom"]
 
 MEASURES = ("supply", "net", "copper", "measured")
 
@@ -67,6 +68,21 @@ def seed_power(current, omega, K_m, R) -> np.ndarray:
     i = np.asarray(current, float)
     w = np.asarray(omega, float)
     return np.maximum(0.0, np.asarray(K_m) * i * w) + i * i * np.asarray(R)
+
+
+def voltage_headroom(current, omega, K_m, R_a, R_Tr, V_cc) -> np.ndarray:
+    """V_cc - |R_a i + K_m omega| - R_Tr |i| per sample and joint: what the
+    supply has left after the armature's voltage (back-EMF and resistive
+    drop) and the amplifier's own drop; negative where the drive cannot be
+    driven as asked (planner.constraints: the supply-voltage constraint).
+
+    >>> float(voltage_headroom([[2.0]], [[60.0]], [0.4], [2.0], [0.0], 24.0)[0, 0])
+    -4.0
+    """
+    i = np.asarray(current, float)
+    w = np.asarray(omega, float)
+    return (float(V_cc) - np.abs(np.asarray(R_a) * i + np.asarray(K_m) * w)
+            - np.asarray(R_Tr) * np.abs(i))
 
 
 def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
@@ -122,9 +138,14 @@ class DriveModel:
         self.K_m = np.asarray(d.K_m, float)
         self.R = np.asarray(d.R_a, float) + np.asarray(d.R_Tr, float)
         self.R_a = np.asarray(d.R_a, float)
+        self.R_Tr = np.asarray(d.R_Tr, float)
         self.E = float(d.V_cc)
         self.quiescent_W = float(d.V_cc * d.I_quiescent) * self.J_a.size
         self.friction = robot.friction
+
+    def headroom(self, run: "DriveRun") -> np.ndarray:
+        """:func:`voltage_headroom` along a run (N, J)."""
+        return voltage_headroom(run.current, run.omega, self.K_m, self.R_a, self.R_Tr, self.E)
 
     def motor_torque(self, qd: np.ndarray, qdd: np.ndarray, tau_joint: np.ndarray):
         """(omega_a, tau_m) for joint speeds, accelerations and torques (N, J)."""

@@ -91,16 +91,29 @@ class InverseDynamicsModel:
         if self.include_quiescent:
             energy += run.quiescent_J
         peak = run.peak_torque if self.quantity == "torque" else run.peak_current
+        values = np.abs(run.torque if self.quantity == "torque" else run.current)
         if self.quantity == "torque":
-            admissible = peak <= self.limit
+            over = values > self.limit
         else:
-            admissible = peak < self.limit
-        reason = None if admissible else (
-            f"peak motor {self.quantity} {peak:.4g} reaches the limit {self.limit:.4g}")
+            over = values >= self.limit
+        headroom = self.drives.headroom(run)
+        reason = None
+        if over.any():
+            k, j = np.unravel_index(int(np.argmax(values)), values.shape)
+            reason = (f"peak motor {self.quantity} {peak:.4g} reaches the limit {self.limit:.4g} "
+                      f"(joint {j + 1} at t = {s.t[k]:.4g} s)")
+        elif headroom.min() < 0.0:
+            k, j = np.unravel_index(int(np.argmin(headroom)), headroom.shape)
+            reason = (f"joint {j + 1} needs {self.drives.E - headroom[k, j]:.4g} V of the "
+                      f"{self.drives.E:g} V supply at t = {s.t[k]:.4g} s (back-EMF "
+                      f"{self.drives.K_m[j] * run.omega[k, j]:.4g} V at motor speed "
+                      f"{run.omega[k, j]:.4g} rad/s, current {run.current[k, j]:.4g} A)")
+        admissible = reason is None
         figures = {
             "supply_J": run.supply_J, "net_J": run.net_J, "copper_J": run.copper_J,
             "measured_J": run.measured_J, "quiescent_J": run.quiescent_J,
             "peak_torque_Nm": run.peak_torque, "peak_current_A": run.peak_current,
+            "least_voltage_headroom_V": float(headroom.min()) if headroom.size else None,
             "supply_per_joint_J": run.supply_per_joint_J.tolist(),
             "copper_per_joint_J": run.copper_per_joint_J.tolist(),
         }

@@ -23,6 +23,7 @@ import numpy as np
 from controller.pi_law import PiGains
 from planner.move_end import MAX_SETTLE_S
 from planner.bspline import PhaseCurve, PhaseTrajectory
+from planner.constraints import Constraints, constraints_of
 from planner.drive_model import MEASURES
 from planner.energy import LIMITED_QUANTITIES, EnergyResult
 from planner.energy_closed_loop import ClosedLoopModel
@@ -32,7 +33,6 @@ from planner.robot_choice import controller_robot, resolve_robot
 from planner.single_link import ACTUATORS, SingleLinkModel
 from planner.splines import KINDS, build_spline, c2_slopes
 from planner.trajectory import TimeDomainTrajectory
-from controller.follow_limits import CONTROLLER_PERIOD_S, follow_limits
 from robot_model.parameters import ParameterError, SingleLinkArm, load_robot, robot_names
 from v15base.errors import UserError
 from v15base.text_file import parse_toml, read_text_file
@@ -242,11 +242,8 @@ class Problem:
         the penalties' inadmissible cost."""
         omega = float(trajectory.duration)
         problems = trajectory.problems() if hasattr(trajectory, "problems") else []
-        if not problems and (self.joint_range is not None or self.joint_speed is not None) \
-                and omega > 0:
-            problems = self._range_problems(trajectory)
         if not problems and omega > 0 and math.isfinite(omega):
-            problems = self._rule_problems(trajectory)
+            problems = self.constraints.problems(trajectory)
         if omega <= 0 or not math.isfinite(omega) or problems:
             reason = problems[0] if problems else f"motion time {omega} s is not positive"
             result = EnergyResult(None, False, omega, self.quantity, float("inf"), self.limit,
@@ -275,42 +272,12 @@ class Problem:
             reason = f"outside a barrier ({', '.join(k for k, v in terms.items() if v == float('inf'))})"
         return Evaluation(cost, objective, result, terms, admissible, reason)
 
-    def _rule_problems(self, trajectory) -> list[str]:
-        """The step rule CPU_2 and the setpoint files hold a trajectory to
-        (controller.follow_limits: what the loop can follow), on the setpoints
-        the trajectory would be written as: a trajectory that breaks it is
-        inadmissible, so that every optimum can be written and executed. For
-        the robots CPU_2 drives (a velocity servo: the loop's rule); the
-        planners' generic arms keep their own constraints."""
-        if "rule" not in self._models:
-            lim = follow_limits(self.robot_name, min(self.energy.period, CONTROLLER_PERIOD_S))
-            self._models["rule"] = lim if lim is not None and lim.following_error is not None \
-                else None
-        rule = self._models["rule"]
-        if rule is None:
-            return []
-        bad = rule.first_violation(trajectory.setpoints(self.energy.period).q)
-        return [] if bad is None else [f"its setpoints break the step rule at row {bad[0] + 1}: "
-                                       f"{rule.describe(bad)}"]
-
-    def _range_problems(self, trajectory, samples: int = 201) -> list[str]:
-        s = trajectory.sample(np.linspace(0.0, trajectory.duration, samples))
-        q = s.q
-        out = []
-        if self.joint_speed is not None:
-            for j in range(q.shape[1]):
-                peak = float(np.abs(s.qd[:, j]).max())
-                if peak > self.joint_speed[j]:
-                    out.append(f"joint {j + 1} exceeds its speed limit {self.joint_speed[j]:g} "
-                               f"rad/s (reaches {peak:.4g})")
-        if self.joint_range is None:
-            return out
-        lo, hi = self.joint_range
-        for j in range(q.shape[1]):
-            if q[:, j].min() < lo[j] or q[:, j].max() > hi[j]:
-                out.append(f"joint {j + 1} leaves its range [{lo[j]:g}, {hi[j]:g}] rad "
-                           f"(reaches {q[:, j].min():.4g} .. {q[:, j].max():.4g})")
-        return out
+    @property
+    def constraints(self) -> Constraints:
+        """The problem's one set of constraints (:mod:`planner.constraints`)."""
+        if "constraints" not in self._models:
+            self._models["constraints"] = constraints_of(self)
+        return self._models["constraints"]
 
     def header(self) -> dict:
         """What a setpoint file records about the problem."""

@@ -68,6 +68,13 @@ class SampledTrajectory:
         qdd = None if self.qdd is None else interp(self.qdd)
         return SampledTrajectory(t, interp(self.q), interp(self.qd), qdd)
 
+    def integration_samples(self, n: int) -> "SampledTrajectory":
+        """The samples themselves when they carry accelerations (a setpoint
+        file's lines, integrated line by line), else n interpolated ones."""
+        if self.qdd is not None:
+            return self
+        return self.sample(self.t[0] + np.linspace(0.0, self.duration, int(n)))
+
     def resample(self, period: float) -> "SampledTrajectory":
         """Samples at a fixed period (see :func:`period_grid`)."""
         return self.sample(self.t[0] + period_grid(self.duration, period))

@@ -176,17 +176,24 @@ def test_single_link_min_time_is_bang_bang():
 
 
 def test_three_link_coarse_mesh_beats_powell_and_agrees_with_the_evaluator():
-    """12 intervals: well below Powell's 146 J (docs/planner.md), and the
-    existing inverse-dynamics evaluator re-evaluates the trajectory close to
-    the NLP's own figure (same model, exact friction sign)."""
+    """12 intervals: well below Powell's 146 J (docs/planner.md) under the
+    supply voltage and the step rule (joint speeds within the 0.6 rad/s the
+    24 V supply drives), and the existing inverse-dynamics evaluator
+    re-evaluates the trajectory close to the NLP's own figure (same model,
+    exact friction sign)."""
     p = load_problem("three-link")
     r = Collocation(mesh=12, max_mesh=12, eps_schedule=(1.0, 0.3)).run(p)
     assert r.best.admissible and r.best.result.peak <= 5.0
-    assert r.best.result.energy_J < 125.0
+    assert r.best.result.energy_J < 132.0
+    qd = r.trajectory.sample(np.linspace(0.0, r.trajectory.duration, 2001)).qd
+    assert np.abs(qd).max() <= 0.6
     assert r.open_loop_energy_J == pytest.approx(r.best.result.energy_J, rel=0.02)
     s = r.summary()
     assert s["solver"]["mesh_points"] == 13 and s["solver"]["iterations"] > 0
     assert [f["eps"] for f in s["refinements"]] == [1.0, 0.3]
+    assert s["pricing_error"] == pytest.approx(
+        abs(s["open_loop_energy_J"] - s["exact_open_loop_energy_J"])
+        / s["exact_open_loop_energy_J"])
 
 
 def test_solver_failure_keeps_the_best_admissible_trajectory(caplog):
@@ -216,7 +223,7 @@ def test_a_stalled_solve_is_solved_again_with_coarser_smoothing(monkeypatch):
         (1.0, True), (0.3, False), (1.0, True)]
     assert s["solver"]["status"] == "Solve_Succeeded"
     assert "IPOPT ended with Maximum_Iterations_Exceeded on 12 intervals (eps 0.3)" in r.stopped
-    assert r.best.admissible and r.best.result.energy_J < 125.0
+    assert r.best.admissible and r.best.result.energy_J < 132.0
 
 
 def test_model_refuses_other_energy_measures():

@@ -153,15 +153,17 @@ def test_own_timing_reaches_the_published_phase_space_energy_on_the_same_sense_a
     assert r.trajectory.duration == pytest.approx(T.max())
 
 
-def test_three_link_reaches_135_j_only_with_a_five_times_coarser_grid():
+def test_three_link_nears_135_j_only_with_a_five_times_coarser_grid():
     # the default arm: own timing with planner.md's delta = 0.1 stops near 150 J
     # (docs/planner.md, "Phase-space fidelity"); joints 3, 2, 1 in that order,
-    # no clipping margin and delta = 0.5 reach the published figure
+    # no clipping margin and delta = 0.5 reached the published 135 J on the model
+    # without the supply voltage, and 139 J within it (joint speeds up to the
+    # 0.6 rad/s the 24 V supply drives: planner.constraints)
     problem = load_problem("three-link")
     r = MdpPhase(timing="own", joint_order=(3, 2, 1), margin=0.0, spacing=0.5,
                  max_evaluations=702).run(problem)
     assert r.evaluations <= 702 and r.best.admissible
-    assert r.best.cost <= 135.0 < r.initial.cost
+    assert r.best.cost <= 140.0 < r.initial.cost
     assert [p["joint"] for p in r.passes[:3]] == [3, 2, 1]
     with pytest.raises(ValueError, match="joint order"):
         MdpPhase(joint_order=(1, 1, 2)).run(problem)
