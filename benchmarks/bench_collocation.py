@@ -5,8 +5,10 @@
   ratio, motion time, wall; baseline Powell C2 from the plain cubic, run in
   the same process (energy and wall ratios);
 - v15-pick-place: closed-loop model energy, admissibility, peak current and
-  wall (2 cores), against the phase-space MDP's 927.4 J (the reference profile of
-  ``v15 report``, docs/validation.md: the same energy window);
+  wall, the polish's evaluations in the local process pool with 1 and with 2
+  workers in alternating rounds (the speed-up; the result must not depend on
+  the workers), against the MDP (mdp-time with 3 stages and 5 points, then
+  mdp-phase, 2 workers) run in the same rounds (energy and wall ratios);
 - v15-pick-place-improved-friction: the same, against the MDP (mdp-time with
   3 stages and 5 points, then mdp-phase) run here on the same model
   (``--mdp`` only: it takes minutes).
@@ -14,7 +16,8 @@
 Medians of ``--runs`` (default 3). Usage:
 
     .venv/bin/python benchmarks/bench_collocation.py [--runs 3] [--skip-v15] [--mdp]
-        [--skip-three-link] [--skip-powell] [--skip-improved-friction] [--convergence] [--json FILE]
+        [--skip-three-link] [--skip-powell] [--skip-improved-friction] [--convergence]
+        [--workers 1,2] [--json FILE]
 """
 
 from __future__ import annotations
@@ -29,21 +32,28 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.collocation import Collocation  # noqa: E402
-
-# the phase-space MDP's result on v15-pick-place (the reference profile of v15 report,
-# docs/validation.md), over the same energy window: 20 s and the 1 s settling allowance
-MDP_PHASE_J = 927.4
 from planner.evaluation import Evaluator  # noqa: E402
 from planner.problem import load_problem  # noqa: E402
 
 
-def _collocation(name: str, runs: int) -> dict:
+def _run(problem, workers: int | None):
+    """Collocation on the problem, its polish's evaluations in a local pool of
+    ``workers`` (None: in this process)."""
+    if workers is None:
+        return Collocation().run(problem, evaluator=Evaluator(problem))
+    from planner.parallel import open_executor
+
+    with open_executor("local", workers, None, problem) as executor:
+        return Collocation().run(problem, evaluator=Evaluator(problem, executor=executor))
+
+
+def _collocation(name: str, runs: int, workers: int | None = None) -> dict:
     rows = []
     for _ in range(runs):
         problem = load_problem(name)
         try:
             t0 = time.perf_counter()
-            r = Collocation().run(problem, evaluator=Evaluator(problem))
+            r = _run(problem, workers)
             wall = time.perf_counter() - t0
             # the existing evaluator, fresh: the problem's own model
             check = load_problem(name).evaluate(r.trajectory)
@@ -52,6 +62,8 @@ def _collocation(name: str, runs: int) -> dict:
         rows.append({"energy_J": check.result.energy_J, "admissible": check.admissible,
                      "peak": check.result.peak, "limit": check.result.limit,
                      "open_loop_energy_J": r.open_loop_energy_J,
+                     "exact_open_loop_energy_J": r.exact_open_loop_energy_J,
+                     "workers": workers,
                      "duration_s": r.trajectory.duration, "wall_s": wall,
                      "mesh_points": r.solver["mesh_points"],
                      "iterations": r.solver["iterations"], "evaluations": r.evaluations,
@@ -64,9 +76,9 @@ def _collocation(name: str, runs: int) -> dict:
               file=sys.stderr, flush=True)
     med = {k: statistics.median(row[k] for row in rows)
            for k in ("energy_J", "wall_s", "duration_s", "peak")}
-    ratios = [row["energy_J"] / row["open_loop_energy_J"] for row in rows
-              if row["open_loop_energy_J"]]
-    med["evaluator_over_nlp"] = statistics.median(ratios) if ratios else None
+    ratios = [row["exact_open_loop_energy_J"] / row["open_loop_energy_J"] for row in rows
+              if row["open_loop_energy_J"] and row["exact_open_loop_energy_J"]]
+    med["exact_over_nlp"] = statistics.median(ratios) if ratios else None
     med["all_admissible"] = all(row["admissible"] for row in rows)
     return {"median": med, "runs": rows}
 
@@ -126,6 +138,8 @@ def main(argv=None) -> int:
                     help="also run the MDP on the improved-friction model (minutes)")
     ap.add_argument("--convergence", action="store_true",
                     help="also the three-link convergence study (8 .. 128 intervals)")
+    ap.add_argument("--workers", default="1,2",
+                    help="v15-pick-place: the pool sizes compared, comma-separated")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     out = {"runs": args.runs}
@@ -135,7 +149,7 @@ def main(argv=None) -> int:
         res = _collocation(name, args.runs)
         res["target_J"] = target
         res["met"] = (res["median"]["energy_J"] <= target and res["median"]["wall_s"] <= 20.0
-                      and abs(res["median"]["evaluator_over_nlp"] - 1.0) <= 0.01)
+                      and abs(res["median"]["exact_over_nlp"] - 1.0) <= 0.01)
         if not args.skip_powell:
             res["baseline_powell_c2"] = p = _powell(name)
             res["energy_ratio_to_powell"] = res["median"]["energy_J"] / p["energy_J"]
@@ -144,14 +158,31 @@ def main(argv=None) -> int:
             res["convergence"] = _convergence(name)
         out[name] = res
     if not args.skip_v15:
-        res = _collocation("v15-pick-place", args.runs)
-        res["baseline_mdp_phase_J"] = MDP_PHASE_J
-        res["energy_ratio_to_baseline"] = res["median"]["energy_J"] / MDP_PHASE_J
-        # the target of the collocation issue, 520 J against the MDP's 567 J under the
-        # 20 s window, carried to the window with its settling allowance: below the MDP
-        res["met"] = (res["median"]["energy_J"] <= MDP_PHASE_J and res["median"]["wall_s"] <= 60.0
-                      and res["median"]["all_admissible"])
-        out["v15-pick-place"] = res
+        name = "v15-pick-place"
+        counts = [int(w) for w in args.workers.split(",")]
+        by_workers = {w: [] for w in counts}
+        mdp = []
+        for _ in range(args.runs):          # rounds taking turns: the machine drifts
+            for w in counts:
+                by_workers[w].append(_collocation(name, 1, w)["runs"][0])
+            mdp.append(_mdp(name))
+        res = {str(w): {"median_wall_s": statistics.median(r["wall_s"] for r in rows),
+                        "median_energy_J": statistics.median(r["energy_J"] for r in rows),
+                        "runs": rows} for w, rows in by_workers.items()}
+        res["baseline_mdp_time_phase"] = {
+            "median_wall_s": statistics.median(m["wall_s"] for m in mdp),
+            "median_energy_J": statistics.median(m["energy_J"] for m in mdp), "runs": mdp}
+        if len(counts) > 1:
+            res["speed_up"] = (res[str(counts[0])]["median_wall_s"]
+                               / res[str(counts[-1])]["median_wall_s"])
+        top = res[str(counts[-1])]
+        res["energy_ratio_to_mdp"] = (top["median_energy_J"]
+                                      / res["baseline_mdp_time_phase"]["median_energy_J"])
+        res["wall_ratio_to_mdp"] = (top["median_wall_s"]
+                                    / res["baseline_mdp_time_phase"]["median_wall_s"])
+        # issue 32's targets: at most 470 J in at most 40 s on two cores
+        res["met"] = top["median_energy_J"] <= 470.0 and top["median_wall_s"] <= 40.0
+        out[name] = res
     if not args.skip_v15 and not args.skip_improved_friction:
         name = "v15-pick-place-improved-friction"
         res = _collocation(name, args.runs)

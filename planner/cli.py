@@ -25,7 +25,7 @@ import time
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from planner.methods import METHOD_NAMES, PARALLEL_METHODS, make_method
+from planner.methods import METHOD_NAMES, make_method, wants_pool
 from planner.splines import KINDS
 from v15base.errors import UserError
 from v15base.json_text import json_text
@@ -153,7 +153,7 @@ def _plan(args) -> int:
         output_file(args.out, "setpoint file")          # refused before any planning
     problem = _problem(args)
     rep = args.representation or (problem.representation if args.method == "powell" else None)
-    parallel = args.method in PARALLEL_METHODS
+    parallel = wants_pool(args.method, problem)
     try:
         result = _run_with(args, problem, method, parallel,
                            f"plan {problem.name} {args.method}", rep)

@@ -20,21 +20,31 @@ positive part, written exactly with epigraph variables (s >= 0, s >= each
 piece of the power, minimise the integral of s). The friction's sign is the
 smooth ``w / sqrt(w^2 + eps^2)``; ``eps`` is continued over a few solves
 (``eps_schedule``, motor rad/s) toward the exact model, which then judges the
-result. Limits: the problem's limited quantity (motor torque or armature
-current) at every quadrature point, a ``margin`` inside the limit; joint
-ranges; joint speed limits ([limits].joint_speed). Penalty E3 is an
-epigraph term as well.
+result. Limits: the problem's one set of constraints
+(:mod:`planner.constraints`: the limited quantity, the supply voltage, the
+joint range and speed, the step rule's acceleration), a ``margin`` inside
+each. Penalty E3 is an epigraph term as well.
 
-Mesh refinement: N doubles (the previous solution warm-starts the next
-mesh) until the NLP's energy changes by less than ``rel_tol`` (0.1 %) or
-the mesh limit is reached. Dwells: :func:`snap_dwells`.
+Exact pricing: each mesh's smoothed solve is priced by the exact evaluation
+of the same (open-loop) model; when the two differ by more than
+``pricing_tol`` (1 %), one more solve follows on that mesh with the exact
+friction, its sign fixed at every quadrature point to the smoothed
+solution's (:func:`motor_signs`) and each motor held to that direction, or
+to rest. Refinement goes on until the energy settles *and* the NLP's figure
+is within ``pricing_tol`` of the exact one, or the mesh limit.
+
+Mesh refinement: N doubles (the previous smoothed solution warm-starts the
+next mesh) until then. Dwells: :func:`snap_dwells`.
 
 Closed-loop problems (the V15): the NLP uses the same robot's open-loop
 (inverse-dynamics) model; every solve is judged in the closed-loop
-evaluator, and the best is polished there by Powell in two stages: first a
-smooth time warp of each joint (``polish_warp`` evaluations,
-:func:`warp_trajectory`: when each joint's pulses happen), then smooth bumps
-added to its joints (the rest of ``polish``, :func:`bump_trajectory`).
+evaluator, and the best is polished there in two stages by a direction-set
+search whose line searches evaluate their probes as one batch
+(:mod:`planner.batch_powell`; in parallel when the evaluator has an
+executor, ``v15 plan --workers``): first a smooth time warp of each joint
+(``polish_warp`` evaluations, :func:`warp_trajectory`: when each joint's
+pulses happen), then smooth bumps added to its joints (the rest of
+``polish``, :func:`bump_trajectory`).
 
 A solve that fails is solved once more with the next coarser friction
 smoothing of ``eps_schedule``, from that smoothing's own last solve; a
@@ -49,10 +59,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from planner.collocation_dynamics import SymbolicDrives, rnea_symbolic
 from planner.energy_inverse import InverseDynamicsModel
+from planner.batch_powell import minimise
 from planner.evaluation import Evaluator
 from planner.optimizer import MethodError, Optimizer, Result
 from planner.setpoint_output import read_planned
@@ -66,6 +76,7 @@ __all__ = ["Collocation", "CollocationResult", "bump_trajectory", "snap_dwells",
 log = logging.getLogger("v15.planner")  # v15base.log names the loggers
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+EXACT_REST = 1e-6   # motor rad/s: below it, the exact-friction solve's motor rests (IPOPT's tolerance)
 
 
 @dataclass
@@ -93,6 +104,20 @@ def _relative(nlp, exact):
             or exact == 0:
         return None
     return abs(float(nlp) - float(exact)) / abs(float(exact))
+
+
+def motor_signs(robot, trajectory, duration: float, N: int) -> np.ndarray:
+    """Each motor's direction (-1, 0 or 1) at the NLP's quadrature points of
+    an N-interval mesh over ``duration`` (columns: the intervals' starts,
+    midpoints, ends, as :meth:`Collocation._solve` orders them), from the
+    trajectory's motor speeds; 0 where the motor rests (below 1e-9 rad/s:
+    the exact rests :func:`snap_dwells` makes)."""
+    h = duration / N
+    starts = np.arange(N) * h
+    t = np.concatenate([starts, starts + 0.5 * h, starts + h])
+    qd = trajectory.sample(np.clip(t, 0.0, trajectory.duration)).qd
+    omega = qd @ np.linalg.inv(np.asarray(robot.drives.motor_to_joint, float)).T
+    return np.where(np.abs(omega) < 1e-9, 0.0, np.sign(omega)).T
 
 
 def snap_dwells(Q: np.ndarray, V: np.ndarray, tolerance, q_start, q_end):
@@ -134,12 +159,13 @@ def snap_dwells(Q: np.ndarray, V: np.ndarray, tolerance, q_start, q_end):
 class _Model:
     """The problem's per-point model as CasADi functions."""
 
-    def __init__(self, problem, eps: float) -> None:
+    def __init__(self, problem, eps: float, fixed_sign: bool = False) -> None:
         import casadi as ca  # deferred: start-up cost (casadi ~0.2 s), only collocation needs it
 
         robot = problem.robot
         J = problem.n_joints
         q, qd, qdd = ca.SX.sym("q", J), ca.SX.sym("qd", J), ca.SX.sym("qdd", J)
+        sign = ca.SX.sym("sign", J) if fixed_sign else None
         self.single = isinstance(robot, SingleLinkArm)
         volts = []
         if self.single:
@@ -149,13 +175,14 @@ class _Model:
         else:
             drives = SymbolicDrives(robot)
             tau_j = rnea_symbolic(robot, q, qd, qdd)
-            omega, tau_m, i = drives.motor(qd, qdd, tau_j, eps)
+            omega, tau_m, i = drives.motor(qd, qdd, tau_j, eps, sign)
             limited = tau_m if problem.quantity == "torque" else i
             pieces = drives.power_pieces(omega, i)
             volts = drives.voltage_pieces(omega, i)
         self.n_pieces = len(pieces)
         self.n_volts = len(volts)
-        self.f = ca.Function("point", [q, qd, qdd], [limited] + pieces + volts)
+        inputs = [q, qd, qdd] + ([sign] if sign is not None else [])
+        self.f = ca.Function("point", inputs, [limited] + pieces + volts)
 
 
 class Collocation(Optimizer):
@@ -174,14 +201,18 @@ class Collocation(Optimizer):
     :param max_iter: IPOPT iterations per solve.
     :param warm_start: a setpoint file to start from (else the problem's
         initial trajectory).
-    :param polish: closed-loop problems: Powell evaluations polishing the
+    :param polish: closed-loop problems: evaluations polishing the
         open-loop optimum in the closed loop (0: none), both stages.
     :param polish_warp: of these, the evaluations of the first stage, the
         time warp of each moving joint (0: bumps only).
     :param polish_bumps: smooth bumps per moving joint that polish varies.
-    :param polish_step: their amplitude per unit of Powell's variable (rad).
-    :param polish_warp_step: the warp's amplitude per unit of Powell's
+    :param polish_step: their amplitude per unit of the search's variable (rad).
+    :param polish_warp_step: the warp's amplitude per unit of the search's
         variable (each term's share of d(warped time)/d(time) - 1).
+    :param polish_probe: the search's first step, in those units.
+    :param exact_friction: solve once more with the exact friction where the
+        smoothed solve's energy is more than ``pricing_tol`` off the exact
+        evaluation.
     :param closed_loop_mesh: mesh limit of closed-loop problems (each of
         their evaluations is a 20 s closed-loop run).
     :param closed_loop_eps: the smallest friction smoothing of closed-loop
@@ -197,13 +228,16 @@ class Collocation(Optimizer):
                  polish_bumps: int = 5,
                  polish_step: float = 0.3, polish_warp_step: float = 0.2,
                  closed_loop_mesh: int = 32, closed_loop_eps: float = 0.3,
-                 max_evaluations: int | None = None, pricing_tol: float = 0.01) -> None:
+                 max_evaluations: int | None = None, pricing_tol: float = 0.01,
+                 exact_friction: bool = True, polish_probe: float = 0.25) -> None:
         if mesh is not None and (mesh < 2 or max_mesh < mesh):
             raise MethodError(f"collocation: mesh {mesh} .. {max_mesh} intervals is not a range")
         self.mesh = None if mesh is None else int(mesh)
         self.max_mesh = int(max_mesh)
         self.rel_tol = float(rel_tol)
         self.pricing_tol = float(pricing_tol)
+        self.exact_friction = bool(exact_friction)
+        self.polish_probe = float(polish_probe)
         self.eps_schedule = tuple(float(e) for e in eps_schedule)
         if not self.eps_schedule or any(e <= 0 for e in self.eps_schedule):
             raise MethodError("collocation: the friction smoothing must be positive")
@@ -227,11 +261,15 @@ class Collocation(Optimizer):
 
     def _solve(self, problem, N: int, eps: float, guess: TimeDomainTrajectory,
                rests: bool = False, warm: bool = True):
-        """One NLP on N intervals from the guess: (trajectory, figures)."""
+        """One NLP on N intervals from the guess: (trajectory, figures).
+        ``eps`` 0: the exact friction, its sign fixed at every quadrature
+        point to the guess's (:func:`motor_signs`), each motor held to it
+        (a speed of that sign, or 0 where the guess rests)."""
         import casadi as ca  # deferred: start-up cost (casadi ~0.2 s), only collocation needs it
 
         J = problem.n_joints
-        model = _Model(problem, eps)
+        exact = eps == 0.0 and not isinstance(problem.robot, SingleLinkArm)
+        model = _Model(problem, eps, fixed_sign=exact)
         opti = ca.Opti()
         Q = opti.variable(J, N + 1)
         V = opti.variable(J, N + 1)
@@ -254,7 +292,19 @@ class Collocation(Optimizer):
         vs = ca.horzcat(v0, vm, v1)
         accs = ca.horzcat(A, A, A)
         fm = model.f.map(3 * N)
-        outs = fm.call([qs, vs, accs])
+        signs = None
+        if exact:
+            T0 = float(guess.duration)
+            signs = motor_signs(problem.robot, guess, T0, N)
+            outs = fm.call([qs, vs, accs, ca.DM(signs)])
+            omega = ca.mtimes(ca.DM(np.linalg.inv(np.asarray(
+                problem.robot.drives.motor_to_joint, float))), vs)
+            for j, k in zip(*np.nonzero(signs == 0)):
+                opti.subject_to(omega[j, k] == 0)
+            for j, k in zip(*np.nonzero(signs != 0)):
+                opti.subject_to(float(signs[j, k]) * omega[j, k] >= 0)
+        else:
+            outs = fm.call([qs, vs, accs])
         limited = outs[0]
         pieces = outs[1:1 + model.n_pieces]
         volts = outs[1 + model.n_pieces:]
@@ -349,7 +399,9 @@ class Collocation(Optimizer):
         Qv, Vv = np.asarray(val(Q)).reshape(J, N + 1), np.asarray(val(V)).reshape(J, N + 1)
         e = float(val(energy)) if model.n_pieces or problem.energy.include_quiescent else None
         traj = TimeDomainTrajectory(c1_cubic(np.linspace(0.0, 1.0, N + 1), Qv.T, Tv * Vv.T), Tv)
-        dwell = self._dwell_tolerance(problem, eps)
+        # the exact friction's dwells: the speeds IPOPT leaves where a motor must rest
+        # (within its tolerance), which the exact model would charge full friction
+        dwell = self._dwell_tolerance(problem, eps if eps > 0 else EXACT_REST)
         snapped = None
         if dwell is not None:
             Qs, Vs, n_snapped = snap_dwells(Qv, Vv, dwell, problem.q_start, problem.q_end)
@@ -396,11 +448,19 @@ class Collocation(Optimizer):
                 schedule = tuple(e for e in schedule if e >= self.closed_loop_eps) or schedule[:1]
             if single:   # no friction to smooth
                 schedule = self.eps_schedule[-1:]
+            elif self.exact_friction:
+                # each mesh's last solve: the exact friction, its signs from the smoothed
+                # solve before it; the next mesh starts from the smoothed one (its signs
+                # may change there)
+                schedule = tuple(schedule) + (0.0,)
             done_here = None
             schedule = list(schedule)
             retried = False
             while schedule:
                 eps = schedule.pop(0)
+                if eps == 0.0 and done_here is not None and done_here["pricing_error"] is not \
+                        None and done_here["pricing_error"] <= self.pricing_tol:
+                    break       # the smoothed solve is priced well enough
                 raw, snapped, fig = self._solve(problem, N, eps, guess, rests=bool(refinements))
                 if not fig["success"] and refinements:
                     # the small barrier of a warm start can stall: once more, cold
@@ -416,7 +476,9 @@ class Collocation(Optimizer):
                     # rests or creeping, judged by the problem's own model (for the
                     # closed loop: on the V15 the creeping guess led to 568 J, the
                     # one with rests, better in the open loop, to 617 J)
-                    use = ev.evaluate(snapped).cost < ev.evaluate(raw).cost
+                    # (the exact friction's: always its rests, where IPOPT leaves motors
+                    # at 1e-9 rad/s that the exact model charges full friction for)
+                    use = eps == 0.0 or ev.evaluate(snapped).cost < ev.evaluate(raw).cost
                     fig["dwell_snapped"] = bool(use)
                     if use:
                         traj = snapped
@@ -440,6 +502,8 @@ class Collocation(Optimizer):
                     failures.append(f"IPOPT ended with {fig['status']} on {N} intervals "
                                     f"(eps {eps:g})")
                     log.warning("collocation: %s", failures[-1])
+                    if eps == 0.0:
+                        continue    # the smoothed solve stands for this mesh
                     coarser = [e for e in self.eps_schedule if e > eps]
                     if coarser and not retried:
                         # once more with the next coarser friction smoothing (on the
@@ -451,8 +515,10 @@ class Collocation(Optimizer):
                         log.info("collocation: %d intervals again with eps %g", N, min(coarser))
                         continue
                     break   # the rest of the schedule would start from a failed solve
-                guess, eps_final, done_here = traj, eps, fig
-                solved[eps] = traj
+                done_here = fig
+                if eps > 0.0:
+                    guess, eps_final = traj, eps
+                    solved[eps] = traj
                 if evaluation.admissible and evaluation.cost < best[0].cost:
                     best = (evaluation, traj)
                     open_loop = (fig["energy_J"], exact)
@@ -477,20 +543,21 @@ class Collocation(Optimizer):
             N *= 2
         trajectory = best[1]
         evaluation = best[0]
-        if not refinements[-1]["success"]:
+        last = [r for r in refinements if r["eps"] > 0 or r["success"]][-1]
+        if not last["success"]:
             stopped = failures[-1]
         elif converged:
             stopped = (f"energy changed by < {100 * self.rel_tol:g} % on refinement, the NLP's "
                        f"within {100 * self.pricing_tol:g} % of the exact evaluation")
         else:
             stopped = f"mesh limit {max_mesh} intervals reached"
-        if failures and refinements[-1]["success"]:
+        if failures and last["success"]:
             stopped += "; " + "; ".join(failures)
         if closed and trajectory is initial and nearest is not None:
             evaluation, trajectory, open_loop = nearest
         if closed and self.polish > 0 and trajectory is not initial:
             trajectory, evaluation = self._polish(problem, ev, trajectory)
-        solver = {"status": refinements[-1]["status"],
+        solver = {"status": last["status"],
                   "iterations": sum(r["iterations"] for r in refinements),
                   "mesh_points": refinements[-1]["mesh_points"],
                   "solve_s": sum(r["solve_s"] for r in refinements)}
@@ -528,14 +595,13 @@ class Collocation(Optimizer):
     def _polish(self, problem, ev, trajectory):
         """The open-loop optimum polished in the problem's own (closed-loop)
         model, from the optimum itself (zero warp, zero bumps), so the polish
-        can only improve on it: Powell over a smooth time warp of each moving
-        joint (:func:`warp_trajectory`), then Powell over smooth bumps added
-        to each moving joint (:func:`bump_trajectory`). On the V15 the warp
-        alone took 568 J to 539 J, the bumps alone to 534 J, the two in turn
-        to 517 J in 900 evaluations (512 J in 1300). (A C2 spline fitted to
-        the optimum and polished instead starts far above it: 802 J on 9
-        knots, 629 J on 17 against the optimum's 568 J, and its Powell never
-        got back.)"""
+        can only improve on it: the batched direction-set search of
+        :mod:`planner.batch_powell` over a smooth time warp of each moving
+        joint (:func:`warp_trajectory`), then over smooth bumps added to each
+        moving joint (:func:`bump_trajectory`); each line search's probes go
+        to the evaluator as one batch (``Evaluator.map``: the pool's workers
+        side by side, the same result with any number of them).
+        docs/planner.md, "Closed-loop problems", has the figures."""
         start = ev.evaluate(trajectory)
         if not hasattr(trajectory, "spline"):
             return trajectory, start
@@ -564,31 +630,25 @@ class Collocation(Optimizer):
             if stage_budget <= 0:
                 continue
             base = best[1]
-            counted = ev.evaluations
 
-            def cost(x, make=make, base=base):
-                traj = make(base, x)
-                if traj is None:        # a warp that turns time back: worse than any
-                    return refused      # (a finite figure: Powell's line search subtracts)
-                e = ev.evaluate(traj)
-                if e.admissible and e.cost < best[0].cost:
-                    best[:] = [e, traj]
-                return e.cost
+            def costs(xs, make=make, base=base):
+                # one line search's probes at once: in parallel with the evaluator's executor
+                trajs = [make(base, x) for x in xs]
+                made = [t for t in trajs if t is not None]
+                done = iter(ev.map(made))
+                out = []
+                for traj in trajs:
+                    if traj is None:        # a warp that turns time back: worse than any
+                        out.append(refused)
+                        continue
+                    e = next(done)
+                    if e.admissible and e.cost < best[0].cost:
+                        best[:] = [e, traj]
+                    out.append(e.cost)
+                return out
 
-            class _Spent(Exception):
-                pass
-
-            def limited(x, cost=cost, counted=counted, stage_budget=stage_budget):
-                if ev.evaluations - counted >= stage_budget:
-                    raise _Spent
-                return cost(x)
-
-            try:
-                minimize(limited, np.zeros(len(moving) * K), method="Powell",
-                         options={"maxfev": stage_budget, "xtol": 1e-2, "ftol": 1e-4})
-            except _Spent:
-                log.debug("collocation: a closed-loop polish stage used its %d evaluations",
-                          stage_budget)
+            minimise(costs, np.zeros(len(moving) * K), stage_budget, step=self.polish_probe,
+                     xtol=1e-2, ftol=1e-4)
         return best[1], best[0]
 
 

@@ -117,11 +117,12 @@ class SymbolicDrives(DriveModel):
         super().__init__(robot)
         self.tau_mu, self.K_f, self.K_f2 = (np.asarray(v, float) for v in robot.friction.active())
 
-    def motor(self, qd, qdd, tau_joint, eps: float):
-        """(omega_a, tau_m, i_a) for one sample; friction's sign smoothed by eps."""
+    def motor(self, qd, qdd, tau_joint, eps: float, sign=None):
+        """(omega_a, tau_m, i_a) for one sample; friction's sign smoothed by
+        eps, or given (``sign``: an expression, each motor's -1, 0 or 1)."""
         omega = ca.mtimes(ca.DM(self.Tinv), qd)
         omegadot = ca.mtimes(ca.DM(self.Tinv), qdd)
-        s = smooth_sign(omega, eps)
+        s = smooth_sign(omega, eps) if sign is None else sign
         friction = (ca.DM(self.tau_mu) * s + ca.DM(self.K_f) * omega
                     + ca.DM(self.K_f2) * omega * omega * s)
         tau_m = ca.DM(self.J_a) * omegadot + ca.mtimes(ca.DM(self.T.T), tau_joint) + friction

@@ -24,12 +24,22 @@ import time
 from planner.evaluation import Evaluator
 from planner.optimizer import KnotRefinementOptimizer, MethodError, Optimizer, Powell, Result
 
-__all__ = ["METHOD_NAMES", "PARALLEL_METHODS", "Chain", "make_method"]
+__all__ = ["METHOD_NAMES", "PARALLEL_METHODS", "Chain", "make_method", "wants_pool"]
 
 METHOD_NAMES = ("powell", "mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp",
                 "annealing", "genetic", "dual-annealing", "collocation")
-# methods whose evaluations come in independent batches (worth a process pool)
-PARALLEL_METHODS = ("mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp", "genetic")
+# methods whose evaluations come in independent batches (worth a process pool); collocation's
+# come in batches in its closed-loop polish only (wants_pool)
+PARALLEL_METHODS = ("mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp", "genetic",
+                    "collocation")
+
+
+def wants_pool(method: str, problem) -> bool:
+    """Whether ``method`` on ``problem`` evaluates in batches worth a
+    process pool (collocation only on closed-loop problems: its polish)."""
+    if method == "collocation":
+        return problem.energy.model == "closed-loop"
+    return method in PARALLEL_METHODS
 
 
 class Chain(Optimizer):

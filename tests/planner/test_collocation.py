@@ -150,6 +150,45 @@ def test_polish_never_loses_and_keeps_the_end_states():
     np.testing.assert_allclose(ends.qd, [p.qd_start, p.qd_end], atol=1e-12)
 
 
+def test_the_polish_gives_the_same_result_with_a_pool():
+    # its line searches go to the evaluator as batches: two workers evaluate them side by
+    # side, and the search, which sees only the costs, takes the same steps
+    from planner.evaluation import Evaluator
+    from planner.parallel import open_executor
+    from planner.splines import c1_cubic
+    from planner.trajectory import TimeDomainTrajectory
+
+    p = load_problem("three-link")
+    cubic = p.initial_time_domain()
+    tau = np.linspace(0.0, 1.0, 9)
+    s = cubic.sample(tau * cubic.duration)
+    start = TimeDomainTrajectory(c1_cubic(tau, s.q, s.qd * cubic.duration), cubic.duration)
+    polish = Collocation(polish=40, polish_warp=20, polish_bumps=2)
+    serial, e_serial = polish._polish(p, Evaluator(p), start)
+    with open_executor("local", 2, None, p) as executor:
+        pooled, e_pooled = polish._polish(p, Evaluator(p, executor=executor), start)
+    assert e_pooled.cost == e_serial.cost
+    assert pooled.key() == serial.key()
+
+
+def test_the_exact_friction_solve_prices_itself():
+    """pricing_tol 0: every mesh solves once more with the exact friction
+    (signs fixed from the smoothed solve); its NLP energy is the exact
+    evaluator's within the quadrature's error (0.5 % on 32 intervals; 3 %
+    on 12), and its motors keep the smoothed solve's directions."""
+    from planner.collocation import motor_signs
+
+    p = load_problem("three-link")
+    r = Collocation(mesh=32, max_mesh=32, eps_schedule=(1.0,), pricing_tol=0.0).run(p)
+    exact = [f for f in r.refinements if f["eps"] == 0.0]
+    assert len(exact) == 1 and exact[0]["success"]
+    assert exact[0]["pricing_error"] < 0.005
+    smoothed = [f for f in r.refinements if f["eps"] == 1.0][0]
+    assert smoothed["pricing_error"] > exact[0]["pricing_error"]
+    signs = motor_signs(p.robot, r.trajectory, r.trajectory.duration, 32)
+    assert signs.shape == (3, 96) and set(np.unique(signs)) <= {-1.0, 0.0, 1.0}
+
+
 def test_single_link_min_energy_reaches_the_bang_coast_bang_bound():
     """B2 energy = the peak kinetic energy; with 30 N m and t_p = 1 s the
     optimum accelerates at the limit, coasts, brakes at the limit:
