@@ -24,8 +24,7 @@ import time
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from planner.methods import METHOD_NAMES, PARALLEL_METHODS, make_method
-from planner.splines import KINDS
+from planner.names import EXECUTORS, KINDS, METHOD_NAMES, PARALLEL_METHODS, builtin_problems
 from v15base.errors import UserError
 from v15base.json_text import json_text
 
@@ -125,6 +124,9 @@ def _run_with(args, problem, method, parallel, label, representation=None):
 
 
 def _plan(args) -> int:
+    # deferred: start-up cost (scipy; `v15` builds every command's parser; docs/architecture.md)
+    from planner.methods import make_method
+
     if args.representation is not None and args.method != "powell":
         raise UserError(f"--representation applies to --method powell only; {args.method} "
                         "chooses its own (mdp-time, mdp+powell and the baselines: c2; "
@@ -211,9 +213,6 @@ def _study(args) -> int:
 
 
 def _add_executor_options(p) -> None:
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.parallel import EXECUTORS
-
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of the local pool (default: all cores)")
     p.add_argument("--executor", choices=EXECUTORS, default="local",
@@ -230,9 +229,6 @@ def _add_robot_option(p) -> None:
 
 
 def register(sub) -> None:
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.problem import builtin_problems
-
     names = ", ".join(builtin_problems())
     ev = sub.add_parser(
         "evaluate", help="cost of a planning problem's initial trajectory",

@@ -22,14 +22,10 @@ from __future__ import annotations
 import time
 
 from planner.evaluation import Evaluator
+from planner.names import METHOD_NAMES, PARALLEL_METHODS
 from planner.optimizer import KnotRefinementOptimizer, MethodError, Optimizer, Powell, Result
 
 __all__ = ["METHOD_NAMES", "PARALLEL_METHODS", "Chain", "make_method"]
-
-METHOD_NAMES = ("powell", "mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp",
-                "annealing", "genetic", "dual-annealing", "collocation")
-# methods whose evaluations come in independent batches (worth a process pool)
-PARALLEL_METHODS = ("mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp", "genetic")
 
 
 class Chain(Optimizer):

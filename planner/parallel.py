@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import cached_property, partial
 from multiprocessing import get_context
 
+from planner.names import EXECUTORS
 from planner.problem import parse_problem
 from v15base import log
 from v15base.child_process import die_with_parent
@@ -53,7 +54,6 @@ __all__ = [
 
 _log = log.logger("planner")
 
-EXECUTORS = ("local", "dask", "serial")
 CHUNKS_PER_WORKER = 4
 
 

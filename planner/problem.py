@@ -27,6 +27,7 @@ from planner.drive_model import MEASURES
 from planner.energy import LIMITED_QUANTITIES, EnergyResult
 from planner.energy_closed_loop import ClosedLoopModel
 from planner.energy_inverse import InverseDynamicsModel, default_quantity
+from planner.names import BUILTIN_DIR, builtin_problems
 from planner.penalties import Penalties
 from planner.robot_choice import controller_robot, resolve_robot
 from planner.single_link import ACTUATORS, SingleLinkModel
@@ -48,7 +49,6 @@ __all__ = [
     "parse_problem",
 ]
 
-BUILTIN_DIR = Path(__file__).with_name("problems")
 OBJECTIVES = ("energy", "time")
 ENERGY_MODELS = ("inverse", "closed-loop", "single-link")
 TIME_MODES = ("fixed", "free")
@@ -333,10 +333,6 @@ def _make_model(p: Problem):
 
 
 # ---------------------------------------------------------------- loading
-
-
-def builtin_problems() -> list[str]:
-    return sorted(f.stem for f in BUILTIN_DIR.glob("*.toml"))
 
 
 def load_problem(name_or_path: str | Path) -> Problem:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.names import KINDS
+
 __all__ = [
     "KINDS",
     "KnotSpline",
@@ -31,8 +33,6 @@ __all__ = [
     "quartic",
     "solve_tridiagonal",
 ]
-
-KINDS = ("c1", "c2", "quartic")
 
 
 def solve_tridiagonal(lower, diag, upper, rhs) -> np.ndarray:

@@ -5,13 +5,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from plant_fmu.build import build_fmu
 from v15base.errors import UserError
 
 __all__ = ["register"]
 
 
 def _build(args) -> int:
+    # deferred: start-up cost (fmpy; `v15` builds every command's parser; docs/architecture.md)
+    from plant_fmu.build import build_fmu
+
     path = build_fmu(force=args.force)
     print(json.dumps({"fmu": str(path)}) if args.json else path)
     return 0
@@ -35,7 +37,6 @@ def register(sub) -> None:
 
 
 def _urdf(args) -> int:
-
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
     from robot_model.urdf import urdf
     text = urdf(args.robot)

@@ -36,12 +36,11 @@ from hil_interface.zenoh_config import free_port, loopback_endpoint
 from robot_model.parameters import load_robot
 from runtime.messages import field_of
 from runtime.pacing import DEFAULT_RT_PRIORITY, fifo_permitted
+from runtime.run_names import MODES, PLANNERS
 from v15base.errors import UserError
 
 __all__ = ["MODES", "PLANNERS", "Ports", "RunConfig"]
 
-MODES = ("realtime", "lockstep")
-PLANNERS = ("hold", "sinewave", "file", "hand")
 SESSIONS = ("supervisor", "hardware", "cpu0", "cpu1", "cpu2")
 
 MAX_DURATION_S = 366 * 24 * 3600.0

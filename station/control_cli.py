@@ -18,12 +18,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from controller import signals
-from controller.pi_law import PiGains, PiLaw
-from controller.processes.cpu1.file_planner import load_setpoint_file
-from station.in_process import InProcessRunner
 from v15base.errors import UserError
 from v15base.json_text import json_text
 
@@ -42,8 +36,11 @@ def _triple(text: str, name: str) -> list[float]:
     return v
 
 
-def _setpoint_rows(path, robot: str, period_ms: int) -> np.ndarray:
-    """The joint angles of a setpoint file, one row per controller cycle."""
+def _setpoint_rows(path, robot: str, period_ms: int):
+    """The joint angles of a setpoint file, one row per controller cycle (an array)."""
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from controller.processes.cpu1.file_planner import load_setpoint_file
+
     sp, file_period_ms = load_setpoint_file(path, robot, period_ms)
     if file_period_ms != period_ms:
         raise UserError(f"{path}: header: period_s = {sp.period:g} s is not the controller "
@@ -52,6 +49,14 @@ def _setpoint_rows(path, robot: str, period_ms: int) -> np.ndarray:
 
 
 def _run(args) -> int:
+    # deferred: start-up cost (numpy, the controller, the FMU's runner: `v15` builds every
+    # command's parser; docs/architecture.md)
+    import numpy as np
+
+    from controller import signals
+    from controller.pi_law import PiGains, PiLaw
+    from station.in_process import InProcessRunner
+
     sources = [args.setpoints is not None, args.sinewave, args.hold]
     if sum(sources) != 1:
         raise UserError("give exactly one of --setpoints FILE, --sinewave, --hold")

@@ -38,7 +38,6 @@ from io_emulator.hardware import HardwareEmulator
 from plant_fmu.plant import SampledPlant
 from robot_model.parameters import load_robot
 from station.recorder import Recorder
-from station.virtual_link import VirtualCanLink
 from v15base.errors import UserError
 
 __all__ = ["CycleRecord", "InProcessRunner", "TRUTH_COLUMNS"]
@@ -187,6 +186,9 @@ class InProcessRunner:
         self.homing = homing
 
     def _virtual_can(self):
+        # deferred: python-can and Zenoh load only for the transport that uses them
+        from station.virtual_link import VirtualCanLink
+
         self._link = VirtualCanLink(self.emulator, lockstep=True)
         return self._link.transport
 

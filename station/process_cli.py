@@ -21,10 +21,14 @@ import json
 import os
 import signal
 import time
+from typing import TYPE_CHECKING
 
-from runtime.run_config import PLANNERS, Ports, RunConfig
+from runtime.run_names import PLANNERS
 from v15base import log
 from v15base.errors import UserError
+
+if TYPE_CHECKING:
+    from runtime.run_config import RunConfig
 
 __all__ = ["add_law_param_option", "add_run_options", "config_from_args", "parse_params",
            "register_process", "zenoh_access_from_args"]
@@ -157,6 +161,9 @@ def config_from_args(args, supervised: bool) -> RunConfig:
     """The RunConfig of ``v15 run`` / ``v15 process`` arguments; ``--param``
     (``impedance_params``, when the parser has it) gives the law's
     parameters, checked here (a UserError naming a bad one)."""
+    # deferred: start-up cost (numpy, msgspec, zenoh: `v15` builds this parser; docs/runtime.md)
+    from runtime.run_config import Ports, RunConfig
+
     credentials = zenoh_access_from_args(args)
     if args.base_port is not None:
         ports = Ports.from_base(args.base_port)

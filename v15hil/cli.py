@@ -15,10 +15,10 @@ from v15base.errors import UserError
 __all__ = ["main"]
 
 # the modules that register subcommands, in the order they appear in --help, with the
-# commands each registers: ``v15 COMMAND ...`` imports only COMMAND's module (each module
-# imports what its commands need: up to a second for them all; docs/runtime.md, Start-up),
-# ``v15 --help`` and an unknown command all of them (tests/test_cli.py keeps the table equal
-# to what the modules register)
+# commands each registers: ``v15 COMMAND ...`` imports only COMMAND's module, ``v15 --help``
+# and an unknown command all of them (tests/test_cli.py keeps the table equal to what the
+# modules register). Each imports only what its parsers need; its handlers import the rest
+# (docs/runtime.md, Start-up; tests/test_cli_imports.py)
 COMMAND_MODULES = {
     "plant_fmu.cli": ("fmu", "urdf"),
     "io_emulator.cli": ("io",),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from planner.identify.excitation import ADC_NOISE_V, EXCITATIONS, HELD_OUT
 from v15base.errors import UserError
 from v15base.json_text import json_text
 
@@ -73,10 +74,6 @@ def _identify(args) -> int:
 
 
 def register(sub) -> None:
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.identify.excitation import EXCITATIONS, HELD_OUT
-    from planner.identify.identify import ADC_NOISE_V
-
     p = sub.add_parser(
         "identify", help="identify the arm's dynamics from measured currents and motion",
         description="Run excitation trajectories (single-joint moves at several speeds and "

@@ -29,15 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.setpoint_file import write_setpoints
 from v15base.errors import UserError
 
-__all__ = ["EXCITATIONS", "HELD_OUT", "Excitation", "JointSweep", "excitation_setpoints",
+__all__ = ["ADC_NOISE_V", "EXCITATIONS", "HELD_OUT", "Excitation", "JointSweep", "excitation_setpoints",
            "select_excitations", "write_excitation"]
 
 RAMP_S = 0.4        # s, cosine velocity blend at each end of a move
 HOLD_S = 0.4        # s, held between moves
 CRUISE_S = 2.0      # s, longest cruise of a move (slow moves go part of the way)
+ADC_NOISE_V = 0.003  # V, Gaussian noise of every RTI-600 conversion during excitation
 
 
 @dataclass(frozen=True)
@@ -197,6 +197,9 @@ def select_excitations(names=None) -> list:
 
 def write_excitation(ex, path, period: float = 0.01) -> Path:
     """The excitation as a setpoint file (docs/setpoint_files.md)."""
+    # deferred: start-up cost (`v15 identify --help` lists the excitations; docs/runtime.md)
+    from controller.setpoint_file import write_setpoints
+
     t, q = excitation_setpoints(ex, period)
     write_setpoints(path, t, q, header={
         "robot": "v15", "period_s": period, "created_by": f"v15 identify: excitation {ex.name}",

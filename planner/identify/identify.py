@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from planner.identify.excitation import HELD_OUT, select_excitations, write_excitation
+from planner.identify.excitation import (ADC_NOISE_V, HELD_OUT, select_excitations,
+                                         write_excitation)
 from planner.identify.fit import fit_measured
 from planner.identify.holdout import held_out_check
 from planner.identify.measured import distinct, read_measured
@@ -30,8 +31,6 @@ from v15base.errors import UserError
 from v15base.out_folder import default_out
 
 __all__ = ["ADC_NOISE_V", "Identification", "identify", "noise_faults"]
-
-ADC_NOISE_V = 0.003        # V, Gaussian noise of every RTI-600 conversion during excitation
 
 
 @dataclass

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from planner.validation.profiles import PROFILES
 from v15base.json_text import json_text
 
 __all__ = ["register"]
@@ -103,6 +104,31 @@ def _report(args) -> int:
     return run_report_command(args)
 
 
+def _add_report_arguments(p) -> None:
+    """The options of ``v15 report``."""
+    p.add_argument("--out", metavar="DIR", help="output folder (default out/report-<time>/)")
+    p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
+                   help="planning methods and budgets: quick (a few minutes, default) or "
+                        "reference (the original's MDP sequence, unbounded)")
+    p.add_argument("--truth", default="nominal", metavar="nominal|mismatch|FILE",
+                   help="the plant the trajectories are executed on")
+    p.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
+                   help="the four processes in lockstep (default) or the single-process runner")
+    p.add_argument("--workers", type=int, default=2, help="planning worker processes (default 2)")
+    p.add_argument("--reuse", action="store_true",
+                   help="take the setpoint files already in OUT/setpoints instead of planning")
+    p.add_argument("--no-plots", action="store_true", help="no figures")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help='print {"rows": [...]}')
+    p.add_argument("--robot", metavar="NAME|FILE", default=None,
+                   help="plan the rows on this robot's model (of robots.toml, or a robot file of "
+                        "v15 identify)")
+    p.add_argument("--identify", action="store_true",
+                   help='then identify the robot on the same truth, plan the phase-space row on '
+                        'the identified model and execute it: the row "phase space, identified '
+                        'model"')
+
+
 def register(sub) -> None:
     v = sub.add_parser(
         "validate", help="execute a setpoint file on the emulated robot and measure its energy",
@@ -131,14 +157,11 @@ def register(sub) -> None:
                         "(of robots.toml, or a robot file of v15 identify) instead of its header's")
     v.set_defaults(func=_validate)
 
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.validation.report import add_report_arguments
-
     r = sub.add_parser(
         "report", help="the V15 pick-and-place comparison table: plan, execute, measure",
         description="The comparison table of the original experiment for the V15 pick and "
                     "place: initial, three-stage and five-stage time domain, phase space; model "
                     "energy, reduction, evaluations, measured energy on the emulated robot, "
                     "reduction. Markdown, plots, --json. docs/validation.md.")
-    add_report_arguments(r)
+    _add_report_arguments(r)
     r.set_defaults(func=_report)

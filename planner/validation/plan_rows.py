@@ -39,6 +39,7 @@ from planner.optimizer import Powell
 from planner.parallel import open_executor
 from planner.problem import load_problem
 from planner.setpoint_output import write_planned
+from planner.validation.profiles import PROFILES, RowPlan
 from v15base.errors import UserError
 
 __all__ = ["PROFILES", "PlannedRow", "ROWS", "RowPlan", "plan_rows"]
@@ -46,43 +47,6 @@ __all__ = ["PROFILES", "PlannedRow", "ROWS", "RowPlan", "plan_rows"]
 PROBLEM = "v15-pick-place"
 ROWS = (("initial", "initial"), ("time3", "three-stage time domain"),
         ("time5", "five-stage time domain"), ("phase", "phase space"))
-
-
-@dataclass(frozen=True)
-class RowPlan:
-    """How one row is planned: a method (``evaluate`` for the initial
-    trajectory), its options, and the row whose result it starts from."""
-
-    method: str
-    options: dict = field(default_factory=dict)
-    start: str | None = None
-
-
-PROFILES: dict[str, dict[str, RowPlan]] = {
-    "reference": {
-        "initial": RowPlan("evaluate"),
-        "time3": RowPlan("mdp-time", {"stages": 3, "points": 5, "spacing": 0.2}, "initial"),
-        "time5": RowPlan("mdp-time", {"stages": 5, "points": 3, "spacing": 0.2}, "time3"),
-        "phase": RowPlan("mdp-phase", {"points": 3, "spacing": 0.1}, "time3"),
-    },
-    "quick": {
-        "initial": RowPlan("evaluate"),
-        "time3": RowPlan("mdp-time", {"stages": 3, "points": 5, "spacing": 0.2,
-                                      "max_passes": 3, "max_evaluations": 600}, "initial"),
-        "time5": RowPlan("powell", {"stages": 5, "max_evaluations": 120}, "time3"),
-        "phase": RowPlan("mdp-phase", {"points": 3, "spacing": 0.1, "max_evaluations": 600},
-                         "time3"),
-    },
-    # the pipeline end to end in seconds (tests): each method stops at its budget
-    "smoke": {
-        "initial": RowPlan("evaluate"),
-        "time3": RowPlan("mdp-time", {"stages": 3, "points": 5, "spacing": 0.2,
-                                      "max_evaluations": 2}, "initial"),
-        "time5": RowPlan("powell", {"stages": 5, "max_evaluations": 2}, "time3"),
-        "phase": RowPlan("mdp-phase", {"points": 3, "spacing": 0.1, "max_evaluations": 2},
-                         "time3"),
-    },
-}
 
 
 @dataclass

@@ -34,7 +34,7 @@ from typing import Callable
 from controller.setpoint_file import read_setpoints
 from planner.identify.identify import identify
 from planner.robot_choice import resolve_robot
-from planner.validation.plan_rows import PROFILES, PlannedRow, plan_rows
+from planner.validation.plan_rows import PlannedRow, plan_rows
 from planner.validation.plots import report_plots
 from planner.validation.prediction import predicted_energy
 from planner.validation.truth import load_truth
@@ -43,7 +43,7 @@ from v15base.errors import UserError
 from v15base.json_text import json_text
 from v15base.out_folder import default_out
 
-__all__ = ["Report", "add_report_arguments", "build_report", "run_report_command"]
+__all__ = ["Report", "build_report", "progress_printer", "run_report_command"]
 
 
 def _reduction(initial: float | None, value: float | None) -> float | None:
@@ -343,30 +343,6 @@ def truth_robot(truth_obj) -> str:
     from planner.validation.truth import TRUTHS
 
     return TRUTHS.get(truth_obj.name) or truth_obj.source
-
-
-def add_report_arguments(p) -> None:
-    p.add_argument("--out", metavar="DIR", help="output folder (default out/report-<time>/)")
-    p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
-                   help="planning methods and budgets: quick (a few minutes, default) or "
-                        "reference (the original's MDP sequence, unbounded)")
-    p.add_argument("--truth", default="nominal", metavar="nominal|mismatch|FILE",
-                   help="the plant the trajectories are executed on")
-    p.add_argument("--engine", choices=("processes", "inprocess"), default="processes",
-                   help="the four processes in lockstep (default) or the single-process runner")
-    p.add_argument("--workers", type=int, default=2, help="planning worker processes (default 2)")
-    p.add_argument("--reuse", action="store_true",
-                   help="take the setpoint files already in OUT/setpoints instead of planning")
-    p.add_argument("--no-plots", action="store_true", help="no figures")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.add_argument("--json", action="store_true", help='print {"rows": [...]}')
-    p.add_argument("--robot", metavar="NAME|FILE", default=None,
-                   help="plan the rows on this robot's model (of robots.toml, or a robot file of "
-                        "v15 identify)")
-    p.add_argument("--identify", action="store_true",
-                   help='then identify the robot on the same truth, plan the phase-space row on '
-                        'the identified model and execute it: the row "phase space, identified '
-                        'model"')
 
 
 def progress_printer(quiet: bool) -> Callable[[str], None] | None:

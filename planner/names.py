@@ -1,0 +1,32 @@
+"""The names the planner's command line offers, in a module that imports
+nothing heavy (``v15 --help`` builds every parser; docs/runtime.md,
+Start-up): the methods, the spline kinds, the executors, the built-in
+problems. The modules that implement them take these names from here.
+
+>>> METHOD_NAMES[0], KINDS, EXECUTORS[-1]
+('powell', ('c1', 'c2', 'quartic'), 'serial')
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["BUILTIN_DIR", "EXECUTORS", "KINDS", "METHOD_NAMES", "PARALLEL_METHODS",
+           "builtin_problems"]
+
+# planner.methods.make_method builds each
+METHOD_NAMES = ("powell", "mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp",
+                "annealing", "genetic", "dual-annealing", "collocation")
+# methods whose evaluations come in independent batches (worth a process pool)
+PARALLEL_METHODS = ("mdp-time", "mdp-phase", "mdp-time+phase", "mdp+powell", "dp", "genetic")
+# the time-domain splines of planner.splines
+KINDS = ("c1", "c2", "quartic")
+# where planner.parallel runs independent evaluations
+EXECUTORS = ("local", "dask", "serial")
+# the built-in problem files (planner.problem.load_problem reads them by name)
+BUILTIN_DIR = Path(__file__).with_name("problems")
+
+
+def builtin_problems() -> list[str]:
+    """The names of the built-in problems, sorted."""
+    return sorted(f.stem for f in BUILTIN_DIR.glob("*.toml"))
