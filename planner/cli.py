@@ -21,7 +21,6 @@ import contextlib
 import shlex
 import sys
 import time
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from planner.names import EXECUTORS, KINDS, METHOD_NAMES, PARALLEL_METHODS, builtin_problems
@@ -111,6 +110,8 @@ def _executor(args, problem, parallel: bool):
 def _run_with(args, problem, method, parallel, label, representation=None):
 
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from concurrent.futures.process import BrokenProcessPool
+
     from planner.evaluation import Evaluator
 
     progress = None if args.quiet else ProgressLine(label)
@@ -182,6 +183,8 @@ def _plan(args) -> int:
 def _study(args) -> int:
 
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from concurrent.futures.process import BrokenProcessPool
+
     from planner.study import final_energies, random_start_study
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]

@@ -7,10 +7,8 @@ unknown name, a malformed scenario file: nothing runs)."""
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from v15base.child_process import die_with_parent
@@ -71,6 +69,9 @@ def _one(scenario, out: Path) -> dict:
 
 def _run(args) -> int:
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     from experiments.fault_scenarios.scenario import catalogue_names, find_scenarios
 
     if args.list:

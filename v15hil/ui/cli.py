@@ -11,7 +11,6 @@ system is stopped in order: servo power off first).
 from __future__ import annotations
 
 import argparse
-import asyncio
 import signal
 import sys
 from pathlib import Path
@@ -49,6 +48,8 @@ def _bridge(args):
 
 async def serve(args) -> int:
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    import asyncio
+
     from v15hil.ui.operator import Operator
     from v15hil.ui.server import UiServer, check_bind, new_token
 
@@ -80,6 +81,9 @@ async def serve(args) -> int:
 def _ui(args) -> int:
     if not 1 <= args.port <= 65535:
         raise UserError(f"--port {args.port}: expected 1..65535")
+    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    import asyncio
+
     return asyncio.run(serve(args))
 
 
