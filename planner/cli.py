@@ -22,11 +22,9 @@ import contextlib
 import shlex
 import sys
 import time
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from planner.methods import METHOD_NAMES, make_method, wants_pool
-from planner.splines import KINDS
+from planner.names import EXECUTORS, KINDS, METHOD_NAMES, builtin_problems, wants_pool
 from v15base.errors import UserError
 from v15base.json_text import json_text
 
@@ -119,6 +117,8 @@ def _executor(args, problem, parallel: bool):
 def _run_with(args, problem, method, parallel, label, representation=None):
 
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from concurrent.futures.process import BrokenProcessPool
+
     from planner.evaluation import Evaluator
 
     progress = None if args.quiet else ProgressLine(label)
@@ -132,6 +132,9 @@ def _run_with(args, problem, method, parallel, label, representation=None):
 
 
 def _plan(args) -> int:
+    # deferred: start-up cost (scipy; `v15` builds every command's parser; docs/architecture.md)
+    from planner.methods import make_method
+
     if args.representation is not None and args.method != "powell":
         raise UserError(f"--representation applies to --method powell only; {args.method} "
                         "chooses its own (mdp-time, mdp+powell and the baselines: c2; "
@@ -187,6 +190,8 @@ def _plan(args) -> int:
 def _study(args) -> int:
 
     # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
+    from concurrent.futures.process import BrokenProcessPool
+
     from planner.study import final_energies, random_start_study
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -218,9 +223,6 @@ def _study(args) -> int:
 
 
 def _add_executor_options(p) -> None:
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.parallel import EXECUTORS
-
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of the local pool (default: all cores)")
     p.add_argument("--executor", choices=EXECUTORS, default="local",
@@ -237,9 +239,6 @@ def _add_robot_option(p) -> None:
 
 
 def register(sub) -> None:
-    # deferred: start-up cost (`v15` builds every command's parser; docs/architecture.md)
-    from planner.problem import builtin_problems
-
     names = ", ".join(builtin_problems())
     ev = sub.add_parser(
         "evaluate", help="cost of a planning problem's initial trajectory or of a setpoint file",
