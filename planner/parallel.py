@@ -111,10 +111,13 @@ def worker_problem(spec):
     return p
 
 
-def init_worker(spec=None) -> None:
+def init_worker(spec=None, parent: int | None = None) -> None:
     """Process-pool initializer: die with the planner (a `v15 plan` killed
-    leaves no worker computing on), and build the problem once per worker."""
-    die_with_parent()
+    leaves no worker computing on; ``parent``, the planner's pid, named
+    by the planner: one killed while this worker was still importing is
+    not mistaken for the process that adopted it), and build the problem
+    once per worker."""
+    die_with_parent(parent)
     log.configure("planner-worker")
     if spec is not None:
         worker_problem(spec)
@@ -200,7 +203,7 @@ def open_executor(kind: str = "local", workers: int | None = None,
     if kind == "local":
         n = _check_workers(workers)
         pool = ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=init_worker,
-                                   initargs=(spec,))
+                                   initargs=(spec, os.getpid()))
         try:
             yield pool
         finally:

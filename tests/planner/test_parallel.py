@@ -78,7 +78,10 @@ def test_bad_executor_options_name_what_is_wrong(kwargs, message):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
-def test_the_worker_pool_dies_with_a_killed_planner():
+@pytest.mark.parametrize("settle_s", [1.0, 0.0], ids=["at work", "while importing"])
+def test_the_worker_pool_dies_with_a_killed_planner(settle_s):
+    # killed at once, the planner dies before its workers have imported anything: they
+    # know its pid from the start and do not take their new parent for it
     killed_leaves_nothing([sys.executable, "-m", "v15hil.cli", "plan", "three-link", "--method",
                            "mdp-time", "--workers", "2", "--executor", "local", "--quiet"],
-                          children=2, what="the worker pool", settle_s=1.0)
+                          children=2, what="the worker pool", settle_s=settle_s)
