@@ -133,7 +133,10 @@ class ClosedLoopModel:
         current = np.vstack([run.current, o.current])
         q = np.vstack([run.q_true, o.q])
         setpoint = np.vstack([rows, sp[-1:]])
-        peak = float(np.abs(current).max())
+        sampled = np.abs(current).max(axis=0)
+        # the FMU's own peak: every integration step, not only the cycles' samples
+        per_joint = np.maximum(sampled, o.current_peak)
+        peak = float(per_joint.max())
         over = bool(run.overcurrent or o.overcurrent)
         end = judge(self.move_end, run.q_measured, sp[-1], self.period)
         figures = {
@@ -147,11 +150,18 @@ class ClosedLoopModel:
             "clipped_cycles": int(np.count_nonzero(
                 np.any(np.abs(run.servo_counts) >= self.gains.limit, axis=1))),
             "peak_current_A": peak,
+            "peak_current_sampled_A": float(sampled.max()),
             "window_s": end.window_s,
             "settle_s": self.settle_s,
         }
         if over or peak >= self.limit:
-            reason = f"armature current reached the {self.limit:g} A limit"
+            j = int(np.argmax(per_joint))
+            k = int(np.argmax(np.abs(current[:, j])))
+            where = (f"at t = {k * self.period:.4g} s" if sampled[j] >= per_joint[j] else
+                     f"between the cycles' samples (at them {sampled[j]:.4g} A, highest at "
+                     f"t = {k * self.period:.4g} s)")
+            reason = (f"armature current reached the {self.limit:g} A limit: joint {j + 1} "
+                      f"peaks at {per_joint[j]:.4g} A {where}")
         elif not end.ended:
             reason = f"the move did not end: {end.reason}"
             figures["end_excess"] = end.excess

@@ -65,6 +65,7 @@ class PlantOutputs:
     energy_external: float
     kinetic_energy: float
     potential_energy: float
+    current_peak: np.ndarray    # the largest |armature current| since the reset, every step
     overcurrent: bool
     brake_engaged: bool
 
@@ -295,7 +296,7 @@ class Plant:
             energy_dissipated=val("energy_dissipated"), energy_net=val("energy_net"),
             energy_quiescent=val("energy_quiescent"), energy_external=val("energy_external"),
             kinetic_energy=val("kinetic_energy"),
-            potential_energy=val("potential_energy"),
+            potential_energy=val("potential_energy"), current_peak=arr("current_peak"),
             overcurrent=bool(self._bout_buf[0]), brake_engaged=bool(self._bout_buf[1]),
         )
 

@@ -200,6 +200,11 @@ def _outputs() -> Iterator[Variable]:
         ("potential_energy", "gravitational potential energy of the links", "J"),
     ):
         yield Variable(name, name, description=desc, unit=unit, **O)
+    for k in (1, 2, 3):
+        n, c = _idx("current_peak", k)
+        yield Variable(n, c, description=f"largest |armature current| {k} since the start, over "
+                       "every integration step (between the communication points too)",
+                       unit="A", **O)
 
 
 def _locals() -> Iterator[Variable]:

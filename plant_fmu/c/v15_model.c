@@ -608,7 +608,14 @@ int model_update_discrete(ModelData *m) {
     return memcmp(before, after, sizeof before) != 0;
 }
 
+/* the largest |armature current| met: the command, saturated at i_max */
+static void note_current_peak(ModelData *m, int j, double i_cmd_abs) {
+    double a = i_cmd_abs > R(i_max) ? R(i_max) : i_cmd_abs;
+    if (a > m->r[VR_current_peak_1 + j]) m->r[VR_current_peak_1 + j] = a;
+}
+
 void model_completed_step(ModelData *m) {
+    for (int j = 0; j < NJ; j++) note_current_peak(m, j, fabs(m->i_cmd[j]));
     for (int j = 0; j < NJ; j++)
         if (fabs(m->i_cmd[j]) >= R(i_max)) m->overcurrent = 1;
     m->b[VRB_overcurrent] = m->overcurrent;
@@ -686,8 +693,10 @@ static void rk4_step(ModelData *m, double h) {
     derivatives_at(m, y, k4);
     for (int s = 0; s < N_STATES; s++)
         x[s] += h / 6.0 * (k1[s] + 2.0 * k2[s] + 2.0 * k3[s] + k4[s]);
-    for (int j = 0; j < NJ; j++)
+    for (int j = 0; j < NJ; j++) {
+        note_current_peak(m, j, imax_seen[j]);
         if (imax_seen[j] >= R(i_max)) m->overcurrent = 1;
+    }
     model_set_states(m, x);
     /* sliding motors that reached or passed rest: stop, then decide stiction */
     double *omega = &m->r[VR_motor_speed_1];
@@ -809,6 +818,7 @@ void model_initialize(ModelData *m) {
         m->r[VR_motor_angle_1 + j] = th[j];
         m->r[VR_motor_speed_1 + j] = w[j];
         m->r[VR_energy_1 + j] = 0.0;
+        m->r[VR_current_peak_1 + j] = 0.0;
         m->slide_dir[j] = w[j] < 0 ? -1 : 1;
         m->mode[j] = MODE_SLIDING;
     }

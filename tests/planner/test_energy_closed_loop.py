@@ -55,6 +55,16 @@ def test_reaching_the_current_limit_is_inadmissible(model):
     r = model.evaluate(move([0.7853, -0.7853, -0.524], [0.2853, -0.7853, -0.524], 0.1))
     assert not r.admissible
     assert r.peak == pytest.approx(18.2) and "18.2 A" in r.reason
+    assert r.figures["peak_current_A"] == r.peak and "joint 1 peaks at 18.2 A" in r.reason
+
+
+def test_the_peak_counts_every_integration_step(model):
+    # the FMU's own peak of the armature current (current_peak), not the cycles' samples
+    # alone: the reason and the report's peak are one figure
+    r = model.evaluate(move([0.7853, -0.7853, -0.524], [0.2, -1.0, -0.5], 5.0))
+    o = model.plant.outputs()
+    assert r.figures["peak_current_A"] == pytest.approx(float(o.current_peak.max()))
+    assert r.figures["peak_current_A"] >= r.figures["peak_current_sampled_A"]
 
 
 def test_run_covers_the_motion_time_and_the_settling_allowance(model, motion_only):
