@@ -98,6 +98,19 @@ class CollocationResult(Result):
         return out
 
 
+def _before(evaluation, fig, nearest, tol: float) -> bool:
+    """Whether an inadmissible closed-loop solve (its evaluation and figures)
+    is a better start for the polish than ``nearest``: one the NLP prices
+    within ``tol`` of the exact model before one it does not, then the lower
+    energy over the window (a move that does not end still has one), then
+    the lower cost."""
+    def key(e, f):
+        unpriced = f["pricing_error"] is None or f["pricing_error"] > tol
+        energy = e.result.energy_J
+        return (unpriced, energy if energy is not None else float("inf"), e.cost)
+    return key(evaluation, fig) < key(nearest[0], nearest[3])
+
+
 def _relative(nlp, exact):
     """|nlp - exact| / |exact|, None when either is missing or not finite."""
     if nlp is None or exact is None or not np.isfinite(nlp) or not np.isfinite(exact) \
@@ -216,8 +229,9 @@ class Collocation(Optimizer):
     :param closed_loop_mesh: mesh limit of closed-loop problems (each of
         their evaluations is a 20 s closed-loop run).
     :param closed_loop_eps: the smallest friction smoothing of closed-loop
-        problems (the closed loop judges the result, and on the V15 IPOPT
-        stalled at 0.1 on 16 intervals in every run measured).
+        problems (the exact-friction solve follows it: on the V15, 1 took the
+        NLP from 45 s to 9 s and the result from 789 J to 774 J, priced
+        within 0.3 % instead of 14 %; at 0.1 IPOPT stalled on 16 intervals).
     """
 
     name = "collocation"
@@ -227,7 +241,7 @@ class Collocation(Optimizer):
                  warm_start=None, polish: int = 900, polish_warp: int = 350,
                  polish_bumps: int = 5,
                  polish_step: float = 0.3, polish_warp_step: float = 0.2,
-                 closed_loop_mesh: int = 32, closed_loop_eps: float = 0.3,
+                 closed_loop_mesh: int = 32, closed_loop_eps: float = 1.0,
                  max_evaluations: int | None = None, pricing_tol: float = 0.01,
                  exact_friction: bool = True, polish_probe: float = 0.25) -> None:
         if mesh is not None and (mesh < 2 or max_mesh < mesh):
@@ -522,11 +536,12 @@ class Collocation(Optimizer):
                 if evaluation.admissible and evaluation.cost < best[0].cost:
                     best = (evaluation, traj)
                     open_loop = (fig["energy_J"], exact)
-                elif closed and (nearest is None or evaluation.cost < nearest[0].cost):
+                elif closed and (nearest is None or _before(evaluation, fig, nearest,
+                                                            self.pricing_tol)):
                     # not admissible in the closed loop (the open-loop optimum brakes
                     # late and leaves the loop behind, so its move does not end): the
-                    # polish starts from the one nearest to admissible if none is
-                    nearest = (evaluation, traj, (fig["energy_J"], exact))
+                    # polish starts from the priced solve of the lowest energy if none is
+                    nearest = (evaluation, traj, (fig["energy_J"], exact), fig)
             if done_here is None:
                 break
             value = (done_here["duration_s"] if problem.objective == "time"
@@ -554,7 +569,7 @@ class Collocation(Optimizer):
         if failures and last["success"]:
             stopped += "; " + "; ".join(failures)
         if closed and trajectory is initial and nearest is not None:
-            evaluation, trajectory, open_loop = nearest
+            evaluation, trajectory, open_loop = nearest[:3]
         if closed and self.polish > 0 and trajectory is not initial:
             trajectory, evaluation = self._polish(problem, ev, trajectory)
         solver = {"status": last["status"],
