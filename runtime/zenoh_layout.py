@@ -185,12 +185,15 @@ def _numpy_default(x):
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
+# one encoder for every message: json.dumps with options builds a new one per call
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_numpy_default)
+
+
 def encode(obj: dict) -> bytes:
     """Compact JSON of a message (the key order is the construction order, so
     equal messages give equal bytes)."""
     try:    # the common case in one pass; a non-finite float takes the slow path
-        return json.dumps(obj, separators=(",", ":"), allow_nan=False,
-                          default=_numpy_default).encode()
+        return _ENCODER.encode(obj).encode()
     except ValueError:
         return json.dumps(plain(obj), separators=(",", ":"), allow_nan=False).encode()
 

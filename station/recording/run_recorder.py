@@ -17,6 +17,8 @@ import json
 import threading
 from typing import Callable
 
+import msgspec
+
 from runtime.messages import Finished, MessageRefused, Tick, parse
 from runtime.zenoh_layout import Layout, undeclare
 from station.recording.mcap_writer import RecordingWriter
@@ -25,6 +27,18 @@ from v15base import log
 __all__ = ["RunRecorder"]
 
 _log = log.logger("station.recorder")
+
+
+_decode_json = msgspec.json.Decoder().decode
+
+
+def _loads(data: bytes):
+    """``json.loads(data)``, the same objects in a quarter of the time; what
+    msgspec refuses (``NaN``, say) goes to json.loads as before."""
+    try:
+        return _decode_json(data)
+    except msgspec.DecodeError:
+        return json.loads(data)
 
 
 class _Msg:
@@ -73,7 +87,7 @@ class RunRecorder:
     def _take(self, key: str, data: bytes, release: bool = True) -> None:
         """One message (``_lock`` held)."""
         try:
-            msg = json.loads(data)
+            msg = _loads(data)
         except ValueError as exc:
             _log.warning("%s: a message that is not JSON, not recorded (%s)", key, exc)
             return
