@@ -167,7 +167,8 @@ class Node:
 
     def subscribe(self, key: str, callback: Callable, consumed: bool = False,
                   schema: type | None = None, raw: bool = False,
-                  refused: Callable[[MessageRefused, int | None], None] | None = None) -> None:
+                  refused: Callable[[MessageRefused, int | None], None] | None = None,
+                  with_payload: bool = False) -> None:
         """Messages of ``key`` to ``callback`` (a zenoh thread: keep it
         short), decoded through ``schema`` (a type of :mod:`runtime.messages`:
         the callback gets the typed message; ``raw``: the checked dict; no
@@ -175,8 +176,13 @@ class Node:
         to the log, and ``refused(error, seq)`` if given (in lockstep at the
         tick that may see it, as the callback would be); the process goes
         on. ``consumed``: lockstep ticks wait for this stream's announced
-        count (the callback has run for every message counted)."""
+        count (the callback has run for every message counted).
+        ``with_payload``: the callback gets the message's bytes too,
+        ``callback(msg, payload)`` (to keep it as received)."""
         tracker = self.tracker
+        if with_payload:
+            given = callback
+            callback = lambda item: given(*item)     # noqa: E731 - (msg, payload)
         # lockstep: a relayed stream comes with the ticks (the clock relays it,
         # in the order of its seq), no subscription of its own
         relayed = consumed and self.config.lockstep and self.layout.relayed(key)
@@ -216,6 +222,8 @@ class Node:
                 return
             if not isinstance(seq, int):
                 seq = 0
+            if with_payload:
+                msg = (msg, payload if isinstance(payload, bytes) else payload.to_bytes())
             if held:
                 # lockstep: handed over by the tick that may see it (deliver)
                 with inbox_lock:

@@ -243,8 +243,9 @@ class CountedPublisher:
         self._lock = threading.Lock()
         self.count = 0
 
-    def put(self, message: dict) -> int:
-        """Publish ``message`` with the next seq (added in place); returns it."""
+    def put(self, message: dict) -> bytes:
+        """Publish ``message`` with the next seq (added in place); returns the
+        payload sent (its compact JSON)."""
         with self._lock:
             self.count += 1
             message["seq"] = self.count
@@ -252,7 +253,7 @@ class CountedPublisher:
             self._pub.put(payload)
             if self.tap is not None:
                 self.tap(self.key, payload)
-            return self.count
+            return payload
 
     def undeclare(self) -> None:
         undeclare(self._pub)

@@ -60,7 +60,8 @@ class Cpu1Process:
         self._state_ms = None      # the time of the last state received
         self.setpoint_pub = node.counted(lay.setpoint, "realtime")
         # the state is kept whole (the upload area's records): checked, as a dict
-        node.subscribe(lay.state, self.on_state, consumed=True, schema=State, raw=True)
+        node.subscribe(lay.state, self.on_state, consumed=True, schema=State, raw=True,
+                       with_payload=True)
         node.subscribe(lay.device_data("hand"), self.on_hand, consumed=True, schema=HandSample)
         node.queryable(lay.user, self.user.handle)
         node.queryable(lay.upload, self.upload.handle)
@@ -80,8 +81,8 @@ class Cpu1Process:
         return make_planner(name, self.limits, self.config.q_start, self.config.robot, params,
                             setpoints, lambda: self.hand_axes)
 
-    def on_state(self, msg: dict) -> None:
-        self.upload.add("state", msg)
+    def on_state(self, msg: dict, payload: bytes) -> None:
+        self.upload.add("state", msg, payload)         # as received: not encoded again
         self._state_ms = msg.get("t_ms")
         if not msg.get("holding"):
             self._followed = True
@@ -103,8 +104,8 @@ class Cpu1Process:
                "qd": None if sp.qd is None else np.asarray(sp.qd, float),
                "state_ms": self._state_ms}
         msg.update(sp.info)
-        self.setpoint_pub.put(msg)
-        self.upload.add("setpoints", msg)
+        payload = self.setpoint_pub.put(msg)
+        self.upload.add("setpoints", msg, payload)      # as published: not encoded again
 
 
 def make_planner(name, limits: PlannerLimits, q_start, robot: str = "v15", params=None,

@@ -5,7 +5,8 @@ the workstation.
 The area is bounded: the most recent ``CAPACITY`` records of each (12 000:
 two minutes at the 100 Hz planner and controller periods, longer than any
 planned trajectory), each kept as its compact JSON (about 120 bytes for a
-setpoint, 400 for a state) and decoded only when asked for. CPU_1's memory
+setpoint, 400 for a state: the bytes as published or received, not encoded
+again) and decoded only when asked for. CPU_1's memory
 therefore stops growing after two minutes, at about 9 MB for the area
 (tests/runs/test_upload_bound.py measures it).
 
@@ -35,9 +36,10 @@ class UploadArea:
                        "state": collections.deque(maxlen=capacity)}
         self._lock = threading.Lock()
 
-    def add(self, what: str, record: dict) -> None:
-        """Keep a record (its time stamp and its compact JSON)."""
-        item = (record.get("t_ms", 0), encode(record))
+    def add(self, what: str, record: dict, payload: bytes | None = None) -> None:
+        """Keep a record (its time stamp and its compact JSON: ``payload`` when
+        the caller has it already, the message as published)."""
+        item = (record.get("t_ms", 0), encode(record) if payload is None else payload)
         with self._lock:
             self._areas[what].append(item)
 
