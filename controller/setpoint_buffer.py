@@ -41,6 +41,16 @@ def check_setpoint(setpoint: Sequence[float], joint_min=None, joint_max=None) ->
         hi = (math.inf,) * 3 if joint_max is None else joint_max
         if lo[0] <= a <= hi[0] and lo[1] <= b <= hi[1] and lo[2] <= c <= hi[2]:
             return setpoint.copy()
+    elif type(setpoint) is list and len(setpoint) == 3:
+        # a message's angles (runtime.messages.Joints: three floats), checked likewise
+        a, b, c = setpoint
+        if (type(a) is float and type(b) is float and type(c) is float
+                and math.isfinite(a) and math.isfinite(b) and math.isfinite(c)
+                and (joint_min is None or (joint_min[0] <= a and joint_min[1] <= b
+                                           and joint_min[2] <= c))
+                and (joint_max is None or (a <= joint_max[0] and b <= joint_max[1]
+                                           and c <= joint_max[2]))):
+            return np.array(setpoint, dtype=float)
     try:
         s = np.array(setpoint, dtype=float).reshape(-1)
     except (TypeError, ValueError, OverflowError, RecursionError):

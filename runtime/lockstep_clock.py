@@ -135,6 +135,8 @@ class SeqTracker:
     def wait(self, announced: dict, timeout_s: float, keys=None) -> dict:
         """Wait until every consumed stream reached its announced count; the
         streams still short after ``timeout_s`` (empty: all there)."""
+        if not self.missing(announced, keys):     # the common case: no wait, no lock
+            return {}
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while True:
@@ -314,6 +316,10 @@ class ClockMaster:
     # ---- the loop ----
 
     def _apply_pending(self) -> None:
+        if not self._pending and not self.dead:
+            # the common case, seen without the lock (a registration arriving
+            # meanwhile applies at the next call, as it would after the lock)
+            return
         with self._lock:
             pending, self._pending = self._pending, []
             dead = set(self.dead)
@@ -563,6 +569,8 @@ class ClockParticipant:
         self.t_ms = 0
 
     def _note_lost(self, lost) -> None:
+        if not lost and not self.lost:      # the common case: nobody lost
+            return
         lost = set(lost)
         for proc in sorted(lost - self.lost):
             if self.on_lost is not None:

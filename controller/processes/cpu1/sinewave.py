@@ -95,7 +95,7 @@ class SinewavePlanner(Planner):
             if self._last_q is not None:            # slewing to a changed wave
                 lim = self.limits
                 periods = (t_ms - self._last_t) / lim.period_ms
-                if np.any(np.abs(q - self._last_q) > lim.step * max(1.0, periods)):
+                if (abs(q - self._last_q) > lim.step * max(1.0, periods)).any():
                     q, qd = lim.clamp_step(self._last_q, q, periods), None
             self._last_t, self._last_q = int(t_ms), q
             return Setpoint(q, qd)
