@@ -40,8 +40,9 @@ from hil_interface.zenoh_auth import (Credentials, credentials_from_env, read_cr
                                       tls_from_env)
 from v15base.errors import UserError
 
-__all__ = ["ROUTER_ENV", "check_endpoint", "check_router_endpoint", "client_config", "free_port",
-           "loopback_config", "loopback_endpoint", "router_config", "router_from_env"]
+__all__ = ["MESH_RETRY_MAX_MS", "ROUTER_ENV", "check_endpoint", "check_router_endpoint",
+           "client_config", "free_port", "loopback_config", "loopback_endpoint", "router_config",
+           "router_from_env"]
 
 _ENDPOINT = re.compile(r"^tcp/(?:127\.0\.0\.1|localhost):(\d{1,5})$")
 _ANY_ENDPOINT = re.compile(r"^(tcp|tls)/([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
@@ -52,6 +53,12 @@ _LOOPBACK_HOST = re.compile(r"^(?:127(?:\.\d{1,3}){3}|localhost|\[::1\])$")
 # listen, and the retry's lag after a listener comes up is on the start-up's path (a failed
 # connect on loopback costs microseconds; docs/runtime.md, Start-up)
 _RETRY = {"period_init_ms": 25, "period_max_ms": 100, "period_increase_factor": 1.5}
+# the sessions of a run connect to one another both ways (runtime.run_config.Ports.session),
+# and a pair keeps one link: once the later one has connected, the earlier one's connector
+# goes on trying - a TCP connection and a handshake each time, refused as a second link.
+# At most once a second, not ten times: at 100 ms a run's ten such connectors took about
+# a sixth of its CPU (docs/runtime.md, Speed)
+MESH_RETRY_MAX_MS = 1000
 
 # the opt-in for several hosts: the router every session of this process uses
 ROUTER_ENV = "V15_ZENOH_ROUTER"
@@ -136,14 +143,15 @@ def router_from_env() -> str | None:
     return check_router_endpoint(value) if value else None
 
 
-def _base(mode: str, credentials: str | Credentials | None):
+def _base(mode: str, credentials: str | Credentials | None, retry_max_ms: int | None = None):
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
     # a peer started before the one it connects to retries soon (Zenoh's
     # default back-off starts at 1 s and doubles: a slow start of a run)
-    cfg.insert_json5("connect/retry", json.dumps(_RETRY))
+    retry = _RETRY if retry_max_ms is None else dict(_RETRY, period_max_ms=int(retry_max_ms))
+    cfg.insert_json5("connect/retry", json.dumps(retry))
     creds = _credentials(credentials)
     if creds is not None:
         # it gives the user and password, and admits only a peer that gives
@@ -184,7 +192,8 @@ def _need_credentials(creds: Credentials | None, what: str) -> None:
 
 def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
                     connect_wait_ms: int | None = None,
-                    credentials: str | Credentials | None = None):
+                    credentials: str | Credentials | None = None,
+                    retry_max_ms: int | None = None):
     """A zenoh.Config: peer, the given loopback endpoints, no scouting (or, with
     ``V15_ZENOH_ROUTER`` set, a client of that router: see the module text).
     ``connect_wait_ms``: how long opening the session waits for the peers of
@@ -192,13 +201,15 @@ def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
     default); a process of a run that finds its peers by their liveliness
     tokens does not need to wait (0: docs/runtime.md, Start-up).
     ``credentials``: the file of the run's credentials (default: the one
-    ``V15_ZENOH_CREDENTIALS`` names; none: the session admits anyone)."""
+    ``V15_ZENOH_CREDENTIALS`` names; none: the session admits anyone).
+    ``retry_max_ms``: the longest pause between two attempts to connect to
+    a peer (default 100 ms; a run's own sessions: MESH_RETRY_MAX_MS)."""
     listen = [check_endpoint(e) for e in listen]
     connect = [check_endpoint(e) for e in connect]
     router = router_from_env()
     if router is not None:
         return client_config(router, credentials)
-    cfg, _ = _base("peer", credentials)
+    cfg, _ = _base("peer", credentials, retry_max_ms)
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     if connect_wait_ms is not None:

@@ -27,7 +27,7 @@ from typing import Callable
 import msgspec
 import zenoh
 
-from hil_interface.zenoh_config import loopback_config
+from hil_interface.zenoh_config import MESH_RETRY_MAX_MS, loopback_config
 from runtime.lockstep_clock import ClockParticipant, SeqTracker
 from runtime.messages import ControlRequest, MessageRefused, Start, convert, parse
 from runtime import startup
@@ -118,7 +118,8 @@ class Node:
         # no 0.5 s wait for peers not up yet: the others are found by their
         # liveliness tokens (the supervisor's is waited for below)
         self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0,
-                                                  credentials=config.credentials))
+                                                  credentials=config.credentials,
+                                                  retry_max_ms=MESH_RETRY_MAX_MS))
         startup.mark("session")
         self._events = self.counted(self.layout.events(name), "event")
         self._stats_pub = self.session.declare_publisher(self.layout.stats(name),

@@ -40,7 +40,7 @@ from controller.processes.cpu1.file_planner import load_setpoint_file
 from controller.processes.cpu1.process import check_planner
 from hil_interface.zenoh_auth import (create_run_credentials, credentials_from_env,
                                       remove_run_credentials)
-from hil_interface.zenoh_config import loopback_config, router_from_env
+from hil_interface.zenoh_config import MESH_RETRY_MAX_MS, loopback_config, router_from_env
 from runtime.messages import MessageRefused, Start, Stats, check, parse
 from runtime.pacing import scheduling
 from runtime.run_config import Ports, RunConfig
@@ -277,7 +277,8 @@ class Run:
             listen, connect = cfg.ports.session("supervisor")
             # the children are not up yet: no wait for them (they connect to it)
             self.session = zenoh.open(loopback_config(listen, connect, connect_wait_ms=0,
-                                                      credentials=cfg.credentials))
+                                                      credentials=cfg.credentials,
+                                                      retry_max_ms=MESH_RETRY_MAX_MS))
             self._entities.append(self.session.liveliness().declare_token(lay.alive("supervisor")))
             self._entities.append(self.session.liveliness().declare_subscriber(
                 lay.all_alive, self._on_alive, history=True))
