@@ -185,12 +185,15 @@ def _numpy_default(x):
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
+# one encoder for every message: json.dumps with options builds a new one per call
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_numpy_default)
+
+
 def encode(obj: dict) -> bytes:
     """Compact JSON of a message (the key order is the construction order, so
     equal messages give equal bytes)."""
     try:    # the common case in one pass; a non-finite float takes the slow path
-        return json.dumps(obj, separators=(",", ":"), allow_nan=False,
-                          default=_numpy_default).encode()
+        return _ENCODER.encode(obj).encode()
     except ValueError:
         return json.dumps(plain(obj), separators=(",", ":"), allow_nan=False).encode()
 
@@ -240,8 +243,9 @@ class CountedPublisher:
         self._lock = threading.Lock()
         self.count = 0
 
-    def put(self, message: dict) -> int:
-        """Publish ``message`` with the next seq (added in place); returns it."""
+    def put(self, message: dict) -> bytes:
+        """Publish ``message`` with the next seq (added in place); returns the
+        payload sent (its compact JSON)."""
         with self._lock:
             self.count += 1
             message["seq"] = self.count
@@ -249,7 +253,7 @@ class CountedPublisher:
             self._pub.put(payload)
             if self.tap is not None:
                 self.tap(self.key, payload)
-            return self.count
+            return payload
 
     def undeclare(self) -> None:
         undeclare(self._pub)
