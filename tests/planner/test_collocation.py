@@ -174,19 +174,19 @@ def test_the_polish_gives_the_same_result_with_a_pool():
 def test_the_exact_friction_solve_prices_itself():
     """pricing_tol 0: every mesh solves once more with the exact friction
     (signs fixed from the smoothed solve); its NLP energy is the exact
-    evaluator's within the quadrature's error (0.5 % on 32 intervals; 3 %
+    evaluator's within the quadrature's error (0.5 % on 24 intervals; 3 %
     on 12), and its motors keep the smoothed solve's directions."""
     from planner.collocation import motor_signs
 
     p = load_problem("three-link")
-    r = Collocation(mesh=32, max_mesh=32, eps_schedule=(1.0,), pricing_tol=0.0).run(p)
+    r = Collocation(mesh=24, max_mesh=24, eps_schedule=(1.0,), pricing_tol=0.0).run(p)
     exact = [f for f in r.refinements if f["eps"] == 0.0]
     assert len(exact) == 1 and exact[0]["success"]
     assert exact[0]["pricing_error"] < 0.005
     smoothed = [f for f in r.refinements if f["eps"] == 1.0][0]
     assert smoothed["pricing_error"] > exact[0]["pricing_error"]
-    signs = motor_signs(p.robot, r.trajectory, r.trajectory.duration, 32)
-    assert signs.shape == (3, 96) and set(np.unique(signs)) <= {-1.0, 0.0, 1.0}
+    signs = motor_signs(p.robot, r.trajectory, r.trajectory.duration, 24)
+    assert signs.shape == (3, 72) and set(np.unique(signs)) <= {-1.0, 0.0, 1.0}
 
 
 def test_single_link_min_energy_reaches_the_bang_coast_bang_bound():

@@ -32,13 +32,16 @@ def _plan(problem, method, out, capsys):
 
 def _small(method, problem):
     """The method on a small budget where the command's options cannot make
-    one (collocation on the closed loop: one coarse mesh and a short polish,
-    not half a minute; the full DP: one velocity point per joint, not
+    one (collocation: on the closed loop one coarse mesh and a short polish,
+    elsewhere two meshes; the full DP: one velocity point per joint, not
     (3 x 3)^J grid points per stage); None: the command's own."""
-    if method == "collocation" and problem in CLOSED_LOOP:
+    if method == "collocation":
         from planner.collocation import Collocation
 
-        return Collocation(mesh=16, max_mesh=16, eps_schedule=(1.0,), polish=20, polish_warp=10)
+        if problem in CLOSED_LOOP:
+            return Collocation(mesh=16, max_mesh=16, polish=20, polish_warp=10)
+        # two meshes, not four (the README's tour runs the three-link's default, tests/test_readme.py)
+        return Collocation(mesh=8, max_mesh=16)
     if method == "dp":
         from planner.baselines import FullDp
 
