@@ -1,8 +1,8 @@
 """Benchmark of the collocation method (docs/planner.md, "Collocation"):
 
 - three-link (default reading) and three-link-same-sense: energy of the
-  result in the inverse-dynamics evaluator, the NLP's own figure and their
-  ratio, motion time, wall; baseline Powell C2 from the plain cubic, run in
+  result in the inverse-dynamics evaluator, the NLP's own figure and the
+  exact evaluation's ratio to it, motion time, wall; baseline Powell C2 from the plain cubic, run in
   the same process (energy and wall ratios);
 - v15-pick-place: closed-loop model energy, admissibility, peak current and
   wall, the polish's evaluations in the local process pool with 1 and with 2
@@ -143,13 +143,17 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     out = {"runs": args.runs}
-    arms = () if args.skip_three_link else (("three-link", 125.0),
-                                            ("three-link-same-sense", 105.0))
+    # issue 32: the three-link optimum no worse than an independent solve's 126.9 J under the
+    # same limits (the supply voltage, the step rule), priced within 1 %; the same-sense arm
+    # has no target under them (its earlier 105 J was on the model without the voltage)
+    arms = () if args.skip_three_link else (("three-link", 126.9),
+                                            ("three-link-same-sense", None))
     for name, target in arms:
         res = _collocation(name, args.runs)
         res["target_J"] = target
-        res["met"] = (res["median"]["energy_J"] <= target and res["median"]["wall_s"] <= 20.0
-                      and abs(res["median"]["exact_over_nlp"] - 1.0) <= 0.01)
+        priced = abs(res["median"]["exact_over_nlp"] - 1.0) <= 0.01
+        res["met"] = None if target is None else (
+            res["median"]["energy_J"] <= target and res["median"]["wall_s"] <= 20.0 and priced)
         if not args.skip_powell:
             res["baseline_powell_c2"] = p = _powell(name)
             res["energy_ratio_to_powell"] = res["median"]["energy_J"] / p["energy_J"]
