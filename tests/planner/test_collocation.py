@@ -128,18 +128,23 @@ def test_warp_moves_the_path_in_time_and_keeps_the_end_states():
     assert warp_trajectory(base, np.array([[-1.5, 0.0, 0.0], [0.0, 0.0, 0.0]])) is None
 
 
-def test_polish_never_loses_and_keeps_the_end_states():
-    # the closed-loop polish's search, on the three-link's own (fast) model,
-    # from a coarse C1 trajectory through the plain cubic's samples
-    from planner.evaluation import Evaluator
+def _coarse_start(p):
+    """A coarse C1 trajectory through the plain cubic's samples: where the
+    closed-loop polish's search is tried on the three-link's own (fast) model."""
     from planner.splines import c1_cubic
     from planner.trajectory import TimeDomainTrajectory
 
-    p = load_problem("three-link")
     cubic = p.initial_time_domain()
     tau = np.linspace(0.0, 1.0, 9)
     s = cubic.sample(tau * cubic.duration)
-    start = TimeDomainTrajectory(c1_cubic(tau, s.q, s.qd * cubic.duration), cubic.duration)
+    return TimeDomainTrajectory(c1_cubic(tau, s.q, s.qd * cubic.duration), cubic.duration)
+
+
+def test_polish_never_loses_and_keeps_the_end_states():
+    from planner.evaluation import Evaluator
+
+    p = load_problem("three-link")
+    start = _coarse_start(p)
     ev = Evaluator(p)
     before = ev.evaluate(start)
     traj, after = Collocation(polish=60, polish_warp=30, polish_bumps=2)._polish(p, ev, start)
@@ -155,14 +160,9 @@ def test_the_polish_gives_the_same_result_with_a_pool():
     # side, and the search, which sees only the costs, takes the same steps
     from planner.evaluation import Evaluator
     from planner.parallel import open_executor
-    from planner.splines import c1_cubic
-    from planner.trajectory import TimeDomainTrajectory
 
     p = load_problem("three-link")
-    cubic = p.initial_time_domain()
-    tau = np.linspace(0.0, 1.0, 9)
-    s = cubic.sample(tau * cubic.duration)
-    start = TimeDomainTrajectory(c1_cubic(tau, s.q, s.qd * cubic.duration), cubic.duration)
+    start = _coarse_start(p)
     polish = Collocation(polish=40, polish_warp=20, polish_bumps=2)
     serial, e_serial = polish._polish(p, Evaluator(p), start)
     with open_executor("local", 2, None, p) as executor:
