@@ -104,11 +104,15 @@ class Constraints:
 
 def constraints_of(problem) -> Constraints:
     """The constraints of a :class:`~planner.problem.Problem`: its limits
-    (robots.toml and the problem file's [limits]) and the step rule of its
-    robot at its setpoint period."""
+    (robots.toml and the problem file's [limits]), the supply of the robot
+    its model is built on, and the step rule of the robot its setpoint files
+    name and whose controller executes them (``problem.robot_name``: the
+    rule the writer and CPU_2 check, also when the model is another robot's,
+    an identified robot file or a truth of ``v15 validate``) at its setpoint
+    period."""
     robot = problem.robot
     period = float(problem.energy.period)
-    rule = follow_limits(robot, min(period, CONTROLLER_PERIOD_S))
+    rule = follow_limits(problem.robot_name, min(period, CONTROLLER_PERIOD_S))
     lo = hi = own_range = None
     if problem.joint_range is not None:
         lo, hi = (np.asarray(v, float) for v in problem.joint_range)

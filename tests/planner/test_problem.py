@@ -156,3 +156,17 @@ def test_a_trajectory_the_loop_cannot_follow_is_inadmissible():
     ev = p.evaluate(fast)
     assert not ev.admissible and "break the step rule" in ev.reason
     assert "joint 1 steps" in ev.reason
+
+
+def test_the_step_rule_is_the_controllers_whatever_robot_the_model_is_built_on():
+    """A problem planned on another robot's model (an identified robot file,
+    a truth) is still written for and executed by the V15's controller: its
+    constraints hold the V15's step rule, the one the writer and CPU_2 check,
+    not a rule derived from the model's masses."""
+    from controller.follow_limits import follow_limits
+
+    p = load_problem("v15-pick-place").with_robot("v15-mismatch")
+    rule = p.constraints.rule
+    assert rule.robot == "v15"
+    np.testing.assert_array_equal(rule.acceleration, follow_limits("v15").acceleration)
+    assert follow_limits(p.robot).acceleration[1] != rule.acceleration[1]
