@@ -193,7 +193,6 @@ class _Model:
             pieces = drives.power_pieces(omega, i)
             volts = drives.voltage_pieces(omega, i)
         self.n_pieces = len(pieces)
-        self.n_volts = len(volts)
         inputs = [q, qd, qdd] + ([sign] if sign is not None else [])
         self.f = ca.Function("point", inputs, [limited] + pieces + volts)
 
@@ -326,9 +325,9 @@ class Collocation(Optimizer):
         keep = 1.0 - self.margin
         lim = bounds.limit * keep
         opti.subject_to(opti.bounded(-lim, ca.vec(limited), lim))
-        if bounds.supply is not None:
+        if bounds.supply_V is not None:
             # the supply voltage (planner.constraints), a margin inside it
-            top = bounds.supply.V_cc * keep
+            top = bounds.supply_V * keep
             for v in volts:
                 opti.subject_to(ca.vec(v) <= top)
         if bounds.joint_min is not None:

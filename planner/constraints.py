@@ -27,8 +27,8 @@ or setpoint row and the value that broke the bound.
 >>> c = constraints_of(load_problem("three-link"))
 >>> [round(float(v), 3) for v in c.speed]          # the no-load speed at 24 V
 [0.6, 0.6, 0.6]
->>> c.supply is not None
-True
+>>> c.supply_V
+24.0
 """
 
 from __future__ import annotations
@@ -39,20 +39,9 @@ import numpy as np
 
 from controller.follow_limits import CONTROLLER_PERIOD_S, FollowLimits, follow_limits
 
-__all__ = ["Constraints", "Supply", "constraints_of"]
+__all__ = ["Constraints", "constraints_of"]
 
 SAMPLES = 201       # samples of a trajectory for the range and speed checks
-
-
-@dataclass(frozen=True)
-class Supply:
-    """The figures of the voltage constraint, per joint on the motor side:
-    ``|R_a i + K_m omega| + R_Tr |i| <= V_cc``."""
-
-    V_cc: float
-    R_a: np.ndarray
-    R_Tr: np.ndarray
-    K_m: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -65,7 +54,7 @@ class Constraints:
     joint_max: np.ndarray | None
     speed: np.ndarray | None            # rad/s, joint side
     acceleration: np.ndarray | None     # rad/s^2, joint side
-    supply: Supply | None
+    supply_V: float | None              # V_cc: the voltage constraint's bound (drive_model)
     rule: FollowLimits | None           # the step rule on the written setpoints
     period: float                       # s, of the written setpoints
     own_range: tuple | None = None      # [limits].joint_range, [limits].joint_speed:
@@ -125,9 +114,7 @@ def constraints_of(problem) -> Constraints:
     if rule is not None:
         speed = rule.speed if speed is None else np.minimum(speed, rule.speed)
     drives = getattr(robot, "drives", None)
-    supply = None if drives is None else Supply(
-        float(drives.V_cc), np.asarray(drives.R_a, float), np.asarray(drives.R_Tr, float),
-        np.asarray(drives.K_m, float))
+    supply = None if drives is None else float(drives.V_cc)
     return Constraints(problem.quantity, float(problem.limit), lo, hi, speed,
                        None if rule is None else rule.acceleration, supply, rule, period,
                        own_range, own_speed)
