@@ -154,9 +154,18 @@ EVENT = _obj("v15hil.Event", "an event of a process: start, power, faults, opera
     "exit_code": {"type": ["integer", "null"], "description": "exit: its exit code"},
     "epoch_monotonic": _num("start: t = 0 on the host's monotonic clock (s)"),
     "wall_clock": _str("start: the wall clock at the start (ISO 8601)"),
+    "planner": _str("planner: the path planner active after the event (hold, sinewave, file, "
+                    "hand, ...)"),
     "controller": _str("controller: the new law"),
     "stage": _str("controller: opening or running"),
     "ticks": _int("finished: lockstep ticks run"),
+    "safe_stop": _bool("power: the hardware's own safe stop cut the power"),
+    "server": _str("fault: the process whose register server or batched writes failed"),
+    "sample_seq": _int("refused: the refused force sample's sequence number"),
+    "setpoint_seq": _int("refused: the refused setpoint's sequence number"),
+    "period_ms": _int("period: the planner period (ms)"),
+    "device": _str("device_lost: the sensor device (CPU_0's)"),
+    "lost": _int("device_lost: the samples lost so far"),
     "seq": _SEQ,
 }, ("t_ms", "process", "kind", "text", "seq"))
 

@@ -99,3 +99,26 @@ def test_a_realtime_recording_is_on_the_wall_clock_in_order(config, tmp_path):
             # published at t_ms on the wall clock, recorded a little later
             assert m.publish_time == start["start_ns"] + int(m.t_ms) * 1_000_000
             assert -5e6 < m.log_time - m.publish_time < 500e6
+
+
+def test_every_field_an_event_carries_is_in_the_events_schema():
+    """The fields a process adds to an event (``node.event(kind, text,
+    field=...)``, anywhere in the source) are described by the recording's
+    events schema, so a Foxglove or jsonschema reader sees every one of them
+    (a real-time run's planner hold carried an undescribed ``planner``)."""
+    import ast
+    from pathlib import Path
+
+    from station.recording.schemas import EVENT
+
+    root = Path(__file__).resolve().parents[2]
+    described = set(EVENT["properties"])
+    missing = set()
+    for package in ("controller", "io_emulator", "station", "runtime", "experiments", "v15hil"):
+        for path in (root / package).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
+                        and node.func.attr == "event":
+                    missing |= {f"{path.relative_to(root)}: {k.arg}" for k in node.keywords
+                                if k.arg and k.arg not in described}
+    assert not missing, sorted(missing)
