@@ -31,26 +31,31 @@ from v15base.errors import UserError
 __all__ = ["SetpointBuffer", "check_setpoint"]
 
 
+def _three_floats(setpoint) -> list | None:
+    """The angles of the common setpoints - a float array of 3, or a
+    message's three floats (runtime.messages.Joints) - as three Python
+    floats; None for anything else (the general path judges it)."""
+    if isinstance(setpoint, np.ndarray):
+        if setpoint.shape == (3,) and setpoint.dtype == np.float64:
+            return setpoint.tolist()
+    elif type(setpoint) is list and len(setpoint) == 3 and type(setpoint[0]) is float \
+            and type(setpoint[1]) is float and type(setpoint[2]) is float:
+        return setpoint
+    return None
+
+
 def check_setpoint(setpoint: Sequence[float], joint_min=None, joint_max=None) -> np.ndarray:
     """A setpoint as a float array of 3, or UserError naming what is wrong."""
-    if (isinstance(setpoint, np.ndarray) and setpoint.shape == (3,)
-            and setpoint.dtype == np.float64):
+    abc = _three_floats(setpoint)
+    if abc is not None:
         # the common case, checked with plain floats (called every cycle)
-        a, b, c = setpoint.tolist()
-        lo = (-math.inf,) * 3 if joint_min is None else joint_min
-        hi = (math.inf,) * 3 if joint_max is None else joint_max
-        if lo[0] <= a <= hi[0] and lo[1] <= b <= hi[1] and lo[2] <= c <= hi[2]:
-            return setpoint.copy()
-    elif type(setpoint) is list and len(setpoint) == 3:
-        # a message's angles (runtime.messages.Joints: three floats), checked likewise
-        a, b, c = setpoint
-        if (type(a) is float and type(b) is float and type(c) is float
-                and math.isfinite(a) and math.isfinite(b) and math.isfinite(c)
+        a, b, c = abc
+        if (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)
                 and (joint_min is None or (joint_min[0] <= a and joint_min[1] <= b
                                            and joint_min[2] <= c))
                 and (joint_max is None or (a <= joint_max[0] and b <= joint_max[1]
                                            and c <= joint_max[2]))):
-            return np.array(setpoint, dtype=float)
+            return np.array(abc, dtype=float)
     try:
         s = np.array(setpoint, dtype=float).reshape(-1)
     except (TypeError, ValueError, OverflowError, RecursionError):

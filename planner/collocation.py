@@ -119,6 +119,11 @@ def _relative(nlp, exact):
     return abs(float(nlp) - float(exact)) / abs(float(exact))
 
 
+def _joint_to_motor(robot) -> np.ndarray:
+    """The matrix from joint to motor speeds (motor_to_joint's inverse)."""
+    return np.linalg.inv(np.asarray(robot.drives.motor_to_joint, float))
+
+
 def motor_signs(robot, trajectory, duration: float, N: int) -> np.ndarray:
     """Each motor's direction (-1, 0 or 1) at the NLP's quadrature points of
     an N-interval mesh over ``duration`` (columns: the intervals' starts,
@@ -129,7 +134,7 @@ def motor_signs(robot, trajectory, duration: float, N: int) -> np.ndarray:
     starts = np.arange(N) * h
     t = np.concatenate([starts, starts + 0.5 * h, starts + h])
     qd = trajectory.sample(np.clip(t, 0.0, trajectory.duration)).qd
-    omega = qd @ np.linalg.inv(np.asarray(robot.drives.motor_to_joint, float)).T
+    omega = qd @ _joint_to_motor(robot).T
     return np.where(np.abs(omega) < 1e-9, 0.0, np.sign(omega)).T
 
 
@@ -305,13 +310,10 @@ class Collocation(Optimizer):
         vs = ca.horzcat(v0, vm, v1)
         accs = ca.horzcat(A, A, A)
         fm = model.f.map(3 * N)
-        signs = None
         if exact:
-            T0 = float(guess.duration)
-            signs = motor_signs(problem.robot, guess, T0, N)
+            signs = motor_signs(problem.robot, guess, float(guess.duration), N)
             outs = fm.call([qs, vs, accs, ca.DM(signs)])
-            omega = ca.mtimes(ca.DM(np.linalg.inv(np.asarray(
-                problem.robot.drives.motor_to_joint, float))), vs)
+            omega = ca.mtimes(ca.DM(_joint_to_motor(problem.robot)), vs)
             for j, k in zip(*np.nonzero(signs == 0)):
                 opti.subject_to(omega[j, k] == 0)
             for j, k in zip(*np.nonzero(signs != 0)):

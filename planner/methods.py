@@ -22,10 +22,10 @@ from __future__ import annotations
 import time
 
 from planner.evaluation import Evaluator
-from planner.names import METHOD_NAMES, PARALLEL_METHODS
+from planner.names import METHOD_NAMES
 from planner.optimizer import KnotRefinementOptimizer, MethodError, Optimizer, Powell, Result
 
-__all__ = ["METHOD_NAMES", "PARALLEL_METHODS", "Chain", "make_method"]
+__all__ = ["METHOD_NAMES", "Chain", "make_method"]
 
 
 class Chain(Optimizer):
